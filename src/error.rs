@@ -1,0 +1,114 @@
+//! The one error type of the crate: I/O and user input (STYLE B5, tier 3).
+//!
+//! Numerical outcomes (a solver that does not converge, a failed statistical
+//! check) are values in report structs, not errors. Every variant's message
+//! names what is wrong, where, and how to fix it.
+
+use std::fmt;
+use std::path::PathBuf;
+
+/// Everything that can go wrong on input or output.
+#[derive(Debug)]
+pub enum Error {
+    /// A file could not be read or written.
+    Io {
+        /// The file involved.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// A scene file or a built-in scene's parameter is invalid.
+    Scene {
+        /// The scene file, or `builtin:NAME`.
+        file: String,
+        /// The field, e.g. `quad[2].origin` or `materials.white.albedo`.
+        field: String,
+        /// What is wrong and what would be valid.
+        reason: String,
+    },
+    /// A command-line option or configuration value is invalid.
+    InvalidConfig {
+        /// The option or field, e.g. `--patches`.
+        field: String,
+        /// What is wrong and what would be valid.
+        reason: String,
+    },
+    /// The requested work cannot be done as asked (too large for memory,
+    /// a divergent series, a singular system).
+    Refused {
+        /// A full explanation with the numbers behind it and the fix.
+        reason: String,
+    },
+    /// Writing an EXR image failed.
+    Exr {
+        /// The file involved.
+        path: PathBuf,
+        /// The exr crate's message.
+        message: String,
+    },
+    /// Encoding JSON or PNG failed.
+    Encode {
+        /// The file involved.
+        path: PathBuf,
+        /// The encoder's message.
+        message: String,
+    },
+}
+
+/// The crate's result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    /// An I/O error on `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+
+    /// An invalid configuration value.
+    pub fn config(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Error::InvalidConfig {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// A refusal with its explanation.
+    pub fn refused(reason: impl Into<String>) -> Self {
+        Error::Refused {
+            reason: reason.into(),
+        }
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::Io { path, source } => write!(f, "{}: {}", path.display(), source),
+            Error::Scene {
+                file,
+                field,
+                reason,
+            } => write!(f, "{file}: field `{field}`: {reason}"),
+            Error::InvalidConfig { field, reason } => write!(f, "{field}: {reason}"),
+            Error::Refused { reason } => write!(f, "refused: {reason}"),
+            Error::Exr { path, message } => {
+                write!(f, "{}: writing EXR failed: {message}", path.display())
+            }
+            Error::Encode { path, message } => {
+                write!(f, "{}: encoding failed: {message}", path.display())
+            }
+        }
+    }
+}
+
+impl std::error::Error for Error {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Error::Io { source, .. } => Some(source),
+            _ => None,
+        }
+    }
+}

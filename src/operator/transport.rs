@@ -1,0 +1,306 @@
+//! The transport operator T of DESIGN (3): the matrix of form factors Fᵢⱼ.
+//!
+//! Storage sits behind [`TransportMatrix`] (dense, row-major f64 today) so a
+//! sparse or hierarchical form stays a change in this file. Assembly
+//! computes each unordered pair once, as the symmetric area-weighted factor
+//! Gᵢⱼ = Aᵢ Fᵢⱼ = Aⱼ Fⱼᵢ integrated over the smaller patch, so reciprocity
+//! holds to rounding by construction; rows run in parallel (rayon) and the
+//! result is independent of the thread count (each pair's random stream is
+//! derived from the seed and the pair's indices).
+
+use super::form_factor::{area_form_factor, FormFactorConfig, Polygon};
+use super::visibility::{
+    candidates, classify, occluder, occluders_of, visible_fraction, ShaftClass, VisibilityConfig,
+};
+use crate::patches::PatchSet;
+use crate::sampling::Pcg32;
+use crate::scene::Scene;
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Everything that decides how T is built, recorded with each run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct OperatorConfig {
+    /// Quadrature of the unoccluded factor.
+    pub form_factors: FormFactorConfig,
+    /// Shadow segments for occluded pairs.
+    pub visibility: VisibilityConfig,
+    /// Seed of the visibility sampling.
+    pub seed: u64,
+}
+
+/// Dense N×N matrix of form factors, Fᵢⱼ at `data[i·N + j]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TransportMatrix {
+    n: usize,
+    data: Vec<f64>,
+}
+
+/// Counts and timings of one assembly.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct AssemblyStats {
+    /// Unordered patch pairs considered, N(N−1)/2.
+    pub pairs: u64,
+    /// Pairs with a non-zero unoccluded factor.
+    pub pairs_facing: u64,
+    /// Pairs left partly visible by the exact shaft test, hence sampled.
+    pub pairs_sampled: u64,
+    /// Shadow segments cast.
+    pub segments: u64,
+    /// Wall time of the assembly, seconds.
+    pub seconds: f64,
+}
+
+/// Bytes a dense N×N f64 matrix takes.
+pub fn dense_bytes(n: usize) -> u128 {
+    n as u128 * n as u128 * 8
+}
+
+impl TransportMatrix {
+    /// Matrix from row-major entries.
+    ///
+    /// # Panics
+    /// If `data.len() != n²`.
+    pub fn from_row_major(n: usize, data: Vec<f64>) -> Self {
+        assert_eq!(data.len(), n * n, "row-major data of an {n}×{n} matrix");
+        TransportMatrix { n, data }
+    }
+
+    /// N.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// True for the 0×0 matrix.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Fᵢⱼ.
+    #[inline]
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        self.data[i * self.n + j]
+    }
+
+    /// Row i, Fᵢ₀ … Fᵢ,N−1.
+    #[inline]
+    pub fn row(&self, i: usize) -> &[f64] {
+        &self.data[i * self.n..(i + 1) * self.n]
+    }
+
+    /// Multiplies every entry by `factor` (tests plant faults with it).
+    pub fn scale(&mut self, factor: f64) {
+        self.data.iter_mut().for_each(|x| *x *= factor);
+    }
+
+    /// Row sums Σⱼ Fᵢⱼ (the fraction of light leaving i that lands anywhere).
+    pub fn row_sums(&self) -> Vec<f64> {
+        (0..self.n).map(|i| self.row(i).iter().sum()).collect()
+    }
+
+    /// y = T x for three channels at once, x and y of length N (parallel over rows).
+    pub fn apply(&self, x: &[[f64; 3]], y: &mut [[f64; 3]]) {
+        y.par_iter_mut().enumerate().for_each(|(i, yi)| {
+            let row = self.row(i);
+            let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+            for (f, xj) in row.iter().zip(x) {
+                a += f * xj[0];
+                b += f * xj[1];
+                c += f * xj[2];
+            }
+            *yi = [a, b, c];
+        });
+    }
+
+    /// Largest reciprocity defect max |AᵢFᵢⱼ − AⱼFⱼᵢ| / max(AᵢFᵢⱼ, tiny).
+    pub fn reciprocity_error(&self, areas: &[f64]) -> f64 {
+        let mut worst: f64 = 0.0;
+        for i in 0..self.n {
+            for j in i + 1..self.n {
+                let (a, b) = (areas[i] * self.get(i, j), areas[j] * self.get(j, i));
+                let m = a.abs().max(b.abs());
+                if m > 1e-300 {
+                    worst = worst.max((a - b).abs() / m);
+                }
+            }
+        }
+        worst
+    }
+
+    /// Checks the invariants of a form-factor matrix (STYLE B5 tier 1):
+    /// finite, Fᵢⱼ ≥ 0, Fᵢᵢ = 0 (planar patches), row sums ≤ 1 + `tol`,
+    /// reciprocity within `tol` relative. Returns a description of the first
+    /// violation.
+    pub fn validate(&self, areas: &[f64], tol: f64) -> Result<(), String> {
+        for i in 0..self.n {
+            let row = self.row(i);
+            if let Some(j) = row.iter().position(|f| !f.is_finite() || *f < 0.0) {
+                return Err(format!(
+                    "F[{i},{j}] = {} is not a finite non-negative number",
+                    row[j]
+                ));
+            }
+            if row[i] != 0.0 {
+                return Err(format!(
+                    "F[{i},{i}] = {} but a planar patch cannot see itself",
+                    row[i]
+                ));
+            }
+            let s: f64 = row.iter().sum();
+            if s > 1.0 + tol {
+                return Err(format!(
+                    "row {i} sums to {s} > 1 + {tol}: the factors over-count"
+                ));
+            }
+        }
+        let r = self.reciprocity_error(areas);
+        if r > tol {
+            return Err(format!("reciprocity AᵢFᵢⱼ = AⱼFⱼᵢ fails by {r:e} relative"));
+        }
+        Ok(())
+    }
+}
+
+/// Builds T for a patch set (DESIGN "Form factors"), with a progress bar
+/// when `progress` and stderr is a terminal.
+pub fn assemble_transport(
+    scene: &Scene,
+    patches: &PatchSet,
+    cfg: &OperatorConfig,
+    progress: bool,
+) -> (TransportMatrix, AssemblyStats) {
+    let start = std::time::Instant::now();
+    let n = patches.len();
+    let occ = occluders_of(scene);
+    let ns = scene.surfaces.len();
+    // Candidate occluders per pair of surfaces (the whole surfaces: a
+    // superset of every patch pair's candidates).
+    let mut surface_pool: Vec<Vec<u32>> = vec![Vec::new(); ns * ns];
+    let all: Vec<u32> = (0..ns as u32).collect();
+    let corners: Vec<Vec<glam::DVec3>> = scene.surfaces.iter().map(|s| s.shape.corners()).collect();
+    for a in 0..ns {
+        for b in a..ns {
+            let mut out = Vec::new();
+            candidates(
+                &occ,
+                &all,
+                &corners[a],
+                a as u32,
+                &corners[b],
+                b as u32,
+                &mut out,
+            );
+            surface_pool[a * ns + b] = out.clone();
+            surface_pool[b * ns + a] = out;
+        }
+    }
+    let polys: Vec<Polygon> = patches
+        .patches
+        .iter()
+        .map(|p| Polygon::new(p.vertices()))
+        .collect();
+    let bar = progress_bar(progress, n as u64, "form factors");
+    let (facing, occluded, segments) = (AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0));
+    let mut data = vec![0.0f64; n * n];
+    // Upper triangle: G_ij = A_i F_ij for j > i.
+    data.par_chunks_mut(n.max(1))
+        .enumerate()
+        .for_each(|(i, row)| {
+            let pi = &patches.patches[i];
+            let mut cands = Vec::new();
+            let (mut n_facing, mut n_occ, mut n_seg) = (0u64, 0u64, 0u64);
+            for j in i + 1..n {
+                let pj = &patches.patches[j];
+                // Integrate over the smaller patch (fewer cells for the same accuracy).
+                let (o, q) = if pi.area <= pj.area { (i, j) } else { (j, i) };
+                let (po, pq) = (&patches.patches[o], &patches.patches[q]);
+                let g = area_form_factor(
+                    &polys[o],
+                    po.normal,
+                    &polys[q],
+                    pq.normal,
+                    &cfg.form_factors,
+                );
+                if g <= 0.0 {
+                    continue;
+                }
+                n_facing += 1;
+                let (sa, sb) = (pi.surface.0, pj.surface.0);
+                let pool = &surface_pool[sa as usize * ns + sb as usize];
+                let mut vis = 1.0;
+                if !pool.is_empty() {
+                    candidates(&occ, pool, pi.vertices(), sa, pj.vertices(), sb, &mut cands);
+                    if !cands.is_empty() {
+                        // Exact shaft test per candidate; sample only what stays partial.
+                        let mut blocked = false;
+                        cands.retain(|&s| {
+                            match classify(occluder(&occ, s), pi.vertices(), pj.vertices()) {
+                                ShaftClass::Clear => false,
+                                ShaftClass::Blocked => {
+                                    blocked = true;
+                                    true
+                                }
+                                ShaftClass::Partial => true,
+                            }
+                        });
+                        if blocked {
+                            vis = 0.0;
+                        } else if !cands.is_empty() {
+                            n_occ += 1;
+                            let mut rng = Pcg32::for_item(cfg.seed, i as u64, j as u64);
+                            let a = (pi.vertices(), pi.normal);
+                            let b = (pj.vertices(), pj.normal);
+                            let emits = |e: [f64; 3]| e.iter().any(|&x| x > 0.0);
+                            let rays = if emits(pi.emission) || emits(pj.emission) {
+                                cfg.visibility.rays * cfg.visibility.emitter_boost.max(1)
+                            } else {
+                                cfg.visibility.rays
+                            };
+                            let (v, k) = visible_fraction(&occ, &cands, a, b, rays, &mut rng);
+                            n_seg += k as u64;
+                            vis = v;
+                        }
+                    }
+                }
+                row[j] = g * vis;
+            }
+            facing.fetch_add(n_facing, Ordering::Relaxed);
+            occluded.fetch_add(n_occ, Ordering::Relaxed);
+            segments.fetch_add(n_seg, Ordering::Relaxed);
+            bar.inc(1);
+        });
+    bar.finish_and_clear();
+    // Both triangles from G: F_ij = G/A_i, F_ji = G/A_j.
+    for i in 0..n {
+        for j in i + 1..n {
+            let g = data[i * n + j];
+            data[i * n + j] = g / patches.patches[i].area;
+            data[j * n + i] = g / patches.patches[j].area;
+        }
+    }
+    let stats = AssemblyStats {
+        pairs: (n as u64 * n.saturating_sub(1) as u64) / 2,
+        pairs_facing: facing.into_inner(),
+        pairs_sampled: occluded.into_inner(),
+        segments: segments.into_inner(),
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    (TransportMatrix { n, data }, stats)
+}
+
+/// A progress bar on stderr, hidden when `show` is false or stderr is not a terminal.
+pub fn progress_bar(show: bool, len: u64, what: &str) -> ProgressBar {
+    use std::io::IsTerminal;
+    if !show || !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template("{msg:>14} [{bar:40}] {pos}/{len} ({eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_message(what.to_string());
+    bar
+}

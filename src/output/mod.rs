@@ -1,0 +1,194 @@
+//! Last stage: files. EXR images, PNG previews, JSON, Matrix Market, CSV and
+//! run manifests, each written to a temporary name and renamed, so an
+//! interrupted run leaves no half file (DESIGN "Conventions").
+
+use crate::camera::Image;
+use crate::error::{Error, Result};
+use crate::operator::TransportMatrix;
+use crate::patches::PatchSet;
+use crate::scene::Scene;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+fn tmp_name(path: &Path) -> PathBuf {
+    let mut name = path
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(format!(".tmp{}", std::process::id()));
+    path.with_file_name(name)
+}
+
+/// Creates `dir` and its parents.
+pub fn create_dir(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))
+}
+
+/// Writes bytes atomically (temporary file + rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = tmp_name(path);
+    std::fs::write(&tmp, bytes).map_err(|e| Error::io(path, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+/// Writes a value as pretty JSON, atomically.
+pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| Error::Encode {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
+    write_atomic(path, text.as_bytes())
+}
+
+/// Writes an RGB f32 OpenEXR image, atomically.
+pub fn write_exr(path: &Path, img: &Image) -> Result<()> {
+    let tmp = tmp_name(path);
+    let (w, h) = (img.width as usize, img.height as usize);
+    exr::prelude::write_rgb_file(&tmp, w, h, |x, y| {
+        let p = img.data[y * w + x];
+        (p[0], p[1], p[2])
+    })
+    .map_err(|e| Error::Exr {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+/// Linear → sRGB transfer, clamped to [0, 1].
+fn srgb(x: f32) -> u8 {
+    let x = x.clamp(0.0, 1.0);
+    let y = if x <= 0.0031308 {
+        12.92 * x
+    } else {
+        1.055 * x.powf(1.0 / 2.4) - 0.055
+    };
+    (y * 255.0 + 0.5) as u8
+}
+
+/// Writes a tone-mapped 8-bit sRGB PNG preview (exposure scale, then clamp).
+pub fn write_png(path: &Path, img: &Image, exposure: f32) -> Result<()> {
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, img.width, img.height);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let enc_err = |e: png::EncodingError| Error::Encode {
+            path: path.into(),
+            message: e.to_string(),
+        };
+        let mut writer = enc.write_header().map_err(enc_err)?;
+        let data: Vec<u8> = img
+            .data
+            .iter()
+            .flat_map(|p| {
+                [
+                    srgb(p[0] * exposure),
+                    srgb(p[1] * exposure),
+                    srgb(p[2] * exposure),
+                ]
+            })
+            .collect();
+        writer.write_image_data(&data).map_err(enc_err)?;
+    }
+    write_atomic(path, &bytes)
+}
+
+/// Writes T as Matrix Market `coordinate real general` (1-based indices,
+/// non-zero entries only), atomically.
+pub fn write_matrix_market(path: &Path, t: &TransportMatrix) -> Result<()> {
+    let n = t.len();
+    let nnz = (0..n)
+        .map(|i| t.row(i).iter().filter(|&&f| f != 0.0).count())
+        .sum::<usize>();
+    let mut out = Vec::with_capacity(nnz * 32 + 128);
+    let io = |e: std::io::Error| Error::io(path, e);
+    writeln!(out, "%%MatrixMarket matrix coordinate real general").map_err(io)?;
+    writeln!(
+        out,
+        "% neumann form factors F_ij (row i receives from column j)"
+    )
+    .map_err(io)?;
+    writeln!(out, "{n} {n} {nnz}").map_err(io)?;
+    for i in 0..n {
+        for (j, &f) in t.row(i).iter().enumerate() {
+            if f != 0.0 {
+                writeln!(out, "{} {} {:.17e}", i + 1, j + 1, f).map_err(io)?;
+            }
+        }
+    }
+    write_atomic(path, &out)
+}
+
+/// Writes patches.csv (CONTRACT.md): id, surface, area, centroid, normal,
+/// albedo rgb, emission rgb.
+pub fn write_patches_csv(path: &Path, scene: &Scene, patches: &PatchSet) -> Result<()> {
+    let mut out = String::from("id,surface,area,cx,cy,cz,nx,ny,nz,albedo_r,albedo_g,albedo_b,emission_r,emission_g,emission_b\n");
+    for (i, p) in patches.patches.iter().enumerate() {
+        let name = &scene.surfaces[p.surface.0 as usize].name;
+        let name = if name.contains(',') || name.contains('"') {
+            format!("\"{}\"", name.replace('"', "\"\""))
+        } else {
+            name.clone()
+        };
+        out.push_str(&format!(
+            "{i},{name},{:.17e},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            p.area,
+            p.centroid.x,
+            p.centroid.y,
+            p.centroid.z,
+            p.normal.x,
+            p.normal.y,
+            p.normal.z,
+            p.albedo[0],
+            p.albedo[1],
+            p.albedo[2],
+            p.emission[0],
+            p.emission[1],
+            p.emission[2]
+        ));
+    }
+    write_atomic(path, out.as_bytes())
+}
+
+/// What every command records beside its results: the command line, the
+/// crate version, the git commit if known, the thread count and timings.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RunRecord {
+    /// argv.
+    pub command_line: Vec<String>,
+    /// Crate version.
+    pub version: String,
+    /// `git rev-parse HEAD` of the working directory, if any.
+    pub git_commit: Option<String>,
+    /// rayon threads.
+    pub threads: usize,
+    /// Target CPU the binary was built for.
+    pub target_cpu: String,
+    /// Wall time per stage, seconds.
+    pub timings_s: std::collections::BTreeMap<String, f64>,
+}
+
+impl RunRecord {
+    /// A record of the current process.
+    pub fn current(timings_s: std::collections::BTreeMap<String, f64>) -> Self {
+        let git_commit = std::process::Command::new("git")
+            .args(["rev-parse", "HEAD"])
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+        RunRecord {
+            command_line: std::env::args().collect(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            git_commit,
+            threads: rayon::current_num_threads(),
+            target_cpu: if cfg!(target_feature = "avx2") {
+                "x86-64-v3".into()
+            } else {
+                "baseline".into()
+            },
+            timings_s,
+        }
+    }
+}

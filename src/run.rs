@@ -1,0 +1,200 @@
+//! Run plumbing shared by the commands, the experiments and the benches:
+//! scene → patches → operator with the memory check first, and the JSON
+//! of `neumann solve` (CONTRACT.md).
+
+use crate::error::{Error, Result};
+use crate::operator::{
+    assemble_transport, AssemblyStats, Operator, OperatorConfig, SpectralRadius,
+};
+use crate::patches::{build_patches, plan_patches, planned_count, Discretisation, PatchSet};
+use crate::scene::Scene;
+use crate::solve::{available_memory, check_memory, solve, SolveConfig, SolveReport, Solver};
+use std::time::Instant;
+
+/// Scene, patches and operator, ready to solve.
+#[derive(Clone, Debug)]
+pub struct Prepared {
+    /// The patches.
+    pub patches: PatchSet,
+    /// K = R∘T.
+    pub op: Operator,
+    /// Emission Le per patch.
+    pub le: Vec<[f64; 3]>,
+    /// Assembly counts.
+    pub stats: AssemblyStats,
+    /// ρ(K).
+    pub spectral_radius: SpectralRadius,
+    /// Seconds: making patches.
+    pub t_patches: f64,
+    /// Seconds: form factors.
+    pub t_form_factors: f64,
+}
+
+/// Plans the patches, checks memory for `solver`, builds patches and T,
+/// estimates ρ(K).
+pub fn prepare(
+    scene: &Scene,
+    disc: Discretisation,
+    cfg: &OperatorConfig,
+    solver: Solver,
+    progress: bool,
+) -> Result<Prepared> {
+    let t0 = Instant::now();
+    let grids = plan_patches(scene, disc)?;
+    check_memory(planned_count(&grids), solver, available_memory())?;
+    let patches = build_patches(scene, &grids);
+    let t_patches = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let (t, stats) = assemble_transport(scene, &patches, cfg, progress);
+    #[cfg(debug_assertions)]
+    {
+        let areas: Vec<f64> = patches.patches.iter().map(|p| p.area).collect();
+        // Row sums may exceed 1 by the visibility sampling noise (README).
+        if let Err(e) = t.validate(&areas, 1e-2) {
+            debug_assert!(false, "assembled T is invalid: {e}");
+        }
+    }
+    let t_form_factors = t1.elapsed().as_secs_f64();
+    let op = Operator::new(t, &patches);
+    let spectral_radius = op.spectral_radius(1e-6, 2000);
+    let le = patches.patches.iter().map(|p| p.emission).collect();
+    Ok(Prepared {
+        patches,
+        op,
+        le,
+        stats,
+        spectral_radius,
+        t_patches,
+        t_form_factors,
+    })
+}
+
+/// One patch in the JSON of `solve` (CONTRACT.md).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct PatchJson {
+    /// Patch index.
+    pub id: usize,
+    /// Name of its surface.
+    pub surface: String,
+    /// Area.
+    pub area: f64,
+    /// Centroid.
+    pub centroid: [f64; 3],
+    /// Unit front normal.
+    pub normal: [f64; 3],
+    /// Albedo.
+    pub albedo: [f64; 3],
+    /// Emitted radiance.
+    pub emission: [f64; 3],
+}
+
+/// Patches as CONTRACT.md writes them.
+pub fn patches_json(scene: &Scene, patches: &PatchSet) -> Vec<PatchJson> {
+    patches
+        .patches
+        .iter()
+        .enumerate()
+        .map(|(id, p)| PatchJson {
+            id,
+            surface: scene.surfaces[p.surface.0 as usize].name.clone(),
+            area: p.area,
+            centroid: p.centroid.to_array(),
+            normal: p.normal.to_array(),
+            albedo: p.albedo,
+            emission: p.emission,
+        })
+        .collect()
+}
+
+/// The JSON of `neumann solve` (CONTRACT.md fields first, extensions after).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SolveJson {
+    /// Patches.
+    pub patches: Vec<PatchJson>,
+    /// Lₖ per k, per patch.
+    pub bounces: Vec<Vec<[f64; 3]>>,
+    /// L per patch.
+    pub total: Vec<[f64; 3]>,
+    /// ρ(K) estimate (largest channel).
+    pub spectral_radius: f64,
+    /// Smallest row sum of T.
+    pub row_sum_min: f64,
+    /// Largest row sum of T.
+    pub row_sum_max: f64,
+    /// Seconds per stage: patches, form_factors, solve.
+    pub timings_s: std::collections::BTreeMap<String, f64>,
+    /// Extension: the solver used.
+    pub solver: Solver,
+    /// Extension: iterations and convergence.
+    pub iterations: usize,
+    /// Extension: whether the residual reached the tolerance.
+    pub converged: bool,
+    /// Extension: ‖Le + K x − x‖/‖Le‖ per iteration.
+    pub residual_history: Vec<f64>,
+    /// Extension: ρ(K) per channel with its Collatz–Wielandt bracket.
+    pub spectral_radius_channels: SpectralRadius,
+    /// Extension: assembly counts.
+    pub assembly: AssemblyStats,
+    /// Extension: the operator configuration.
+    pub operator_config: OperatorConfig,
+    /// Extension: the solve configuration.
+    pub solve_config: SolveConfig,
+}
+
+/// Solves a prepared operator and assembles the contract's JSON.
+pub fn solve_prepared(
+    scene: &Scene,
+    prep: &Prepared,
+    cfg: &SolveConfig,
+    op_cfg: &OperatorConfig,
+) -> Result<(SolveReport, SolveJson)> {
+    let report = solve(&prep.op, &prep.le, &prep.spectral_radius, cfg)?;
+    let rows = prep.op.t.row_sums();
+    let (lo, hi) = rows
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    let mut timings = std::collections::BTreeMap::new();
+    timings.insert("patches".into(), prep.t_patches);
+    timings.insert("form_factors".into(), prep.t_form_factors);
+    timings.insert("solve".into(), report.seconds);
+    let json = SolveJson {
+        patches: patches_json(scene, &prep.patches),
+        bounces: report.bounces.clone(),
+        total: report.total.clone(),
+        spectral_radius: prep.spectral_radius.max(),
+        row_sum_min: if rows.is_empty() { 0.0 } else { lo },
+        row_sum_max: if rows.is_empty() { 0.0 } else { hi },
+        timings_s: timings,
+        solver: cfg.solver,
+        iterations: report.iterations,
+        converged: report.converged,
+        residual_history: report.residual_history.clone(),
+        spectral_radius_channels: prep.spectral_radius,
+        assembly: prep.stats,
+        operator_config: *op_cfg,
+        solve_config: *cfg,
+    };
+    Ok((report, json))
+}
+
+/// Area-weighted L2 norm over patches and channels.
+pub fn area_norm(area: &[f64], x: &[[f64; 3]]) -> f64 {
+    x.iter()
+        .zip(area)
+        .map(|(v, a)| a * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Parses `key=value` (for `--set`).
+pub fn parse_key_value(s: &str) -> Result<(String, String)> {
+    match s.split_once('=') {
+        Some((k, v)) if !k.trim().is_empty() => Ok((k.trim().to_string(), v.trim().to_string())),
+        _ => Err(Error::config(
+            "--set",
+            format!("`{s}` is not key=value (e.g. --set albedo=0.9)"),
+        )),
+    }
+}

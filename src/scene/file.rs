@@ -1,0 +1,503 @@
+//! Scene files (TOML, CONTRACT.md "Scene files"): parsing and checking.
+//!
+//! The file is parsed into a TOML table and walked by hand so that every
+//! message names the file, the field (`quad[2].origin`) and what would be
+//! valid, unknown keys get the nearest valid key suggested, and no input can
+//! panic. A file states only what differs from the defaults.
+
+use super::{box_matrix, box_quads, Camera, Material, MaterialId, Scene, Shape, Surface};
+use crate::error::{Error, Result};
+use glam::DVec3;
+use std::path::Path;
+use toml::{Table, Value};
+
+/// Reads and checks a scene file (not yet [`Scene::validate`]d).
+pub fn read_scene_file(path: &Path) -> Result<Scene> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        let hint = if e.kind() == std::io::ErrorKind::NotFound {
+            format!(
+                " (not a file, and not a built-in scene: {})",
+                super::builtin::Builtin::NAMES.join(", ")
+            )
+        } else {
+            String::new()
+        };
+        Error::Scene {
+            file: path.display().to_string(),
+            field: "(file)".into(),
+            reason: format!("cannot read the scene file: {e}{hint}"),
+        }
+    })?;
+    parse_scene(&text, &path.display().to_string())
+}
+
+/// Parses scene TOML text; `file` names it in messages.
+pub fn parse_scene(text: &str, file: &str) -> Result<Scene> {
+    let table: Table = text.parse().map_err(|e: toml::de::Error| Error::Scene {
+        file: file.into(),
+        field: "(syntax)".into(),
+        reason: syntax_message(text, &e),
+    })?;
+    Reader { file }.scene(&table)
+}
+
+/// The toml crate's message with the line and column spelled out.
+fn syntax_message(text: &str, e: &toml::de::Error) -> String {
+    let msg = e.message().trim().to_string();
+    match e.span() {
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            format!("TOML syntax error at line {line}, column {col}: {msg}")
+        }
+        None => format!("TOML syntax error: {msg}"),
+    }
+}
+
+const TOP_KEYS: [&str; 5] = ["materials", "quad", "triangle", "box", "camera"];
+const MATERIAL_KEYS: [&str; 2] = ["albedo", "emission"];
+const QUAD_KEYS: [&str; 5] = ["material", "origin", "u", "v", "name"];
+const TRIANGLE_KEYS: [&str; 3] = ["material", "vertices", "name"];
+const BOX_KEYS: [&str; 5] = ["material", "center", "size", "rotate_y_deg", "name"];
+const CAMERA_KEYS: [&str; 5] = ["eye", "look_at", "up", "fov_deg", "resolution"];
+
+struct Reader<'a> {
+    file: &'a str,
+}
+
+impl Reader<'_> {
+    fn err(&self, field: impl Into<String>, reason: impl Into<String>) -> Error {
+        Error::Scene {
+            file: self.file.into(),
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    fn check_keys(&self, t: &Table, valid: &[&str], at: &str) -> Result<()> {
+        for key in t.keys() {
+            if !valid.contains(&key.as_str()) {
+                let field = if at.is_empty() {
+                    key.clone()
+                } else {
+                    format!("{at}.{key}")
+                };
+                let hint = match nearest(key, valid) {
+                    Some(s) => format!("did you mean `{s}`? "),
+                    None => String::new(),
+                };
+                return Err(self.err(
+                    field,
+                    format!(
+                        "unknown key; {hint}valid keys here are {}",
+                        valid.join(", ")
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn scene(&self, t: &Table) -> Result<Scene> {
+        self.check_keys(t, &TOP_KEYS, "")?;
+        // Materials, in file order (toml keeps insertion order only with a
+        // feature; sort by name for a stable order instead).
+        let mut materials = Vec::new();
+        if let Some(v) = t.get("materials") {
+            let mt = v.as_table().ok_or_else(|| {
+                self.err("materials", "must be a table of [materials.NAME] sections")
+            })?;
+            let mut names: Vec<&String> = mt.keys().collect();
+            names.sort();
+            for name in names {
+                let at = format!("materials.{name}");
+                let m = mt[name]
+                    .as_table()
+                    .ok_or_else(|| self.err(&at, "must be a table with albedo and/or emission"))?;
+                self.check_keys(m, &MATERIAL_KEYS, &at)?;
+                materials.push(Material {
+                    name: name.clone(),
+                    albedo: self.opt_vec3(m, "albedo", &at)?.unwrap_or([0.5; 3]),
+                    emission: self.opt_vec3(m, "emission", &at)?.unwrap_or([0.0; 3]),
+                });
+            }
+        }
+        let mut surfaces = Vec::new();
+        for (k, q) in self.array_of_tables(t, "quad")?.iter().enumerate() {
+            let at = format!("quad[{k}]");
+            self.check_keys(q, &QUAD_KEYS, &at)?;
+            let material = self.material_ref(q, &at, &materials)?;
+            let shape = Shape::Quad {
+                origin: self.req_vec3(q, "origin", &at)?.into(),
+                u: self.req_vec3(q, "u", &at)?.into(),
+                v: self.req_vec3(q, "v", &at)?.into(),
+            };
+            let name = self.opt_str(q, "name", &at)?.unwrap_or_else(|| at.clone());
+            surfaces.push(self.checked_surface(name, shape, material, &at)?);
+        }
+        for (k, tri) in self.array_of_tables(t, "triangle")?.iter().enumerate() {
+            let at = format!("triangle[{k}]");
+            self.check_keys(tri, &TRIANGLE_KEYS, &at)?;
+            let material = self.material_ref(tri, &at, &materials)?;
+            let field = format!("{at}.vertices");
+            let verts = tri
+                .get("vertices")
+                .ok_or_else(|| {
+                    self.err(
+                        &field,
+                        "missing; give three points [[x,y,z],[x,y,z],[x,y,z]]",
+                    )
+                })?
+                .as_array()
+                .filter(|a| a.len() == 3)
+                .ok_or_else(|| {
+                    self.err(&field, "must be a list of exactly three points [x,y,z]")
+                })?;
+            let mut v = [DVec3::ZERO; 3];
+            for (i, p) in verts.iter().enumerate() {
+                v[i] = self.vec3_value(p, &format!("{field}[{i}]"))?.into();
+            }
+            let name = self
+                .opt_str(tri, "name", &at)?
+                .unwrap_or_else(|| at.clone());
+            surfaces.push(self.checked_surface(
+                name,
+                Shape::Triangle { vertices: v },
+                material,
+                &at,
+            )?);
+        }
+        for (k, b) in self.array_of_tables(t, "box")?.iter().enumerate() {
+            let at = format!("box[{k}]");
+            self.check_keys(b, &BOX_KEYS, &at)?;
+            let material = self.material_ref(b, &at, &materials)?;
+            let center: DVec3 = self.opt_vec3(b, "center", &at)?.unwrap_or([0.0; 3]).into();
+            let size: DVec3 = self.opt_vec3(b, "size", &at)?.unwrap_or([1.0; 3]).into();
+            if size.min_element() <= 0.0 {
+                return Err(self.err(
+                    format!("{at}.size"),
+                    format!("{size} has a component ≤ 0; every side length must be positive"),
+                ));
+            }
+            let rot = self.opt_f64(b, "rotate_y_deg", &at)?.unwrap_or(0.0);
+            let name = self.opt_str(b, "name", &at)?.unwrap_or_else(|| at.clone());
+            const FACES: [&str; 6] = ["front", "back", "right", "left", "top", "bottom"];
+            for (face, shape) in FACES.iter().zip(box_quads(box_matrix(center, size, rot))) {
+                surfaces.push(self.checked_surface(
+                    format!("{name}_{face}"),
+                    shape,
+                    material,
+                    &at,
+                )?);
+            }
+        }
+        let camera = match t.get("camera") {
+            None => None,
+            Some(v) => Some(self.camera(v)?),
+        };
+        if surfaces.is_empty() {
+            return Err(self.err(
+                "(file)",
+                "the scene has no surfaces; add at least one [[quad]], [[triangle]] or [[box]]",
+            ));
+        }
+        Ok(Scene {
+            source: self.file.into(),
+            materials,
+            surfaces,
+            camera,
+        })
+    }
+
+    fn checked_surface(
+        &self,
+        name: String,
+        shape: Shape,
+        material: MaterialId,
+        at: &str,
+    ) -> Result<Surface> {
+        for p in shape.corners() {
+            if !p.is_finite() {
+                return Err(self.err(at, "coordinates must be finite numbers (no nan or inf)"));
+            }
+        }
+        let scale = shape.max_edge();
+        if shape.try_normal().is_none() || shape.area() <= 1e-12 * scale * scale {
+            let why = match shape {
+                Shape::Quad { .. } => "zero-area quad: u and v must be non-zero and not parallel",
+                Shape::Triangle { .. } => {
+                    "degenerate triangle: its three vertices are collinear or coincide"
+                }
+            };
+            return Err(self.err(at, why));
+        }
+        Ok(Surface {
+            name,
+            shape,
+            material,
+        })
+    }
+
+    fn camera(&self, v: &Value) -> Result<Camera> {
+        let c = v
+            .as_table()
+            .ok_or_else(|| self.err("camera", "must be a [camera] table"))?;
+        self.check_keys(c, &CAMERA_KEYS, "camera")?;
+        let d = Camera::default();
+        let resolution = match c.get("resolution") {
+            None => d.resolution,
+            Some(r) => {
+                let a = r.as_array().filter(|a| a.len() == 2);
+                let wh: Option<Vec<u32>> = a.and_then(|a| {
+                    a.iter()
+                        .map(|x| x.as_integer().and_then(|i| u32::try_from(i).ok()))
+                        .collect()
+                });
+                match wh {
+                    Some(wh) => [wh[0], wh[1]],
+                    None => {
+                        return Err(self.err(
+                            "camera.resolution",
+                            "must be [width, height], two positive integers",
+                        ))
+                    }
+                }
+            }
+        };
+        Ok(Camera {
+            eye: self
+                .opt_vec3(c, "eye", "camera")?
+                .map_or(d.eye, DVec3::from),
+            look_at: self
+                .opt_vec3(c, "look_at", "camera")?
+                .map_or(d.look_at, DVec3::from),
+            up: self.opt_vec3(c, "up", "camera")?.map_or(d.up, DVec3::from),
+            fov_deg: self.opt_f64(c, "fov_deg", "camera")?.unwrap_or(d.fov_deg),
+            resolution,
+        })
+    }
+
+    fn array_of_tables<'t>(&self, t: &'t Table, key: &str) -> Result<Vec<&'t Table>> {
+        match t.get(key) {
+            None => Ok(Vec::new()),
+            Some(Value::Array(a)) => a
+                .iter()
+                .enumerate()
+                .map(|(k, v)| {
+                    v.as_table().ok_or_else(|| {
+                        self.err(
+                            format!("{key}[{k}]"),
+                            format!("must be a table; write [[{key}]] sections"),
+                        )
+                    })
+                })
+                .collect(),
+            Some(_) => Err(self.err(
+                key,
+                format!("must be an array of tables; write [[{key}]] sections"),
+            )),
+        }
+    }
+
+    fn material_ref(&self, t: &Table, at: &str, materials: &[Material]) -> Result<MaterialId> {
+        let field = format!("{at}.material");
+        let name = t
+            .get("material")
+            .ok_or_else(|| self.err(&field, "missing; name one of the [materials.NAME] sections"))?
+            .as_str()
+            .ok_or_else(|| self.err(&field, "must be a string naming a material"))?;
+        match materials.iter().position(|m| m.name == name) {
+            Some(i) => Ok(MaterialId(i as u32)),
+            None => {
+                let names: Vec<&str> = materials.iter().map(|m| m.name.as_str()).collect();
+                let hint = match nearest(name, &names) {
+                    Some(s) => format!("did you mean `{s}`? "),
+                    None => String::new(),
+                };
+                let defined = if names.is_empty() {
+                    "no materials are defined; add a [materials.NAME] section".to_string()
+                } else {
+                    format!("defined materials: {}", names.join(", "))
+                };
+                Err(self.err(field, format!("unknown material `{name}`; {hint}{defined}")))
+            }
+        }
+    }
+
+    fn number(&self, v: &Value, field: &str) -> Result<f64> {
+        let x = match v {
+            Value::Float(f) => *f,
+            Value::Integer(i) => *i as f64,
+            _ => return Err(self.err(field, format!("expected a number, found {}", v.type_str()))),
+        };
+        if !x.is_finite() {
+            return Err(self.err(field, format!("{x} is not a finite number")));
+        }
+        Ok(x)
+    }
+
+    fn vec3_value(&self, v: &Value, field: &str) -> Result<[f64; 3]> {
+        let a = v
+            .as_array()
+            .filter(|a| a.len() == 3)
+            .ok_or_else(|| self.err(field, "expected a list of three numbers [x, y, z]"))?;
+        let mut out = [0.0; 3];
+        for (i, x) in a.iter().enumerate() {
+            out[i] = self.number(x, &format!("{field}[{i}]"))?;
+        }
+        Ok(out)
+    }
+
+    fn opt_vec3(&self, t: &Table, key: &str, at: &str) -> Result<Option<[f64; 3]>> {
+        t.get(key)
+            .map(|v| self.vec3_value(v, &format!("{at}.{key}")))
+            .transpose()
+    }
+
+    fn req_vec3(&self, t: &Table, key: &str, at: &str) -> Result<[f64; 3]> {
+        self.opt_vec3(t, key, at)?.ok_or_else(|| {
+            self.err(
+                format!("{at}.{key}"),
+                "missing; give a list of three numbers [x, y, z]",
+            )
+        })
+    }
+
+    fn opt_f64(&self, t: &Table, key: &str, at: &str) -> Result<Option<f64>> {
+        t.get(key)
+            .map(|v| self.number(v, &format!("{at}.{key}")))
+            .transpose()
+    }
+
+    fn opt_str(&self, t: &Table, key: &str, at: &str) -> Result<Option<String>> {
+        t.get(key)
+            .map(|v| {
+                v.as_str()
+                    .map(str::to_string)
+                    .ok_or_else(|| self.err(format!("{at}.{key}"), "must be a string"))
+            })
+            .transpose()
+    }
+}
+
+/// The valid word closest to `word` by edit distance, if reasonably close.
+fn nearest<'a>(word: &str, valid: &[&'a str]) -> Option<&'a str> {
+    valid
+        .iter()
+        .map(|v| (levenshtein(word, v), *v))
+        .filter(|(d, v)| *d <= 2.max(v.len() / 3))
+        .min_by_key(|(d, _)| *d)
+        .map(|(_, v)| v)
+}
+
+fn levenshtein(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut cur = vec![i + 1; b.len() + 1];
+        for (j, cb) in b.iter().enumerate() {
+            cur[j + 1] = (prev[j] + usize::from(ca != *cb))
+                .min(prev[j + 1] + 1)
+                .min(cur[j] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+[materials.white]
+albedo = [0.8, 0.8, 0.8]
+[materials.lamp]
+emission = [1, 1, 1]
+[[quad]]
+material = "white"
+origin = [-1.0, -1.0, 1.0]
+u = [2.0, 0.0, 0.0]
+v = [0.0, 0.0, -2.0]
+name = "floor"
+[[triangle]]
+material = "lamp"
+vertices = [[0,0,0], [1,0,0], [0,1,0]]
+[[box]]
+material = "white"
+size = [0.5, 0.5, 0.5]
+"#;
+
+    #[test]
+    fn good_file_parses_with_defaults() {
+        let s = parse_scene(GOOD, "good.toml").unwrap();
+        assert_eq!(s.surfaces.len(), 1 + 1 + 6);
+        assert_eq!(s.surfaces[0].name, "floor");
+        let lamp = &s.materials[s.surfaces[1].material.0 as usize];
+        assert_eq!(lamp.albedo, [0.5; 3]);
+        assert_eq!(lamp.emission, [1.0; 3]);
+        assert!(s.camera.is_none());
+        let n = s.surfaces[0].shape.try_normal().unwrap();
+        assert!((n - DVec3::Y).length() < 1e-12, "front of the floor is +y");
+    }
+
+    #[test]
+    fn unknown_key_suggests_the_nearest() {
+        let e = parse_scene(&GOOD.replace("origin =", "orign ="), "f.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("quad[0].orign") && e.contains("did you mean `origin`"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn syntax_error_names_line_and_column() {
+        let e = parse_scene("[[quad]]\norigin = [1, 2,\n", "f.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("f.toml") && e.contains("line "), "{e}");
+    }
+
+    #[test]
+    fn unknown_material_lists_defined_ones() {
+        let e = parse_scene(&GOOD.replace("\"lamp\"\nvert", "\"lmap\"\nvert"), "f.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("triangle[0].material") && e.contains("did you mean `lamp`"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn degenerate_shapes_are_refused() {
+        let e = parse_scene(
+            &GOOD.replace("v = [0.0, 0.0, -2.0]", "v = [4.0, 0.0, 0.0]"),
+            "f.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("zero-area quad"), "{e}");
+        let e = parse_scene(
+            &GOOD.replace("[[0,0,0], [1,0,0], [0,1,0]]", "[[0,0,0], [1,0,0], [2,0,0]]"),
+            "f.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("degenerate triangle"), "{e}");
+    }
+
+    #[test]
+    fn nan_is_refused() {
+        let e = parse_scene(&GOOD.replace("origin = [-1.0,", "origin = [nan,"), "f.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("quad[0].origin[0]") && e.contains("finite"),
+            "{e}"
+        );
+    }
+}

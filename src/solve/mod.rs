@@ -1,0 +1,431 @@
+//! Stage 4: solving L = Le + K L, DESIGN (1), (4), (5).
+//!
+//! Input: an [`Operator`] and the emission Le; output: a [`SolveReport`]
+//! with the solution L, the bounce terms Lₖ = Kᵏ Le for k ≤ K, the residual
+//! history ‖Le + K x − x‖/‖Le‖ and the time. Five solvers, one enum:
+//! - Neumann: Lₖ = K Lₖ₋₁, Sₙ = Σ_{k≤n} Lₖ, every term kept (DESIGN (4));
+//! - Jacobi from x⁰ = Le: xⁿ⁺¹ = Le + K xⁿ — the same iterates as Neumann;
+//! - Gauss–Seidel: in-place sweeps xᵢ ← Leᵢ + ρᵢ Σⱼ Fᵢⱼ xⱼ;
+//! - Southwell (progressive refinement): shoot the largest unshot power
+//!   Aᵢ Uᵢ, using Fⱼᵢ = Aᵢ Fᵢⱼ / Aⱼ so a shot reads row i;
+//! - LU (nalgebra) of I − K per channel: the reference.
+//!
+//! A series that cannot converge is refused before iterating, from the
+//! Collatz–Wielandt bracket of ρ(K): ρ(K) ≥ 1 diverges, and a closed scene
+//! of albedo 1 (ρ(K) = 1) makes I − K singular. Non-convergence within the
+//! iteration budget (ρ(K) close to 1) is data: `converged: false`.
+
+use crate::error::{Error, Result};
+use crate::operator::{Operator, SpectralRadius};
+use std::time::Instant;
+
+/// The solvers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Solver {
+    /// Neumann series, every bounce term kept.
+    Neumann,
+    /// Jacobi iteration from Le.
+    Jacobi,
+    /// Gauss–Seidel sweeps.
+    GaussSeidel,
+    /// Southwell / progressive refinement (shooting).
+    Southwell,
+    /// Direct LU solve of I − K per channel.
+    Lu,
+}
+
+impl Solver {
+    /// All solvers with their command-line labels.
+    pub const ALL: [(Solver, &'static str); 5] = [
+        (Solver::Neumann, "neumann"),
+        (Solver::Jacobi, "jacobi"),
+        (Solver::GaussSeidel, "gauss-seidel"),
+        (Solver::Southwell, "southwell"),
+        (Solver::Lu, "lu"),
+    ];
+
+    /// Its command-line label.
+    pub fn label(self) -> &'static str {
+        Solver::ALL
+            .iter()
+            .find(|(s, _)| *s == self)
+            .map_or("?", |p| p.1)
+    }
+}
+
+impl std::str::FromStr for Solver {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Solver::ALL
+            .iter()
+            .find(|(_, l)| *l == s)
+            .map(|p| p.0)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Solver::ALL.iter().map(|p| p.1).collect();
+                Error::config(
+                    "--solver",
+                    format!("unknown solver `{s}`; choose one of {}", names.join(", ")),
+                )
+            })
+    }
+}
+
+/// How to solve.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SolveConfig {
+    /// Which solver.
+    pub solver: Solver,
+    /// Bounce terms Lₖ kept, k = 0..=bounces (typical 8–16).
+    pub bounces: usize,
+    /// Stop when ‖Le + K x − x‖₂/‖Le‖₂ ≤ tol (typical 1e-9–1e-12).
+    pub tol: f64,
+    /// Iteration budget (sweeps for Gauss–Seidel, N shots for Southwell).
+    pub max_iterations: usize,
+}
+
+impl Default for SolveConfig {
+    fn default() -> Self {
+        SolveConfig {
+            solver: Solver::Neumann,
+            bounces: 8,
+            tol: 1e-10,
+            max_iterations: 100_000,
+        }
+    }
+}
+
+/// The result of a solve.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SolveReport {
+    /// The solver used.
+    pub solver: Solver,
+    /// The solution L (patch-averaged outgoing radiance), per patch and channel.
+    pub total: Vec<[f64; 3]>,
+    /// Lₖ = Kᵏ Le for k = 0..=bounces.
+    pub bounces: Vec<Vec<[f64; 3]>>,
+    /// ‖Le + K x − x‖₂/‖Le‖₂ after each iteration (one entry for LU).
+    pub residual_history: Vec<f64>,
+    /// Iterations done.
+    pub iterations: usize,
+    /// True when the residual reached `tol`.
+    pub converged: bool,
+    /// Wall time of the solve, seconds (bounce terms included).
+    pub seconds: f64,
+}
+
+fn norm2(x: &[[f64; 3]]) -> f64 {
+    x.iter()
+        .map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// ‖Le + K x − x‖₂ / ‖Le‖₂.
+pub fn relative_residual(op: &Operator, le: &[[f64; 3]], x: &[[f64; 3]]) -> f64 {
+    let mut kx = vec![[0.0; 3]; x.len()];
+    op.apply_k(x, &mut kx);
+    let r: f64 = (0..x.len())
+        .map(|i| {
+            (0..3)
+                .map(|c| (le[i][c] + kx[i][c] - x[i][c]).powi(2))
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        .sqrt();
+    r / norm2(le).max(1e-300)
+}
+
+/// Refuses operators whose series cannot converge (see module docs).
+pub fn check_convergent(sr: &SpectralRadius, closed_unit_albedo: bool) -> Result<()> {
+    if closed_unit_albedo {
+        return Err(Error::refused(format!(
+            "I − K is singular: the scene is closed and every albedo is 1, so ρ(K) = 1 (estimated {:.9}): light is never absorbed and L = Le + K L has no finite solution. Use an albedo below 1 (e.g. --set albedo=0.999)",
+            sr.max()
+        )));
+    }
+    let lower = sr.max_lower();
+    if lower >= 1.0 - 1e-12 {
+        return Err(Error::refused(format!(
+            "the Neumann series Σ Kⁱ Le diverges: ρ(K) ≥ {lower:.6} (Collatz–Wielandt lower bound; estimate {:.6}) — each bounce carries at least as much light as the one before. Albedos above 1 or form factors that over-count cause this; lower the albedo",
+            sr.max()
+        )));
+    }
+    Ok(())
+}
+
+/// True when every patch's row sums to 1 (within `tol`) and every albedo is
+/// 1: the singular case.
+pub fn is_closed_unit_albedo(op: &Operator, tol: f64) -> bool {
+    op.rho.iter().all(|r| r.iter().all(|&a| a == 1.0))
+        && op.t.row_sums().iter().all(|s| (s - 1.0).abs() <= tol)
+}
+
+/// Lₖ = Kᵏ Le for k = 0..=k_max (DESIGN (4)).
+pub fn bounce_terms(op: &Operator, le: &[[f64; 3]], k_max: usize) -> Vec<Vec<[f64; 3]>> {
+    let mut terms = vec![le.to_vec()];
+    for k in 1..=k_max {
+        let mut next = vec![[0.0; 3]; le.len()];
+        op.apply_k(&terms[k - 1], &mut next);
+        terms.push(next);
+    }
+    terms
+}
+
+/// Solves L = Le + K L. `sr` is ρ(K) from [`Operator::spectral_radius`];
+/// refuses divergent or singular systems before any iteration.
+pub fn solve(
+    op: &Operator,
+    le: &[[f64; 3]],
+    sr: &SpectralRadius,
+    cfg: &SolveConfig,
+) -> Result<SolveReport> {
+    check_convergent(sr, is_closed_unit_albedo(op, 1e-9))?;
+    let start = Instant::now();
+    let n = op.len();
+    let le_norm = norm2(le).max(1e-300);
+    let mut history = Vec::new();
+    let mut bounces = Vec::new();
+    let (total, iterations, converged) = match cfg.solver {
+        Solver::Neumann => {
+            // S_n = Σ L_k; residual of S_n is exactly ‖L_{n+1}‖/‖Le‖.
+            let mut term = le.to_vec();
+            let mut sum = le.to_vec();
+            let mut next = vec![[0.0; 3]; n];
+            bounces.push(term.clone());
+            let mut it = 0;
+            let mut converged = false;
+            while it < cfg.max_iterations {
+                op.apply_k(&term, &mut next);
+                std::mem::swap(&mut term, &mut next);
+                it += 1;
+                if it <= cfg.bounces {
+                    bounces.push(term.clone());
+                }
+                let r = norm2(&term) / le_norm;
+                for (s, t) in sum.iter_mut().zip(&term) {
+                    for c in 0..3 {
+                        s[c] += t[c];
+                    }
+                }
+                history.push(r);
+                if r <= cfg.tol {
+                    converged = true;
+                    break;
+                }
+            }
+            (sum, it, converged)
+        }
+        Solver::Jacobi => {
+            let mut x = le.to_vec();
+            let mut kx = vec![[0.0; 3]; n];
+            let mut it = 0;
+            let mut converged = false;
+            while it < cfg.max_iterations {
+                op.apply_k(&x, &mut kx);
+                // residual of the current x, then the update x ← Le + Kx
+                let r = (0..n)
+                    .map(|i| {
+                        (0..3)
+                            .map(|c| (le[i][c] + kx[i][c] - x[i][c]).powi(2))
+                            .sum::<f64>()
+                    })
+                    .sum::<f64>()
+                    .sqrt()
+                    / le_norm;
+                if it > 0 {
+                    history.push(r);
+                    if r <= cfg.tol {
+                        converged = true;
+                        break;
+                    }
+                }
+                for i in 0..n {
+                    for c in 0..3 {
+                        x[i][c] = le[i][c] + kx[i][c];
+                    }
+                }
+                it += 1;
+            }
+            if !converged {
+                history.push(relative_residual(op, le, &x));
+                converged = *history.last().unwrap_or(&1.0) <= cfg.tol;
+            }
+            (x, it, converged)
+        }
+        Solver::GaussSeidel => {
+            let mut x = le.to_vec();
+            let mut it = 0;
+            let mut converged = false;
+            while it < cfg.max_iterations {
+                for i in 0..n {
+                    let row = op.t.row(i);
+                    let mut s = [0.0; 3];
+                    for (f, xj) in row.iter().zip(&x) {
+                        s[0] += f * xj[0];
+                        s[1] += f * xj[1];
+                        s[2] += f * xj[2];
+                    }
+                    for c in 0..3 {
+                        x[i][c] = le[i][c] + op.rho[i][c] * s[c];
+                    }
+                }
+                it += 1;
+                let r = relative_residual(op, le, &x);
+                history.push(r);
+                if r <= cfg.tol {
+                    converged = true;
+                    break;
+                }
+            }
+            (x, it, converged)
+        }
+        Solver::Southwell => southwell(op, le, cfg, &mut history),
+        Solver::Lu => {
+            let mut x = vec![[0.0; 3]; n];
+            for c in 0..3 {
+                let mut m = op.k_matrix(c);
+                m.neg_mut();
+                for i in 0..n {
+                    m[(i, i)] += 1.0;
+                }
+                let b = nalgebra::DVector::from_iterator(n, le.iter().map(|v| v[c]));
+                let sol = m.lu().solve(&b).ok_or_else(|| {
+                    Error::refused("LU: I − K is singular to working precision (a closed scene with albedo 1 in this channel?)")
+                })?;
+                for i in 0..n {
+                    x[i][c] = sol[i];
+                }
+            }
+            let r = relative_residual(op, le, &x);
+            history.push(r);
+            (x, 1, r <= cfg.tol.max(1e-8))
+        }
+    };
+    if total.iter().any(|v| v.iter().any(|x| !x.is_finite())) {
+        return Err(Error::refused(format!(
+            "the {} solve produced non-finite values (ρ(K) ≈ {:.6}); the system is numerically singular",
+            cfg.solver.label(),
+            sr.max()
+        )));
+    }
+    if cfg.solver != Solver::Neumann {
+        bounces = bounce_terms(op, le, cfg.bounces);
+    }
+    Ok(SolveReport {
+        solver: cfg.solver,
+        total,
+        bounces,
+        residual_history: history,
+        iterations,
+        converged,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Progressive refinement (Cohen et al. 1988), the Southwell iteration on
+/// the unshot radiance U: shooting i adds ρⱼ Fⱼᵢ Uᵢ to Lⱼ and Uⱼ; the
+/// invariant L = Le + K(L − U) makes the residual ‖K U‖.
+fn southwell(
+    op: &Operator,
+    le: &[[f64; 3]],
+    cfg: &SolveConfig,
+    history: &mut Vec<f64>,
+) -> (Vec<[f64; 3]>, usize, bool) {
+    let n = op.len();
+    let mut x = le.to_vec();
+    let mut u = le.to_vec();
+    let le_norm = norm2(le).max(1e-300);
+    let mut it = 0;
+    let mut converged = false;
+    while it < cfg.max_iterations {
+        for _ in 0..n.max(1) {
+            // Shoot the patch with the most unshot power Aᵢ·|Uᵢ|.
+            let (mut best, mut best_v) = (usize::MAX, 0.0);
+            for (i, ui) in u.iter().enumerate() {
+                let v = op.area[i] * (ui[0].abs() + ui[1].abs() + ui[2].abs());
+                if v > best_v {
+                    best_v = v;
+                    best = i;
+                }
+            }
+            if best == usize::MAX {
+                break;
+            }
+            let ub = u[best];
+            u[best] = [0.0; 3];
+            // Fⱼᵢ = Aᵢ Fᵢⱼ / Aⱼ (reciprocity) reads row `best` contiguously.
+            let a_best = op.area[best];
+            for (j, &f) in op.t.row(best).iter().enumerate() {
+                if f != 0.0 {
+                    let fji = a_best * f / op.area[j];
+                    for c in 0..3 {
+                        let d = op.rho[j][c] * fji * ub[c];
+                        x[j][c] += d;
+                        u[j][c] += d;
+                    }
+                }
+            }
+        }
+        it += 1;
+        let mut ku = vec![[0.0; 3]; n];
+        op.apply_k(&u, &mut ku);
+        let r = norm2(&ku) / le_norm;
+        history.push(r);
+        if r <= cfg.tol {
+            converged = true;
+            break;
+        }
+    }
+    (x, it, converged)
+}
+
+/// Dense matrices a solver needs at once (T, plus one channel of I − K for LU).
+pub fn matrices_needed(solver: Solver) -> u128 {
+    match solver {
+        Solver::Lu => 2,
+        _ => 1,
+    }
+}
+
+/// Memory available for matrices: `NEUMANN_MEMORY_LIMIT` (bytes) if set,
+/// else MemAvailable from /proc/meminfo, else 8 GiB.
+pub fn available_memory() -> u128 {
+    if let Some(v) = std::env::var("NEUMANN_MEMORY_LIMIT")
+        .ok()
+        .and_then(|s| s.trim().parse::<u128>().ok())
+    {
+        return v;
+    }
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("MemAvailable:"))
+                .and_then(|l| {
+                    l.split_whitespace()
+                        .nth(1)
+                        .and_then(|k| k.parse::<u128>().ok())
+                })
+        })
+        .map_or(8 << 30, |kib| kib * 1024)
+}
+
+/// Refuses, before anything is allocated, a patch count whose dense
+/// matrices would not fit in `available` bytes (with 10% head-room).
+pub fn check_memory(n: usize, solver: Solver, available: u128) -> Result<()> {
+    let per = crate::operator::transport::dense_bytes(n) * matrices_needed(solver);
+    let budget = available / 10 * 9;
+    if per > budget {
+        let m = matrices_needed(solver);
+        let n_max = ((budget / (8 * m)) as f64).sqrt().floor() as u128;
+        return Err(Error::refused(format!(
+            "{n} patches need {:.1} GiB for {m} dense {n}×{n} f64 matri{} ({} solver), but only {:.1} GiB is available; at most {n_max} patches fit — use --patches {n_max} or fewer (or a larger --patch-size)",
+            per as f64 / (1u128 << 30) as f64,
+            if m == 1 { "x" } else { "ces" },
+            solver.label(),
+            available as f64 / (1u128 << 30) as f64,
+        )));
+    }
+    Ok(())
+}
