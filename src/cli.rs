@@ -32,6 +32,60 @@ pub enum Command {
     Solve(SolveArgs),
     /// Write the form factors as Matrix Market (T.mtx) and the patches as CSV.
     Operator(OperatorArgs),
+    /// Path-trace the camera view, one EXR per bounce plus rest and total.
+    Render(RenderArgs),
+    /// Compare the operator with the path tracer per patch and per bounce.
+    Crosscheck(CrosscheckArgs),
+}
+
+/// Path-tracer options shared by render and crosscheck.
+#[derive(Args, Debug, Clone)]
+pub struct TraceArgs {
+    /// continuous (ordinary tracer) or discrete (hit points moved to uniform points of their patch).
+    #[arg(long, default_value = "continuous")]
+    mode: String,
+    /// Russian roulette starts after this many bounces.
+    #[arg(long, default_value_t = 3)]
+    rr_depth: usize,
+}
+
+/// `neumann render`.
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    common: Common,
+    #[command(flatten)]
+    trace: TraceArgs,
+    /// Samples per pixel.
+    #[arg(long, default_value_t = 64)]
+    spp: usize,
+    /// Bounces binned separately, k = 0..=K; longer paths go to rest.exr.
+    #[arg(long, default_value_t = 8)]
+    max_bounces: usize,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// `neumann crosscheck`.
+#[derive(Args, Debug)]
+pub struct CrosscheckArgs {
+    #[command(flatten)]
+    common: Common,
+    /// discrete (exact comparison) or continuous (bounces 0 and 1 exact, k ≥ 2 discretisation error).
+    #[arg(long, default_value = "discrete")]
+    mode: String,
+    /// Paths per patch (the z-test's normal approximation needs many
+    /// contributing paths at high bounces: 4000 is too few for k ≥ 3 in the
+    /// Cornell box, 32000 suffices — measured on 2026-12-12).
+    #[arg(long, default_value_t = 32000)]
+    samples: usize,
+    /// Bounces compared, k = 0..=K.
+    #[arg(long, default_value_t = 5)]
+    bounces: usize,
+    /// Family-wise false-alarm rate of the verdict.
+    #[arg(long, default_value_t = 0.01)]
+    alpha: f64,
 }
 
 /// Options every command shares.
@@ -57,9 +111,10 @@ pub struct Common {
     /// Allow albedo above 1 (divergent scenes, for stability experiments).
     #[arg(long)]
     pub allow_nonphysical: bool,
-    /// Shadow segments per partly visible pair of patches.
-    #[arg(long, default_value_t = neumann::operator::visibility::VisibilityConfig::default().rays)]
-    pub visibility_rays: usize,
+    /// Shadow segments per partly visible pair of patches [default: 64; 4096 for crosscheck,
+    /// whose operator must be more accurate than the tracer it checks].
+    #[arg(long)]
+    pub visibility_rays: Option<usize>,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -89,14 +144,19 @@ impl Common {
     }
 
     fn operator_config(&self) -> Result<OperatorConfig> {
-        if self.visibility_rays == 0 {
+        self.operator_config_with(neumann::operator::visibility::VisibilityConfig::default().rays)
+    }
+
+    fn operator_config_with(&self, default_rays: usize) -> Result<OperatorConfig> {
+        let rays = self.visibility_rays.unwrap_or(default_rays);
+        if rays == 0 {
             return Err(Error::config("--visibility-rays", "must be at least 1"));
         }
         let mut cfg = OperatorConfig {
             seed: self.seed,
             ..Default::default()
         };
-        cfg.visibility.rays = self.visibility_rays;
+        cfg.visibility.rays = rays;
         Ok(cfg)
     }
 }
@@ -139,6 +199,8 @@ pub fn run(cli: Cli) -> Result<i32> {
         None => main_job(Path::new("out")),
         Some(Command::Solve(a)) => cmd_solve(a),
         Some(Command::Operator(a)) => cmd_operator(a),
+        Some(Command::Render(a)) => cmd_render(a),
+        Some(Command::Crosscheck(a)) => cmd_crosscheck(a),
     }
 }
 
@@ -361,4 +423,145 @@ pub fn main_job(dir: &Path) -> Result<i32> {
     write_json(&dir.join("run.json"), &RunRecord::current(timings))?;
     println!("wrote {}/", dir.display());
     Ok(0)
+}
+
+fn cmd_render(a: RenderArgs) -> Result<i32> {
+    use neumann::trace::{render::render, TraceConfig, Tracer};
+    let scene = a.common.load()?;
+    let Some(cam) = scene.camera.clone() else {
+        return Err(Error::config(
+            "camera",
+            format!(
+                "{} has no [camera] section; add one to render",
+                scene.source
+            ),
+        ));
+    };
+    if a.spp == 0 {
+        return Err(Error::config("--spp", "must be at least 1"));
+    }
+    let grids = neumann::patches::plan_patches(&scene, a.common.discretisation(1000)?)?;
+    let patches = neumann::patches::build_patches(&scene, &grids);
+    let cfg = TraceConfig {
+        mode: a.trace.mode.parse()?,
+        max_bounces: a.max_bounces,
+        rr_depth: a.trace.rr_depth,
+        seed: a.common.seed,
+        ..Default::default()
+    };
+    let tracer = Tracer::new(&scene, &patches, cfg);
+    let r = render(&tracer, &cam, a.spp, !a.common.quiet);
+    create_dir(&a.out)?;
+    for (k, img) in r.bounce.iter().enumerate() {
+        let name = if k == a.max_bounces + 1 {
+            "rest.exr".to_string()
+        } else {
+            format!("bounce_{k}.exr")
+        };
+        write_exr(&a.out.join(name), img)?;
+    }
+    write_exr(&a.out.join("total.exr"), &r.total)?;
+    write_exr(&a.out.join("stderr_total.exr"), &r.stderr_total)?;
+    write_png(&a.out.join("preview.png"), &r.total, 1.0)?;
+    let info = serde_json::json!({
+        "spp": a.spp, "resolution": cam.resolution, "mode": a.trace.mode, "max_bounces": a.max_bounces,
+        "paths": r.paths, "rays": r.rays, "seconds": r.seconds,
+        "paths_per_s": r.paths as f64 / r.seconds, "rays_per_s": r.rays as f64 / r.seconds,
+        "threads": rayon::current_num_threads(), "config": cfg, "mean_total": r.total.mean(),
+    });
+    write_json(&a.out.join("render.json"), &info)?;
+    if let Some(p) = &a.common.json {
+        write_json(p, &info)?;
+    }
+    println!(
+        "{}: {}×{} at {} spp in {:.2} s: {:.2} M paths/s, {:.2} M rays/s → {}",
+        scene.source,
+        cam.resolution[0],
+        cam.resolution[1],
+        a.spp,
+        r.seconds,
+        r.paths as f64 / r.seconds / 1e6,
+        r.rays as f64 / r.seconds / 1e6,
+        a.out.display()
+    );
+    Ok(0)
+}
+
+fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
+    use neumann::trace::{probe::probe_patches, Mode, TraceConfig, Tracer};
+    let scene = a.common.load()?;
+    let mode: Mode = a.mode.parse()?;
+    if a.samples < 2 {
+        return Err(Error::config(
+            "--samples",
+            "must be at least 2 (a standard error needs two samples)",
+        ));
+    }
+    if !(a.alpha > 0.0 && a.alpha < 1.0) {
+        return Err(Error::config(
+            "--alpha",
+            format!("{} is not in (0, 1)", a.alpha),
+        ));
+    }
+    let op_cfg = a.common.operator_config_with(4096)?;
+    let prep = prepare(
+        &scene,
+        a.common.discretisation(200)?,
+        &op_cfg,
+        Solver::Neumann,
+        !a.common.quiet,
+    )?;
+    let terms = neumann::solve::bounce_terms(&prep.op, &prep.le, a.bounces);
+    let cfg = TraceConfig {
+        mode,
+        max_bounces: a.bounces,
+        seed: a.common.seed,
+        ..Default::default()
+    };
+    let tracer = Tracer::new(&scene, &prep.patches, cfg);
+    let mc = probe_patches(&tracer, a.samples, !a.common.quiet);
+    // Discrete: every bounce is exact. Continuous: only 0 and 1 are.
+    let checked: Vec<usize> = match mode {
+        Mode::Discrete => (0..=a.bounces).collect(),
+        Mode::Continuous => (0..=a.bounces.min(1)).collect(),
+    };
+    let report = neumann::verify::cross_check(&terms, &mc, &a.mode, a.alpha, &checked);
+    println!(
+        "{} crosscheck, {}: {} patches × {} paths ({:.2} s), α = {}",
+        a.mode,
+        scene.source,
+        prep.patches.len(),
+        a.samples,
+        mc.seconds,
+        a.alpha
+    );
+    println!(
+        "{:>3} {:>12} {:>7} {:>10} {:>8} {:>9} {:>9} {:>10}  verdict",
+        "k", "chi2", "dof", "p", "max|z|", "|z|>3", "mean z", "rel.diff"
+    );
+    for b in &report.bounces {
+        let verdict = if !checked.contains(&b.k) {
+            "reported"
+        } else if b.pass {
+            "pass"
+        } else {
+            "FAIL"
+        };
+        println!(
+            "{:>3} {:>12.2} {:>7} {:>10.4} {:>8.3} {:>8.3}% {:>9.3} {:>10.2e}  {verdict}",
+            b.k,
+            b.chi2,
+            b.dof,
+            b.p_value,
+            b.max_abs_z,
+            100.0 * b.frac_z_above_3,
+            b.mean_z,
+            b.rel_diff
+        );
+    }
+    println!("verdict: {}", if report.pass { "PASS" } else { "FAIL" });
+    if let Some(p) = &a.common.json {
+        write_json(p, &report)?;
+    }
+    Ok(if report.pass { 0 } else { 1 })
 }

@@ -45,5 +45,7 @@ pub mod run;
 pub mod sampling;
 pub mod scene;
 pub mod solve;
+pub mod trace;
+pub mod verify;
 
 pub use error::{Error, Result};

@@ -1,0 +1,433 @@
+//! The Monte Carlo path tracer (DESIGN "The path tracer"), with every
+//! contribution binned by its number of scattering events k.
+//!
+//! Input: the scene, its patches and a [`TraceConfig`]; output: per-bounce
+//! radiance estimates L₀, L₁, …, L_K and `rest` (paths of more than K
+//! bounces) whose sum is the ordinary estimate. Direct light by sampling
+//! the lights (a light surface chosen with probability ∝ its power, a point
+//! on it uniformly by area), indirect light by cosine-sampling the diffuse
+//! BRDF, multiple importance sampling (power heuristic) between the two,
+//! Russian roulette with continuation probability q and weight 1/q.
+//!
+//! Two modes share the one integrator: `Continuous` is the ordinary tracer;
+//! `Discrete` moves every hit point to a uniform random point of the patch
+//! it hit (same patch, same normal), which makes the path a Markov chain on
+//! patches with transition probabilities Fᵢⱼ, so E[bounce-k estimate on
+//! patch i] = (Kᵏ Le)ᵢ exactly, DESIGN (6). Starting points: [`probe`] (a
+//! uniform point on a patch, the patch-averaged quantity the operator
+//! computes) and [`render`] (a pinhole camera).
+
+pub mod lights;
+pub mod probe;
+pub mod render;
+
+use crate::accel::{offset_point, Accel};
+use crate::patches::{PatchId, PatchSet};
+use crate::sampling::{
+    pdf_cosine_hemisphere, sample_cosine_hemisphere, sample_uniform_hemisphere, Pcg32,
+};
+use crate::scene::{Scene, SurfaceId};
+use glam::DVec3;
+use lights::LightSampler;
+
+/// Which tracer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// The ordinary path tracer.
+    Continuous,
+    /// Hit points moved to uniform points of their patch (the discrete chain).
+    Discrete,
+}
+
+impl std::str::FromStr for Mode {
+    type Err = crate::Error;
+    fn from_str(s: &str) -> crate::Result<Self> {
+        match s {
+            "continuous" => Ok(Mode::Continuous),
+            "discrete" => Ok(Mode::Discrete),
+            _ => Err(crate::Error::config(
+                "--mode",
+                format!("unknown mode `{s}`; choose continuous or discrete"),
+            )),
+        }
+    }
+}
+
+/// How direct light is estimated at each vertex.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DirectStrategy {
+    /// Uniform hemisphere directions only (emission found by hitting it).
+    UniformHemisphere,
+    /// Cosine (BRDF) directions only.
+    Cosine,
+    /// Light sampling only (emission hit by BRDF rays is not counted for k ≥ 1).
+    Light,
+    /// Light and BRDF sampling combined with the power heuristic.
+    Mis,
+}
+
+/// Deliberate faults, for tests that prove the cross-check catches them.
+/// Only compiled with the `faults` feature; never in a default build.
+#[cfg(feature = "faults")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fault {
+    /// Cosine-sampled directions weighted as if uniform (wrong pdf).
+    WrongPdf,
+    /// Russian roulette that forgets the 1/q reweighting.
+    RouletteNoReweight,
+    /// Light chosen ∝ power but its contribution not divided by that probability.
+    LightChoiceNoPdf,
+}
+
+/// Tracer settings, recorded with every run.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct TraceConfig {
+    /// Continuous or discrete chain.
+    pub mode: Mode,
+    /// Bounces binned separately, k = 0..=max_bounces; longer paths go to `rest`.
+    pub max_bounces: usize,
+    /// Direct-light strategy.
+    pub strategy: DirectStrategy,
+    /// Light samples per vertex; with `all_lights`, per light.
+    pub light_samples: usize,
+    /// Loop over every light (M samples each) instead of choosing one ∝ power.
+    pub all_lights: bool,
+    /// Russian roulette starts after this many scattering events (typical 3–5).
+    pub rr_depth: usize,
+    /// Lower bound of the continuation probability (0..1; typical 0.05).
+    pub rr_min_q: f64,
+    /// Hard path-length cap (a bias of at most ρ^cap of the rest; typical 1000).
+    pub max_depth: usize,
+    /// Master seed.
+    pub seed: u64,
+    /// A planted fault (tests only).
+    #[cfg(feature = "faults")]
+    #[serde(skip)]
+    pub fault: Option<Fault>,
+}
+
+impl Default for TraceConfig {
+    fn default() -> Self {
+        TraceConfig {
+            mode: Mode::Continuous,
+            max_bounces: 8,
+            strategy: DirectStrategy::Mis,
+            light_samples: 1,
+            all_lights: false,
+            rr_depth: 3,
+            rr_min_q: 0.05,
+            max_depth: 1000,
+            seed: 1,
+            #[cfg(feature = "faults")]
+            fault: None,
+        }
+    }
+}
+
+/// The scene as the tracer sees it.
+pub struct Tracer<'a> {
+    /// The scene.
+    pub scene: &'a Scene,
+    /// Its patches (emission and albedo per patch; the discrete mode's cells).
+    pub patches: &'a PatchSet,
+    /// Ray queries.
+    pub accel: Accel,
+    /// Light selection and sampling.
+    pub lights: LightSampler,
+    /// Settings.
+    pub cfg: TraceConfig,
+}
+
+/// A point on a surface where the path is.
+#[derive(Clone, Copy, Debug)]
+pub struct Vertex {
+    /// Position.
+    pub p: DVec3,
+    /// Unit front normal.
+    pub n: DVec3,
+    /// Surface.
+    pub surface: SurfaceId,
+    /// Patch.
+    pub patch: PatchId,
+}
+
+/// Counts of one path (for rays/s).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PathStats {
+    /// Rays cast (closest hit and shadow).
+    pub rays: u64,
+    /// Scattering events.
+    pub vertices: u64,
+}
+
+fn power_heuristic(a: f64, b: f64) -> f64 {
+    let (a2, b2) = (a * a, b * b);
+    if a2 + b2 == 0.0 {
+        0.0
+    } else {
+        a2 / (a2 + b2)
+    }
+}
+
+fn add(bins: &mut [[f64; 3]], k: usize, v: [f64; 3]) {
+    let k = k.min(bins.len() - 1);
+    for c in 0..3 {
+        bins[k][c] += v[c];
+    }
+}
+
+impl<'a> Tracer<'a> {
+    /// A tracer over a scene and its patches.
+    pub fn new(scene: &'a Scene, patches: &'a PatchSet, cfg: TraceConfig) -> Self {
+        Tracer {
+            scene,
+            patches,
+            accel: crate::camera::scene_accel(scene),
+            lights: LightSampler::new(scene),
+            cfg,
+        }
+    }
+
+    /// Uniform point on a patch.
+    pub fn uniform_point_on_patch(&self, patch: PatchId, rng: &mut Pcg32) -> Vertex {
+        let p = &self.patches.patches[patch.0 as usize];
+        Vertex {
+            p: p.point_at(rng.next_f64(), rng.next_f64()),
+            n: p.normal,
+            surface: p.surface,
+            patch,
+        }
+    }
+
+    /// Closest front-or-back hit along a ray from a vertex.
+    fn intersect(&self, from: &Vertex, dir: DVec3) -> Option<(Vertex, bool, DVec3)> {
+        let o = offset_point(from.p, from.n, dir);
+        let hit = self
+            .accel
+            .closest_hit(o, dir.as_vec3a(), f32::INFINITY, from.surface.0)?;
+        let surface = SurfaceId(hit.id);
+        let patch = self
+            .patches
+            .locate(surface, hit.s as f64, hit.t_param as f64);
+        let p = o.as_dvec3() + dir * hit.t as f64;
+        let n = self.patches.patches[patch.0 as usize].normal;
+        Some((
+            Vertex {
+                p,
+                n,
+                surface,
+                patch,
+            },
+            hit.front,
+            p,
+        ))
+    }
+
+    /// Estimates the outgoing radiance leaving vertex `v` towards the
+    /// previous vertex, with the emission of `v` counted in bin `k0` when
+    /// `count_emission`. Bins: 0..=max_bounces, then rest (bins.len() = K+2).
+    /// `pdf_prev` is the solid-angle pdf of the direction that found `v`
+    /// (for MIS of its emission) and `prev` the point it was found from.
+    pub fn trace_from(
+        &self,
+        start: Vertex,
+        rng: &mut Pcg32,
+        bins: &mut [[f64; 3]],
+        stats: &mut PathStats,
+    ) {
+        let cfg = &self.cfg;
+        let rest = bins.len() - 1;
+        let mut v = start;
+        let mut beta = [1.0f64; 3];
+        // Emission of the first vertex: bounce 0.
+        let le0 = self.patches.patches[v.patch.0 as usize].emission;
+        add(bins, 0, le0);
+        let mut depth = 0usize; // scattering events so far
+        loop {
+            // Scatter at v: this is event depth+1.
+            depth += 1;
+            stats.vertices += 1;
+            let bin = if depth <= cfg.max_bounces {
+                depth
+            } else {
+                rest
+            };
+            let rho = self.patches.patches[v.patch.0 as usize].albedo;
+            if rho == [0.0; 3] {
+                break;
+            }
+            // Direct light by light sampling.
+            if matches!(cfg.strategy, DirectStrategy::Light | DirectStrategy::Mis) {
+                let contrib = self.sample_direct(&v, rho, rng, stats);
+                add(
+                    bins,
+                    bin,
+                    [
+                        beta[0] * contrib[0],
+                        beta[1] * contrib[1],
+                        beta[2] * contrib[2],
+                    ],
+                );
+            }
+            // Russian roulette before extending the path.
+            if depth >= cfg.rr_depth {
+                let q = beta
+                    .iter()
+                    .copied()
+                    .fold(0.0, f64::max)
+                    .min(1.0)
+                    .max(cfg.rr_min_q);
+                if rng.next_f64() >= q {
+                    break;
+                }
+                #[cfg(feature = "faults")]
+                let q = if cfg.fault == Some(Fault::RouletteNoReweight) {
+                    1.0
+                } else {
+                    q
+                };
+                for b in &mut beta {
+                    *b /= q;
+                }
+            }
+            if depth >= cfg.max_depth {
+                break;
+            }
+            // Sample a direction: throughput f·cos/pdf.
+            let (u1, u2) = (rng.next_f64(), rng.next_f64());
+            let (dir, weight, pdf) = match cfg.strategy {
+                DirectStrategy::UniformHemisphere => {
+                    let d = sample_uniform_hemisphere(v.n, u1, u2);
+                    let cos = d.dot(v.n);
+                    (d, 2.0 * cos, 1.0 / (2.0 * std::f64::consts::PI))
+                }
+                _ => {
+                    let d = sample_cosine_hemisphere(v.n, u1, u2);
+                    let pdf = pdf_cosine_hemisphere(d.dot(v.n));
+                    #[cfg(feature = "faults")]
+                    if cfg.fault == Some(Fault::WrongPdf) {
+                        // cos/π density mistaken for 1/(2π): weight 2 cos.
+                        let cos = d.dot(v.n);
+                        (d, 2.0 * cos, pdf)
+                    } else {
+                        (d, 1.0, pdf)
+                    }
+                    #[cfg(not(feature = "faults"))]
+                    (d, 1.0, pdf)
+                }
+            };
+            for c in 0..3 {
+                beta[c] *= rho[c] * weight;
+            }
+            stats.rays += 1;
+            let Some((hit, front, actual)) = self.intersect(&v, dir) else {
+                break;
+            };
+            if !front {
+                // One-sided surfaces: light reaching a back face is absorbed,
+                // and a back face emits nothing.
+                break;
+            }
+            // Emission found by the BRDF ray: bounce `depth`.
+            let le = self.patches.patches[hit.patch.0 as usize].emission;
+            if le != [0.0; 3] {
+                let w = match cfg.strategy {
+                    DirectStrategy::Light => 0.0,
+                    DirectStrategy::Mis => {
+                        let p_light = self.lights.pdf_solid_angle(
+                            v.p,
+                            actual,
+                            hit.n,
+                            hit.surface,
+                            cfg.all_lights,
+                        );
+                        power_heuristic(pdf, p_light * cfg.light_samples as f64)
+                    }
+                    _ => 1.0,
+                };
+                if w > 0.0 {
+                    add(
+                        bins,
+                        bin,
+                        [
+                            beta[0] * le[0] * w,
+                            beta[1] * le[1] * w,
+                            beta[2] * le[2] * w,
+                        ],
+                    );
+                }
+            }
+            v = match cfg.mode {
+                Mode::Continuous => hit,
+                Mode::Discrete => self.uniform_point_on_patch(hit.patch, rng),
+            };
+        }
+    }
+
+    /// Next-event estimate at v of (ρ/π) ∫ Le V cos cos'/r² dA over the
+    /// lights, MIS-weighted against cosine sampling when the strategy is Mis.
+    fn sample_direct(
+        &self,
+        v: &Vertex,
+        rho: [f64; 3],
+        rng: &mut Pcg32,
+        stats: &mut PathStats,
+    ) -> [f64; 3] {
+        let cfg = &self.cfg;
+        let mut sum = [0.0f64; 3];
+        let m = cfg.light_samples.max(1);
+        let lights: Vec<usize> = if cfg.all_lights {
+            (0..self.lights.len()).collect()
+        } else {
+            vec![usize::MAX]
+        };
+        for &which in &lights {
+            for _ in 0..m {
+                let Some(ls) = self.lights.sample(which, rng) else {
+                    continue;
+                };
+                if ls.surface == v.surface {
+                    continue; // a planar surface cannot light itself
+                }
+                let d = ls.p - v.p;
+                let r2 = d.length_squared();
+                let dir = d / r2.sqrt();
+                let cos_x = v.n.dot(dir);
+                let cos_y = -ls.n.dot(dir);
+                if cos_x <= 0.0 || cos_y <= 0.0 {
+                    continue;
+                }
+                stats.rays += 1;
+                if self
+                    .accel
+                    .occluded_between(v.p, v.n, v.surface.0, ls.p, ls.n, ls.surface.0)
+                {
+                    continue;
+                }
+                let le = self.patches.patches
+                    [self.patches.locate(ls.surface, ls.s, ls.t).0 as usize]
+                    .emission;
+                // pdf of the light point per unit area, with the choice probability.
+                #[allow(unused_mut)]
+                let mut pdf_area = ls.pdf_area;
+                #[cfg(feature = "faults")]
+                if cfg.fault == Some(Fault::LightChoiceNoPdf) {
+                    pdf_area = ls.pdf_area_given_light;
+                }
+                let pdf_sa = pdf_area * r2 / cos_y;
+                let w = if cfg.strategy == DirectStrategy::Mis {
+                    power_heuristic(pdf_sa * m as f64, pdf_cosine_hemisphere(cos_x))
+                } else {
+                    1.0
+                };
+                let g = cos_x / std::f64::consts::PI / pdf_sa * w / m as f64;
+                for c in 0..3 {
+                    sum[c] += rho[c] * le[c] * g;
+                }
+            }
+        }
+        sum
+    }
+}

@@ -1,0 +1,164 @@
+//! Camera renders: a pinhole camera, box-filtered pixels, stratified
+//! samples, one image per bounce k = 0..=K plus `rest` and the total.
+//!
+//! Pixel (x, y) draws all its samples from the stream (seed, pixel index),
+//! and rows are rendered in parallel, so the images are bit-identical
+//! whatever the thread count.
+
+use super::{Mode, PathStats, Tracer};
+use crate::camera::{Image, RayGen};
+use crate::sampling::Pcg32;
+use crate::scene::{Camera, SurfaceId};
+use rayon::prelude::*;
+
+/// The images of one render.
+#[derive(Clone, Debug)]
+pub struct RenderResult {
+    /// bounce[k] for k = 0..=K, then `rest` at index K+1.
+    pub bounce: Vec<Image>,
+    /// Sum of all bins.
+    pub total: Image,
+    /// Per-pixel standard error of the total (from the samples' variance).
+    pub stderr_total: Image,
+    /// Per-bin per-pixel standard error.
+    pub stderr: Vec<Image>,
+    /// Samples per pixel.
+    pub spp: usize,
+    /// Paths traced.
+    pub paths: u64,
+    /// Rays cast (camera, continuation and shadow).
+    pub rays: u64,
+    /// Wall time, seconds.
+    pub seconds: f64,
+}
+
+/// Renders the camera's view with `spp` samples per pixel (stratified on a
+/// √spp × √spp grid when spp is a square, else independent uniform).
+pub fn render(tracer: &Tracer, cam: &Camera, spp: usize, progress: bool) -> RenderResult {
+    let start = std::time::Instant::now();
+    let (w, h) = (cam.resolution[0] as usize, cam.resolution[1] as usize);
+    let nb = tracer.cfg.max_bounces + 2;
+    let gen = RayGen::new(cam);
+    let root = (spp as f64).sqrt().round() as usize;
+    let stratified = root * root == spp;
+    let bar = crate::operator::transport::progress_bar(progress, h as u64, "render");
+    // Per row: per pixel, per bin mean and M2 (Welford), plus total.
+    type Row = (
+        Vec<[f32; 3]>,
+        Vec<[f32; 3]>,
+        Vec<[f32; 3]>,
+        Vec<[f32; 3]>,
+        u64,
+    );
+    let rows: Vec<Row> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let mut means = vec![[0.0f32; 3]; w * nb];
+            let mut ses = vec![[0.0f32; 3]; w * nb];
+            let mut tot = vec![[0.0f32; 3]; w];
+            let mut tot_se = vec![[0.0f32; 3]; w];
+            let mut stats = PathStats::default();
+            let mut bins = vec![[0.0f64; 3]; nb];
+            for x in 0..w {
+                let mut rng = Pcg32::for_item(tracer.cfg.seed, (y * w + x) as u64, 0x5eed);
+                let mut mean = vec![[0.0f64; 3]; nb];
+                let mut m2 = vec![[0.0f64; 3]; nb];
+                let (mut tm, mut tm2) = ([0.0f64; 3], [0.0f64; 3]);
+                for s in 0..spp {
+                    let (jx, jy) = if stratified {
+                        (
+                            ((s % root) as f64 + rng.next_f64()) / root as f64,
+                            ((s / root) as f64 + rng.next_f64()) / root as f64,
+                        )
+                    } else {
+                        (rng.next_f64(), rng.next_f64())
+                    };
+                    let (o, d) = gen.ray(x as f64 + jx, y as f64 + jy);
+                    bins.iter_mut().for_each(|b| *b = [0.0; 3]);
+                    stats.rays += 1;
+                    if let Some(hit) = tracer.accel.closest_hit(
+                        o.as_vec3a(),
+                        d.as_vec3a(),
+                        f32::INFINITY,
+                        u32::MAX,
+                    ) {
+                        if hit.front {
+                            let surface = SurfaceId(hit.id);
+                            let patch =
+                                tracer
+                                    .patches
+                                    .locate(surface, hit.s as f64, hit.t_param as f64);
+                            let v = match tracer.cfg.mode {
+                                Mode::Continuous => super::Vertex {
+                                    p: o + d * hit.t as f64,
+                                    n: tracer.patches.patches[patch.0 as usize].normal,
+                                    surface,
+                                    patch,
+                                },
+                                Mode::Discrete => tracer.uniform_point_on_patch(patch, &mut rng),
+                            };
+                            tracer.trace_from(v, &mut rng, &mut bins, &mut stats);
+                        }
+                    }
+                    let count = (s + 1) as f64;
+                    let mut t = [0.0f64; 3];
+                    for k in 0..nb {
+                        for c in 0..3 {
+                            let d = bins[k][c] - mean[k][c];
+                            mean[k][c] += d / count;
+                            m2[k][c] += d * (bins[k][c] - mean[k][c]);
+                            t[c] += bins[k][c];
+                        }
+                    }
+                    for c in 0..3 {
+                        let d = t[c] - tm[c];
+                        tm[c] += d / count;
+                        tm2[c] += d * (t[c] - tm[c]);
+                    }
+                }
+                let se = |m2: f64| {
+                    if spp > 1 {
+                        (m2 / (spp - 1) as f64 / spp as f64).sqrt() as f32
+                    } else {
+                        0.0
+                    }
+                };
+                for k in 0..nb {
+                    means[x * nb + k] = mean[k].map(|v| v as f32);
+                    ses[x * nb + k] = m2[k].map(se);
+                }
+                tot[x] = tm.map(|v| v as f32);
+                tot_se[x] = tm2.map(se);
+            }
+            bar.inc(1);
+            (means, ses, tot, tot_se, stats.rays)
+        })
+        .collect();
+    bar.finish_and_clear();
+    let mut bounce = vec![Image::new(w as u32, h as u32); nb];
+    let mut stderr = vec![Image::new(w as u32, h as u32); nb];
+    let mut total = Image::new(w as u32, h as u32);
+    let mut stderr_total = Image::new(w as u32, h as u32);
+    let mut rays = 0;
+    for (y, (means, ses, tot, tot_se, r)) in rows.into_iter().enumerate() {
+        rays += r;
+        for x in 0..w {
+            for k in 0..nb {
+                bounce[k].data[y * w + x] = means[x * nb + k];
+                stderr[k].data[y * w + x] = ses[x * nb + k];
+            }
+            total.data[y * w + x] = tot[x];
+            stderr_total.data[y * w + x] = tot_se[x];
+        }
+    }
+    RenderResult {
+        bounce,
+        total,
+        stderr_total,
+        stderr,
+        spp,
+        paths: (w * h * spp) as u64,
+        rays,
+        seconds: start.elapsed().as_secs_f64(),
+    }
+}
