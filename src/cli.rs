@@ -47,6 +47,10 @@ pub struct TraceArgs {
     /// Russian roulette starts after this many bounces.
     #[arg(long, default_value_t = 3)]
     rr_depth: usize,
+    /// Hard cap on the bounces of a path (Mitsuba's max_depth − 1); paths
+    /// beyond --max-bounces and up to this cap go to rest.exr.
+    #[arg(long, default_value_t = 1000)]
+    max_depth: usize,
 }
 
 /// `neumann render`.
@@ -86,6 +90,22 @@ pub struct CrosscheckArgs {
     /// Family-wise false-alarm rate of the verdict.
     #[arg(long, default_value_t = 0.01)]
     alpha: f64,
+    /// Also render the camera view (discrete mode) and check it pixel by pixel
+    /// against the operator's camera image.
+    #[arg(long)]
+    camera: bool,
+    /// Samples per pixel of the camera check (many: a pixel's z needs enough
+    /// contributing paths at every bounce).
+    #[arg(long, default_value_t = 4096)]
+    spp: usize,
+    /// Width and height of the camera check's image (the scene camera's
+    /// field of view at this resolution).
+    #[arg(long, default_value_t = 48)]
+    camera_resolution: u32,
+    /// Continuous mode: mesh levels (each 4× the patches of the last) for the
+    /// discretisation error of bounces k ≥ 2 and its observed order.
+    #[arg(long, default_value_t = 1)]
+    levels: usize,
 }
 
 /// Options every command shares.
@@ -446,6 +466,7 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
         mode: a.trace.mode.parse()?,
         max_bounces: a.max_bounces,
         rr_depth: a.trace.rr_depth,
+        max_depth: a.trace.max_depth.max(1),
         seed: a.common.seed,
         ..Default::default()
     };
@@ -488,7 +509,7 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
 }
 
 fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
-    use neumann::trace::{probe::probe_patches, Mode, TraceConfig, Tracer};
+    use neumann::trace::{probe::probe_patches, render::render_paired, Mode, TraceConfig, Tracer};
     let scene = a.common.load()?;
     let mode: Mode = a.mode.parse()?;
     if a.samples < 2 {
@@ -503,38 +524,139 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
             format!("{} is not in (0, 1)", a.alpha),
         ));
     }
+    if a.levels == 0 || a.levels > 4 {
+        return Err(Error::config(
+            "--levels",
+            format!("{} is not in 1..=4", a.levels),
+        ));
+    }
+    if a.camera && mode != Mode::Discrete {
+        return Err(Error::config(
+            "--camera",
+            "the pixel-by-pixel check is exact only in --mode discrete",
+        ));
+    }
     let op_cfg = a.common.operator_config_with(4096)?;
-    let prep = prepare(
-        &scene,
-        a.common.discretisation(200)?,
-        &op_cfg,
-        Solver::Neumann,
-        !a.common.quiet,
-    )?;
-    let terms = neumann::solve::bounce_terms(&prep.op, &prep.le, a.bounces);
-    let cfg = TraceConfig {
-        mode,
-        max_bounces: a.bounces,
-        seed: a.common.seed,
-        ..Default::default()
-    };
-    let tracer = Tracer::new(&scene, &prep.patches, cfg);
-    let mc = probe_patches(&tracer, a.samples, !a.common.quiet);
+    let base = a.common.discretisation(200)?;
     // Discrete: every bounce is exact. Continuous: only 0 and 1 are.
     let checked: Vec<usize> = match mode {
         Mode::Discrete => (0..=a.bounces).collect(),
         Mode::Continuous => (0..=a.bounces.min(1)).collect(),
     };
-    let report = neumann::verify::cross_check(&terms, &mc, &a.mode, a.alpha, &checked);
-    println!(
-        "{} crosscheck, {}: {} patches × {} paths ({:.2} s), α = {}",
-        a.mode,
-        scene.source,
-        prep.patches.len(),
-        a.samples,
-        mc.seconds,
-        a.alpha
-    );
+    let mut levels = Vec::new();
+    let mut first: Option<neumann::verify::CrossCheckReport> = None;
+    let mut camera_checks = None;
+    let mut all_pass = true;
+    for level in 0..a.levels {
+        let disc = match base {
+            Discretisation::Count(n) => Discretisation::Count(n * 4usize.pow(level as u32)),
+            Discretisation::Size(h) => Discretisation::Size(h / 2f64.powi(level as i32)),
+        };
+        let prep = prepare(&scene, disc, &op_cfg, Solver::Neumann, !a.common.quiet)?;
+        let terms = neumann::solve::bounce_terms(&prep.op, &prep.le, a.bounces);
+        let cfg = TraceConfig {
+            mode,
+            max_bounces: a.bounces,
+            seed: a.common.seed,
+            ..Default::default()
+        };
+        let tracer = Tracer::new(&scene, &prep.patches, cfg);
+        let mc = probe_patches(&tracer, a.samples, !a.common.quiet);
+        let report = neumann::verify::cross_check(&terms, &mc, &a.mode, a.alpha, &checked);
+        println!(
+            "{} crosscheck, {}: {} patches × {} paths ({:.2} s), α = {}",
+            a.mode,
+            scene.source,
+            prep.patches.len(),
+            a.samples,
+            mc.seconds,
+            a.alpha
+        );
+        print_crosscheck_table(&report, &checked);
+        all_pass &= report.pass;
+        if a.camera && level == 0 {
+            if let Some(cam) = &scene.camera {
+                let mut cam = cam.clone();
+                let r = a.camera_resolution.max(1);
+                let s = r as f64 / cam.resolution[0].min(cam.resolution[1]) as f64;
+                cam.resolution = [
+                    ((cam.resolution[0] as f64 * s).round() as u32).max(1),
+                    ((cam.resolution[1] as f64 * s).round() as u32).max(1),
+                ];
+                let (_, checks) = render_paired(&tracer, &cam, a.spp, &terms, !a.common.quiet);
+                println!("camera check ({}×{} at {} spp): per bounce, z of (render − operator image) per pixel", cam.resolution[0], cam.resolution[1], a.spp);
+                println!(
+                    "{:>3} {:>8} {:>9} {:>9} {:>9}",
+                    "k", "pixels", "mean z", "mean z²", "|z|>3"
+                );
+                for c in &checks {
+                    println!(
+                        "{:>3} {:>8} {:>9.3} {:>9.3} {:>8.3}%",
+                        c.k,
+                        c.pixels,
+                        c.mean_z,
+                        c.mean_z2,
+                        100.0 * c.frac_abs_z_above_3
+                    );
+                }
+                camera_checks = Some(checks);
+            }
+        }
+        levels.push(serde_json::json!({
+            "patches": prep.patches.len(),
+            "rel_diff_debiased": report.bounces.iter().map(|b| b.rel_diff_debiased).collect::<Vec<_>>(),
+            "pass": report.pass,
+        }));
+        if first.is_none() {
+            first = Some(report);
+        }
+    }
+    if a.levels > 1 {
+        // Observed order: error ∝ h^p with h ∝ N^(-1/2), so p = log(e_l/e_{l+1}) / log 2.
+        println!("discretisation error of bounce k (noise-debiased relative L2) per mesh level, and observed order p:");
+        for k in 0..=a.bounces {
+            let e: Vec<f64> = levels
+                .iter()
+                .map(|l| l["rel_diff_debiased"][k].as_f64().unwrap_or(0.0))
+                .collect();
+            let orders: Vec<String> = e
+                .windows(2)
+                .map(|w| {
+                    if w[0] > 0.0 && w[1] > 0.0 {
+                        format!("{:.2}", (w[0] / w[1]).log2())
+                    } else {
+                        "-".into()
+                    }
+                })
+                .collect();
+            println!(
+                "  k={k}: {}  p: {}",
+                e.iter()
+                    .map(|x| format!("{x:.3e}"))
+                    .collect::<Vec<_>>()
+                    .join(" → "),
+                orders.join(", ")
+            );
+        }
+    }
+    let report = first.expect("at least one level");
+    println!("verdict: {}", if all_pass { "PASS" } else { "FAIL" });
+    if let Some(p) = &a.common.json {
+        let mut v = serde_json::to_value(&report).map_err(|e| Error::Encode {
+            path: p.clone(),
+            message: e.to_string(),
+        })?;
+        v["pass"] = serde_json::Value::Bool(all_pass);
+        v["levels"] = serde_json::Value::Array(levels);
+        if let Some(c) = camera_checks {
+            v["camera"] = serde_json::to_value(c).unwrap_or_default();
+        }
+        write_json(p, &v)?;
+    }
+    Ok(if all_pass { 0 } else { 1 })
+}
+
+fn print_crosscheck_table(report: &neumann::verify::CrossCheckReport, checked: &[usize]) {
     println!(
         "{:>3} {:>12} {:>7} {:>10} {:>8} {:>9} {:>9} {:>10}  verdict",
         "k", "chi2", "dof", "p", "max|z|", "|z|>3", "mean z", "rel.diff"
@@ -556,12 +678,7 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
             b.max_abs_z,
             100.0 * b.frac_z_above_3,
             b.mean_z,
-            b.rel_diff
+            b.rel_diff_debiased
         );
     }
-    println!("verdict: {}", if report.pass { "PASS" } else { "FAIL" });
-    if let Some(p) = &a.common.json {
-        write_json(p, &report)?;
-    }
-    Ok(if report.pass { 0 } else { 1 })
 }

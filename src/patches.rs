@@ -216,7 +216,7 @@ pub fn plan_patches(scene: &Scene, disc: Discretisation) -> Result<Vec<SurfaceGr
 }
 
 fn cells(len: f64, h: f64) -> u32 {
-    ((len / h).round().max(1.0)).min(1e6) as u32
+    (len / h).round().clamp(1.0, 1e6) as u32
 }
 
 /// Total patches of a plan.

@@ -1,1 +1,36 @@
+//! neumann's integration tests: one test crate (STYLE B6), run with
+//! `cargo test --release`. Modules, cheapest rung first:
+//!
+//! - `common`: `assert_close!`, closed-form form factors, shared fixtures
+//!   (operators assembled once), the runner for the `neumann` binary;
+//! - `form_factors`: analytic form factors through the public pipeline
+//!   (plates, corner, refined meshes, non-square rectangles);
+//! - `invariants`: `validate()` and reciprocity on every built-in scene ×
+//!   discretisation, closed-scene row sums, and the edge cases (one patch,
+//!   patches that see nothing, ρ = 0, ρ = 0.999);
+//! - `furnace`: Lₖ = ρᵏ Le, L = Le/(1 − ρ), Sₙ = Le(1 − ρⁿ⁺¹)/(1 − ρ);
+//! - `solvers`: Neumann, Jacobi, Gauss–Seidel, Southwell against LU;
+//! - `spectral`: ρ(K) and its Collatz–Wielandt bracket against an
+//!   eigen-decomposition;
+//! - `refusals`: singular, divergent and too-large-for-memory work;
+//! - `bad_input`: every bad input through the binary (exit 2, the file, the
+//!   field and the fix, no panic);
+//! - `cli`: CONTRACT.md's JSON, Matrix Market, CSV and EXR outputs,
+//!   determinism, and the main job;
+//! - `trace`: the path tracer against exact furnace answers (probe and every
+//!   pixel, both modes), the Cornell discrete cross-check, calibration of
+//!   the error bars, power against planted faults (`--features faults`),
+//!   and bit-identical renders with 1 and 2 threads.
 
+#[macro_use]
+mod common;
+
+mod bad_input;
+mod cli;
+mod form_factors;
+mod furnace;
+mod invariants;
+mod refusals;
+mod solvers;
+mod spectral;
+mod trace;

@@ -164,6 +164,8 @@ impl TransportMatrix {
 
 /// Builds T for a patch set (DESIGN "Form factors"), with a progress bar
 /// when `progress` and stderr is a terminal.
+// Index loops over pairs (i, j) read clearest here (obvhs allows the same).
+#[allow(clippy::needless_range_loop)]
 pub fn assemble_transport(
     scene: &Scene,
     patches: &PatchSet,

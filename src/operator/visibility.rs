@@ -160,6 +160,7 @@ pub fn candidates(
 /// Kernel-weighted visible fraction between two patches (polygons `a`, `b`
 /// with normals) against the given candidate occluders, with `rays`
 /// stratified segment pairs; returns (fraction, segments cast).
+#[allow(clippy::needless_range_loop)] // stratum index k drives both patches
 pub fn visible_fraction(
     occ: &[Occluder],
     cands: &[u32],

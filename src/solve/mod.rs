@@ -180,7 +180,9 @@ pub fn solve(
     sr: &SpectralRadius,
     cfg: &SolveConfig,
 ) -> Result<SolveReport> {
-    check_convergent(sr, is_closed_unit_albedo(op, 1e-9))?;
+    // Row sums of a closed scene are 1 only to the quadrature's accuracy
+    // (FormFactorConfig: within 1e-3), so "closed" is judged at that level.
+    check_convergent(sr, is_closed_unit_albedo(op, 1e-3))?;
     let start = Instant::now();
     let n = op.len();
     let le_norm = norm2(le).max(1e-300);

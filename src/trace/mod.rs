@@ -378,12 +378,10 @@ impl<'a> Tracer<'a> {
         let cfg = &self.cfg;
         let mut sum = [0.0f64; 3];
         let m = cfg.light_samples.max(1);
-        let lights: Vec<usize> = if cfg.all_lights {
-            (0..self.lights.len()).collect()
-        } else {
-            vec![usize::MAX]
-        };
-        for &which in &lights {
+        // One light chosen ∝ power (usize::MAX), or every light in turn.
+        let n_lights = if cfg.all_lights { self.lights.len() } else { 1 };
+        for l in 0..n_lights {
+            let which = if cfg.all_lights { l } else { usize::MAX };
             for _ in 0..m {
                 let Some(ls) = self.lights.sample(which, rng) else {
                     continue;

@@ -36,7 +36,9 @@ pub fn probe_patches(tracer: &Tracer, samples: usize, progress: bool) -> ProbeRe
     let n = tracer.patches.len();
     let nb = tracer.cfg.max_bounces + 2;
     let bar = crate::operator::transport::progress_bar(progress, n as u64, "patch probe");
-    let per_patch: Vec<(Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<u32>, u64)> = (0..n)
+    // Per patch: means, standard errors, contributing samples, rays.
+    type PatchStats = (Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<u32>, u64);
+    let per_patch: Vec<PatchStats> = (0..n)
         .into_par_iter()
         .map(|i| {
             let mut mean = vec![[0.0f64; 3]; nb];

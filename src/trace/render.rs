@@ -32,9 +32,50 @@ pub struct RenderResult {
     pub seconds: f64,
 }
 
+/// Per-bounce agreement of a discrete-mode render with the operator's
+/// camera image, from paired differences (see [`render_paired`]).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ImageCheck {
+    /// Bounce k.
+    pub k: usize,
+    /// Pixels with a non-zero standard error of the difference.
+    pub pixels: usize,
+    /// Mean of z over those pixels (0 without bias).
+    pub mean_z: f64,
+    /// Mean of z² (1 with honest error bars).
+    pub mean_z2: f64,
+    /// Fraction of pixels with |z| > 3 (0.27% expected).
+    pub frac_abs_z_above_3: f64,
+}
+
 /// Renders the camera's view with `spp` samples per pixel (stratified on a
 /// √spp × √spp grid when spp is a square, else independent uniform).
 pub fn render(tracer: &Tracer, cam: &Camera, spp: usize, progress: bool) -> RenderResult {
+    render_impl(tracer, cam, spp, None, progress).0
+}
+
+/// A render that also checks itself against the operator's terms
+/// `op[k][patch]`: each sample's bounce-k value minus the operator's value
+/// of the patch its camera ray hit. In discrete mode the expectation of that
+/// difference is exactly 0 for every sample, so per pixel
+/// z = mean(d)/stderr(d) needs no reference image and no filter model.
+pub fn render_paired(
+    tracer: &Tracer,
+    cam: &Camera,
+    spp: usize,
+    op: &[Vec<[f64; 3]>],
+    progress: bool,
+) -> (RenderResult, Vec<ImageCheck>) {
+    render_impl(tracer, cam, spp, Some(op), progress)
+}
+
+fn render_impl(
+    tracer: &Tracer,
+    cam: &Camera,
+    spp: usize,
+    op: Option<&[Vec<[f64; 3]>]>,
+    progress: bool,
+) -> (RenderResult, Vec<ImageCheck>) {
     let start = std::time::Instant::now();
     let (w, h) = (cam.resolution[0] as usize, cam.resolution[1] as usize);
     let nb = tracer.cfg.max_bounces + 2;
@@ -42,13 +83,16 @@ pub fn render(tracer: &Tracer, cam: &Camera, spp: usize, progress: bool) -> Rend
     let root = (spp as f64).sqrt().round() as usize;
     let stratified = root * root == spp;
     let bar = crate::operator::transport::progress_bar(progress, h as u64, "render");
-    // Per row: per pixel, per bin mean and M2 (Welford), plus total.
+    let n_op = op.map_or(0, |o| o.len().min(nb - 1));
+    // Per row: per pixel, per bin mean and M2 (Welford), plus total, plus
+    // the paired z-scores against the operator.
     type Row = (
         Vec<[f32; 3]>,
         Vec<[f32; 3]>,
         Vec<[f32; 3]>,
         Vec<[f32; 3]>,
         u64,
+        Vec<f64>,
     );
     let rows: Vec<Row> = (0..h)
         .into_par_iter()
@@ -59,7 +103,12 @@ pub fn render(tracer: &Tracer, cam: &Camera, spp: usize, progress: bool) -> Rend
             let mut tot_se = vec![[0.0f32; 3]; w];
             let mut stats = PathStats::default();
             let mut bins = vec![[0.0f64; 3]; nb];
+            // z per pixel and bounce (channel 0..3 flattened), NaN when untestable.
+            let mut zs = vec![f64::NAN; w * n_op * 3];
             for x in 0..w {
+                let mut dmean = vec![[0.0f64; 3]; n_op];
+                let mut dm2 = vec![[0.0f64; 3]; n_op];
+                let mut events = vec![0u32; n_op];
                 let mut rng = Pcg32::for_item(tracer.cfg.seed, (y * w + x) as u64, 0x5eed);
                 let mut mean = vec![[0.0f64; 3]; nb];
                 let mut m2 = vec![[0.0f64; 3]; nb];
@@ -76,6 +125,7 @@ pub fn render(tracer: &Tracer, cam: &Camera, spp: usize, progress: bool) -> Rend
                     let (o, d) = gen.ray(x as f64 + jx, y as f64 + jy);
                     bins.iter_mut().for_each(|b| *b = [0.0; 3]);
                     stats.rays += 1;
+                    let mut seen: Option<usize> = None;
                     if let Some(hit) = tracer.accel.closest_hit(
                         o.as_vec3a(),
                         d.as_vec3a(),
@@ -88,6 +138,7 @@ pub fn render(tracer: &Tracer, cam: &Camera, spp: usize, progress: bool) -> Rend
                                 tracer
                                     .patches
                                     .locate(surface, hit.s as f64, hit.t_param as f64);
+                            seen = Some(patch.0 as usize);
                             let v = match tracer.cfg.mode {
                                 Mode::Continuous => super::Vertex {
                                     p: o + d * hit.t as f64,
@@ -100,20 +151,49 @@ pub fn render(tracer: &Tracer, cam: &Camera, spp: usize, progress: bool) -> Rend
                             tracer.trace_from(v, &mut rng, &mut bins, &mut stats);
                         }
                     }
-                    let count = (s + 1) as f64;
+                    // Welford updates, with one division per sample.
+                    let inv = 1.0 / (s + 1) as f64;
                     let mut t = [0.0f64; 3];
                     for k in 0..nb {
                         for c in 0..3 {
                             let d = bins[k][c] - mean[k][c];
-                            mean[k][c] += d / count;
+                            mean[k][c] += d * inv;
                             m2[k][c] += d * (bins[k][c] - mean[k][c]);
                             t[c] += bins[k][c];
                         }
                     }
                     for c in 0..3 {
                         let d = t[c] - tm[c];
-                        tm[c] += d / count;
+                        tm[c] += d * inv;
                         tm2[c] += d * (t[c] - tm[c]);
+                    }
+                    if let Some(op) = op {
+                        for k in 0..n_op {
+                            if bins[k] != [0.0; 3] {
+                                events[k] += 1;
+                            }
+                            let o = seen.map_or([0.0; 3], |p| op[k][p]);
+                            for c in 0..3 {
+                                let v = bins[k][c] - o[c];
+                                let d = v - dmean[k][c];
+                                dmean[k][c] += d * inv;
+                                dm2[k][c] += d * (v - dmean[k][c]);
+                            }
+                        }
+                    }
+                }
+                for k in 0..n_op {
+                    for c in 0..3 {
+                        let se = if spp > 1 {
+                            (dm2[k][c] / (spp - 1) as f64 / spp as f64).sqrt()
+                        } else {
+                            0.0
+                        };
+                        // Too few contributing samples: the mean is far from
+                        // normal (see crate::verify::MIN_EVENTS); untested.
+                        if se > 0.0 && events[k] >= crate::verify::MIN_EVENTS {
+                            zs[(x * n_op + k) * 3 + c] = dmean[k][c] / se;
+                        }
                     }
                 }
                 let se = |m2: f64| {
@@ -131,7 +211,7 @@ pub fn render(tracer: &Tracer, cam: &Camera, spp: usize, progress: bool) -> Rend
                 tot_se[x] = tm2.map(se);
             }
             bar.inc(1);
-            (means, ses, tot, tot_se, stats.rays)
+            (means, ses, tot, tot_se, stats.rays, zs)
         })
         .collect();
     bar.finish_and_clear();
@@ -140,8 +220,22 @@ pub fn render(tracer: &Tracer, cam: &Camera, spp: usize, progress: bool) -> Rend
     let mut total = Image::new(w as u32, h as u32);
     let mut stderr_total = Image::new(w as u32, h as u32);
     let mut rays = 0;
-    for (y, (means, ses, tot, tot_se, r)) in rows.into_iter().enumerate() {
+    // Paired z statistics per bounce (over pixels and channels).
+    let mut acc = vec![(0usize, 0.0f64, 0.0f64, 0usize); n_op];
+    for (y, (means, ses, tot, tot_se, r, zs)) in rows.into_iter().enumerate() {
         rays += r;
+        for (idx, z) in zs.iter().enumerate() {
+            if z.is_finite() {
+                let k = (idx / 3) % n_op.max(1);
+                let a = &mut acc[k];
+                a.0 += 1;
+                a.1 += z;
+                a.2 += z * z;
+                if z.abs() > 3.0 {
+                    a.3 += 1;
+                }
+            }
+        }
         for x in 0..w {
             for k in 0..nb {
                 bounce[k].data[y * w + x] = means[x * nb + k];
@@ -151,7 +245,18 @@ pub fn render(tracer: &Tracer, cam: &Camera, spp: usize, progress: bool) -> Rend
             stderr_total.data[y * w + x] = tot_se[x];
         }
     }
-    RenderResult {
+    let checks = acc
+        .iter()
+        .enumerate()
+        .map(|(k, a)| ImageCheck {
+            k,
+            pixels: a.0,
+            mean_z: a.1 / a.0.max(1) as f64,
+            mean_z2: a.2 / a.0.max(1) as f64,
+            frac_abs_z_above_3: a.3 as f64 / a.0.max(1) as f64,
+        })
+        .collect();
+    let result = RenderResult {
         bounce,
         total,
         stderr_total,
@@ -160,5 +265,6 @@ pub fn render(tracer: &Tracer, cam: &Camera, spp: usize, progress: bool) -> Rend
         paths: (w * h * spp) as u64,
         rays,
         seconds: start.elapsed().as_secs_f64(),
-    }
+    };
+    (result, checks)
 }

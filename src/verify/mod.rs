@@ -24,7 +24,7 @@
 use crate::trace::probe::ProbeResult;
 
 /// Fewest contributing samples for a comparison to enter the z-test.
-pub const MIN_EVENTS: u32 = 50;
+pub const MIN_EVENTS: u32 = 200;
 
 /// The verdict of one bounce.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -50,6 +50,10 @@ pub struct BounceCheck {
     /// Relative difference Σ|mc − op| / Σ|op| (area-unweighted), for the
     /// continuous mode's discretisation error.
     pub rel_diff: f64,
+    /// Relative L2 difference with the Monte Carlo noise removed:
+    /// √max(0, Σ[(mc − op)² − stderr²] / Σ op²) over patches and channels —
+    /// the continuous mode's discretisation error, without the noise floor.
+    pub rel_diff_debiased: f64,
     /// Verdict.
     pub pass: bool,
 }
@@ -105,6 +109,7 @@ pub fn cross_check(
         let (mut chi2, mut dof, mut max_z, mut exact_bad, mut above3, mut sum_z) =
             (0.0, 0usize, 0.0f64, 0usize, 0usize, 0.0);
         let (mut sum_diff, mut sum_op) = (0.0, 0.0);
+        let (mut sq_excess, mut sq_op) = (0.0, 0.0);
         let untestable = 10.0 * scale / mc.samples.max(1) as f64;
         let mut n_untestable = 0usize;
         for (i, o) in op_k.iter().enumerate() {
@@ -117,6 +122,10 @@ pub fn cross_check(
                 }
                 sum_diff += (m - o[c]).abs();
                 sum_op += o[c].abs();
+                if s.is_finite() {
+                    sq_excess += (m - o[c]).powi(2) - s * s;
+                }
+                sq_op += o[c] * o[c];
                 let events = mc.nonzero[i][k];
                 if s > 0.0 && s.is_finite() && events < MIN_EVENTS {
                     n_untestable += 1;
@@ -153,6 +162,11 @@ pub fn cross_check(
             frac_z_above_3: above3 as f64 / dof.max(1) as f64,
             mean_z: sum_z / dof.max(1) as f64,
             rel_diff: if sum_op > 0.0 { sum_diff / sum_op } else { 0.0 },
+            rel_diff_debiased: if sq_op > 0.0 {
+                (sq_excess.max(0.0) / sq_op).sqrt()
+            } else {
+                0.0
+            },
             pass,
         });
     }

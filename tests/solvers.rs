@@ -1,0 +1,174 @@
+//! Rung 2 (cross-implementation, deterministic): the five solvers of
+//! `neumann::solve` give the same L on the Cornell box (310 patches, default
+//! settings) and on a furnace with a different albedo per channel; Jacobi's
+//! iterates are Neumann's partial sums (DESIGN "The mathematics").
+//!
+//! Agreement is measured two ways: the area-weighted L2 norm of
+//! `run::area_norm`, ‖x − x_LU‖_A/‖x_LU‖_A, and the max norm,
+//! max|x − x_LU|/max|x_LU| over patches and channels.
+
+use crate::common::{
+    cornell_300, furnace_operator, furnace_tight, max_abs, max_abs_diff, residual_from_entries, U,
+};
+use neumann::operator::Operator;
+use neumann::run::area_norm;
+use neumann::solve::{bounce_terms, solve, SolveConfig, SolveReport, Solver};
+
+/// The agreement with LU (relative).
+const AGREE_TOL: f64 = 1e-6;
+
+fn run(op: &Operator, le: &[[f64; 3]], solver: Solver, max_iterations: usize) -> SolveReport {
+    let sr = op.spectral_radius(1e-6, 2000);
+    let cfg = SolveConfig {
+        solver,
+        max_iterations,
+        ..Default::default()
+    };
+    solve(op, le, &sr, &cfg).unwrap_or_else(|e| panic!("{} refused: {e}", solver.label()))
+}
+
+fn check_agreement(op: &Operator, le: &[[f64; 3]], what: &str) -> Vec<SolveReport> {
+    let tol = SolveConfig::default().tol;
+    let lu = run(op, le, Solver::Lu, 100_000);
+    let lu_norm = area_norm(&op.area, &lu.total);
+    let mut reports = Vec::new();
+    for (solver, label) in Solver::ALL {
+        let r = run(op, le, solver, 100_000);
+        assert!(r.converged, "{what}: {label} did not converge");
+        // The reported residual reached tol, and so does the residual of
+        // the returned x recomputed from the entries of T (for LU: rounding
+        // only, far below tol).
+        let last = *r.residual_history.last().expect("a residual history");
+        assert!(
+            last <= tol,
+            "{what}: {label} last residual {last:e} > {tol:e}"
+        );
+        let check = residual_from_entries(op, le, &r.total);
+        assert!(
+            check <= tol,
+            "{what}: {label} residual of the returned L is {check:e} > {tol:e}"
+        );
+        // Agreement with the LU reference (the 1e-6 relative, in
+        // both norms).
+        let diff: Vec<[f64; 3]> = r
+            .total
+            .iter()
+            .zip(&lu.total)
+            .map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]])
+            .collect();
+        let rel_area = area_norm(&op.area, &diff) / lu_norm;
+        assert!(
+            rel_area <= AGREE_TOL,
+            "{what}: {label} vs LU, area-weighted L2: {rel_area:e} > {AGREE_TOL:e}"
+        );
+        let rel_max = max_abs_diff(&r.total, &lu.total) / max_abs(&lu.total);
+        assert!(
+            rel_max <= AGREE_TOL,
+            "{what}: {label} vs LU, max norm: {rel_max:e} > {AGREE_TOL:e}"
+        );
+        // Every solver reports the same bounce terms Lₖ = Kᵏ Le: the same
+        // mat-vecs in the same order, so bit for bit.
+        assert!(
+            r.bounces == lu.bounces,
+            "{what}: {label} bounce terms differ from the others"
+        );
+        reports.push(r);
+    }
+    reports
+}
+
+fn iterations(reports: &[SolveReport], solver: Solver) -> usize {
+    reports
+        .iter()
+        .find(|r| r.solver == solver)
+        .map(|r| r.iterations)
+        .expect("every solver ran")
+}
+
+#[test]
+fn solvers_agree_with_lu_on_the_cornell_box() {
+    let a = cornell_300();
+    assert!(
+        (250..=350).contains(&a.n()),
+        "about 300 patches, got {}",
+        a.n()
+    );
+    let op = a.operator();
+    let reports = check_agreement(&op, &a.le(), "cornell");
+    let (jacobi, gs) = (
+        iterations(&reports, Solver::Jacobi),
+        iterations(&reports, Solver::GaussSeidel),
+    );
+    assert!(
+        gs < jacobi,
+        "cornell: Gauss–Seidel took {gs} sweeps, Jacobi {jacobi} iterations"
+    );
+}
+
+#[test]
+fn solvers_agree_with_lu_and_closed_form_on_a_furnace() {
+    // Albedo 0.9 / 0.5 / 0.2 per channel: each channel converges at its own
+    // rate; exact answer 1/(1 − ρ_c) per channel.
+    let a = furnace_tight(1);
+    let (op, le) = furnace_operator(a, "[0.9,0.5,0.2]");
+    let reports = check_agreement(&op, &le, "furnace");
+    for r in &reports {
+        for (i, v) in r.total.iter().enumerate() {
+            for (c, rho) in [0.9, 0.5, 0.2].iter().enumerate() {
+                // Tolerance: the 1e-6 (tight quadrature, rows within
+                // 1e-8 of 1, so the discretised answer is within 1e-7).
+                assert_close!(
+                    v[c],
+                    1.0 / (1.0 - rho),
+                    rel <= AGREE_TOL,
+                    "{}: patch {i}, channel {c}",
+                    r.solver.label()
+                );
+            }
+        }
+    }
+    let (jacobi, gs) = (
+        iterations(&reports, Solver::Jacobi),
+        iterations(&reports, Solver::GaussSeidel),
+    );
+    assert!(
+        gs < jacobi,
+        "furnace: Gauss–Seidel took {gs} sweeps, Jacobi {jacobi} iterations"
+    );
+}
+
+#[test]
+fn solvers_jacobi_iterates_equal_neumann_partial_sums() {
+    let a = cornell_300();
+    let op = a.operator();
+    let le = a.le();
+    let terms = bounce_terms(&op, &le, 20);
+    for m in [1usize, 2, 3, 5, 10, 20] {
+        // Jacobi from x⁰ = Le stopped after m iterations returns xᵐ; the
+        // Neumann solve stopped after m terms returns Sₘ = Σ_{k≤m} Lₖ.
+        let jacobi = run(&op, &le, Solver::Jacobi, m);
+        let neumann = run(&op, &le, Solver::Neumann, m);
+        assert_eq!(jacobi.iterations, m);
+        assert_eq!(neumann.iterations, m);
+        let mut s_m = le.clone();
+        for t in &terms[1..=m] {
+            for (s, x) in s_m.iter_mut().zip(t) {
+                for c in 0..3 {
+                    s[c] += x[c];
+                }
+            }
+        }
+        // Tolerance: the iterates differ only in rounding — m mat-vecs of
+        // N = 310 terms, bound m·N·u ≤ 20·310·1.1e-16 ≈ 7e-13 relative
+        // (Higham's γ_N per dot product, accumulated), ×10 margin.
+        let tol = 10.0 * m as f64 * a.n() as f64 * U;
+        let scale = max_abs(&s_m);
+        let dj = max_abs_diff(&jacobi.total, &s_m) / scale;
+        let dn = max_abs_diff(&neumann.total, &s_m) / scale;
+        assert!(dj <= tol, "Jacobi x^{m} vs S_{m}: {dj:e} > {tol:e}");
+        assert!(
+            dn <= tol,
+            "Neumann S_{m} vs Σ bounce terms: {dn:e} > {tol:e}"
+        );
+    }
+}

@@ -1,0 +1,133 @@
+//! The spectral radius ρ(K) that governs DESIGN (5): power iteration with
+//! Collatz–Wielandt bounds (`Operator::spectral_radius`) against an
+//! independent eigen-decomposition.
+//!
+//! Independent reference: K = R T with T = A⁻¹G, G symmetric (reciprocity),
+//! so K is similar to the symmetric S = D^½ G D^½, D = R A⁻¹ (diagonal,
+//! positive); ρ(K) is the largest |eigenvalue| of S (nalgebra's
+//! `SymmetricEigen`).
+
+use crate::common::{assemble, cornell_300, furnace_operator, furnace_tight, scene};
+use neumann::operator::{Operator, OperatorConfig};
+use neumann::patches::Discretisation;
+
+/// ρ(K) of one channel from the symmetric similar matrix.
+fn reference_spectral_radius(op: &Operator, c: usize) -> f64 {
+    let n = op.len();
+    let d: Vec<f64> = (0..n).map(|i| (op.rho[i][c] / op.area[i]).sqrt()).collect();
+    let s = nalgebra::DMatrix::from_fn(n, n, |i, j| {
+        // Gᵢⱼ = AᵢFᵢⱼ, symmetrised (the two sides agree to 4u anyway).
+        let g = 0.5 * (op.area[i] * op.t.get(i, j) + op.area[j] * op.t.get(j, i));
+        d[i] * g * d[j]
+    });
+    s.symmetric_eigenvalues()
+        .iter()
+        .map(|x| x.abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn spectral_radius_furnace_equals_albedo() {
+    for n in [24, 200] {
+        let a = assemble(
+            scene("furnace", &[]),
+            Discretisation::Count(n),
+            &OperatorConfig::default(),
+        );
+        let (lo, hi) = a.row_sum_range();
+        for rho_s in ["0.5", "0.9"] {
+            let rho: f64 = rho_s.parse().unwrap();
+            let (op, _) = furnace_operator(&a, rho_s);
+            let sr = op.spectral_radius(1e-9, 10_000);
+            let exact = reference_spectral_radius(&op, 0);
+            for c in 0..3 {
+                // ρ(K) = ρ for row sums 1; the 1e-3 tolerance (the
+                // documented row-sum accuracy, times ρ < 1).
+                assert_close!(
+                    sr.estimate[c],
+                    rho,
+                    abs <= 1e-3,
+                    "{} patches, channel {c}",
+                    a.n()
+                );
+                // The bracket holds the true ρ(K) of the discretised K
+                // (slack: eigen-solver rounding, ~N·u·‖S‖ ≤ 1e-13).
+                assert!(
+                    sr.lower[c] <= exact + 1e-12 && exact <= sr.upper[c] + 1e-12,
+                    "{} patches: ρ(K) = {exact} outside the bracket {sr:?}",
+                    a.n()
+                );
+                // Perron–Frobenius: ρ·r_min ≤ ρ(K) ≤ ρ·r_max, so the bracket
+                // must meet that interval.
+                assert!(
+                    sr.lower[c] <= rho * hi + 1e-12 && sr.upper[c] >= rho * lo - 1e-12,
+                    "bracket {sr:?} misses [{}, {}]",
+                    rho * lo,
+                    rho * hi
+                );
+                // The estimate meets the requested relative tolerance 1e-9
+                // (bracket width ≤ 1e-9·estimate when the iteration stops).
+                assert_close!(sr.estimate[c], exact, rel <= 1e-9, "{} patches", a.n());
+            }
+        }
+    }
+}
+
+#[test]
+fn spectral_radius_tight_furnace_bracket_contains_the_albedo() {
+    // With rows within 1e-8 of 1 (tight quadrature), ρ(K) ∈ ρ·[r_min, r_max]
+    // is within 1e-8·ρ of ρ; the bracket, converged to 1e-12 relative, holds
+    // it within that.
+    let a = furnace_tight(1);
+    let (lo, hi) = a.row_sum_range();
+    for rho_s in ["0.5", "0.99"] {
+        let rho: f64 = rho_s.parse().unwrap();
+        let (op, _) = furnace_operator(a, rho_s);
+        let sr = op.spectral_radius(1e-12, 100_000);
+        for c in 0..3 {
+            assert!(
+                sr.lower[c] <= rho * hi * (1.0 + 1e-12) && sr.upper[c] >= rho * lo * (1.0 - 1e-12),
+                "bracket {sr:?} misses ρ·[r_min, r_max] = [{}, {}]",
+                rho * lo,
+                rho * hi
+            );
+            assert_close!(sr.lower[c], rho, rel <= 1e-8);
+            assert_close!(sr.upper[c], rho, rel <= 1e-8);
+        }
+    }
+}
+
+#[test]
+fn spectral_radius_cornell_is_bracketed_per_channel() {
+    let a = cornell_300();
+    let op = a.operator();
+    // The tolerance `run::prepare` asks for.
+    let sr = op.spectral_radius(1e-6, 2000);
+    for c in 0..3 {
+        let exact = reference_spectral_radius(&op, c);
+        assert!(
+            exact > 0.0 && exact < 1.0,
+            "channel {c}: ρ(K) = {exact} (an open box with albedo < 1)"
+        );
+        // Slack: eigen-solver rounding (~N·u·‖S‖ ≤ 1e-13).
+        assert!(
+            sr.lower[c] <= exact + 1e-12 && exact <= sr.upper[c] + 1e-12,
+            "channel {c}: ρ(K) = {exact} outside the bracket [{}, {}]",
+            sr.lower[c],
+            sr.upper[c]
+        );
+        // The estimate meets the tolerance asked for (1e-6 relative), also
+        // when K is reducible (a patch that sees nothing keeps the lower
+        // bound at 0 and the iteration stops on a settled estimate).
+        assert_close!(sr.estimate[c], exact, rel <= 1e-6, "channel {c}");
+    }
+    // ρ(K) ≤ ‖K‖∞ = maxᵢ ρᵢ Σⱼ Fᵢⱼ (any matrix norm bounds ρ).
+    let norm_inf = (0..op.len())
+        .map(|i| op.rho[i][0].max(op.rho[i][1]).max(op.rho[i][2]) * op.t.row(i).iter().sum::<f64>())
+        .fold(0.0, f64::max);
+    assert!(
+        sr.max() <= norm_inf,
+        "ρ(K) = {} > ‖K‖∞ = {norm_inf}",
+        sr.max()
+    );
+}

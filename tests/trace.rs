@@ -1,0 +1,325 @@
+//! The path tracer against exact answers and the operator, bounce by bounce
+//! (issue "The path tracer with per-bounce output, and the bounce-by-bounce
+//! cross-check"): furnace exactness in both modes, the Cornell discrete
+//! cross-check, calibration of the error bars, power against planted
+//! faults, and seed determinism across thread counts.
+
+use neumann::operator::OperatorConfig;
+use neumann::patches::{discretise, Discretisation, PatchSet};
+use neumann::run::prepare;
+use neumann::scene::{load_scene, Scene};
+use neumann::solve::{bounce_terms, Solver};
+use neumann::trace::probe::probe_patches;
+use neumann::trace::render::render;
+use neumann::trace::{Mode, TraceConfig, Tracer};
+use neumann::verify::{cross_check, sidak_z, CrossCheckReport};
+use std::sync::OnceLock;
+
+/// On failure, the per-patch means, stderrs and operator values go to
+/// target/test-artifacts/<name>.json (STYLE B6); returns the path.
+fn save_artifact(name: &str, report: &CrossCheckReport) -> String {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/test-artifacts");
+    let _ = std::fs::create_dir_all(&dir);
+    let path = dir.join(format!("{name}.json"));
+    let _ = std::fs::write(&path, serde_json::to_string(report).unwrap_or_default());
+    path.display().to_string()
+}
+
+fn furnace(albedo: f64) -> (Scene, PatchSet) {
+    let s =
+        load_scene("furnace", &[("albedo".into(), albedo.to_string())], false).expect("furnace");
+    let p = discretise(&s, Discretisation::Count(24)).expect("patches");
+    (s, p)
+}
+
+/// Exact furnace terms Lₖ = ρᵏ Le (Le = 1) for k = 0..=k_max.
+fn furnace_terms(albedo: f64, n: usize, k_max: usize) -> Vec<Vec<[f64; 3]>> {
+    (0..=k_max)
+        .map(|k| vec![[albedo.powi(k as i32); 3]; n])
+        .collect()
+}
+
+#[test]
+fn furnace_probe_bounce_k_equals_albedo_power_in_both_modes() {
+    for albedo in [0.5, 0.9] {
+        for mode in [Mode::Discrete, Mode::Continuous] {
+            let (s, p) = furnace(albedo);
+            let cfg = TraceConfig {
+                mode,
+                max_bounces: 5,
+                seed: 11,
+                ..Default::default()
+            };
+            let mc = probe_patches(&Tracer::new(&s, &p, cfg), 4000, false);
+            // Every bounce is exact in a furnace, in both modes: the verdict
+            // (family-wise α = 0.01, Šidák/Bonferroni) must pass.
+            let r = cross_check(
+                &furnace_terms(albedo, p.len(), 5),
+                &mc,
+                "furnace",
+                0.01,
+                &[0, 1, 2, 3, 4, 5],
+            );
+            assert!(r.pass, "ρ = {albedo}, {mode:?}: {:#?}", r.bounces);
+            // Bounce 0 is Le exactly (no variance).
+            assert!(mc.mean.iter().all(|m| m[0] == [1.0; 3]));
+        }
+    }
+}
+
+#[test]
+fn furnace_render_every_pixel_matches_albedo_power() {
+    let albedo = 0.5;
+    let (s, p) = furnace(albedo);
+    let mut cam = s.camera.clone().expect("furnace camera");
+    cam.resolution = [12, 12];
+    for mode in [Mode::Discrete, Mode::Continuous] {
+        let cfg = TraceConfig {
+            mode,
+            max_bounces: 3,
+            seed: 5,
+            ..Default::default()
+        };
+        let r = render(&Tracer::new(&s, &p, cfg), &cam, 256, false);
+        // 144 pixels × 3 bounces (1..=3) compared; Šidák threshold at α = 0.01.
+        let z_crit = sidak_z(0.01, 144 * 3);
+        for k in 1..=3usize {
+            let exact = albedo.powi(k as i32);
+            for (px, (m, se)) in r.bounce[k].data.iter().zip(&r.stderr[k].data).enumerate() {
+                let z = (m[0] as f64 - exact) / se[0] as f64;
+                assert!(
+                    z.abs() <= z_crit,
+                    "{mode:?} bounce {k} pixel {px}: {} vs {exact} (z = {z:.2}, z* = {z_crit:.2})",
+                    m[0]
+                );
+            }
+        }
+        // Bounce 0 sees the walls' emission, exactly 1.
+        assert!(r.bounce[0].data.iter().all(|v| (v[0] - 1.0).abs() < 1e-6));
+    }
+}
+
+/// The Cornell box at ~200 patches with its operator terms (shared by tests).
+fn cornell() -> &'static (Scene, neumann::run::Prepared, Vec<Vec<[f64; 3]>>) {
+    static C: OnceLock<(Scene, neumann::run::Prepared, Vec<Vec<[f64; 3]>>)> = OnceLock::new();
+    C.get_or_init(|| {
+        let s = load_scene("cornell", &[], false).expect("cornell");
+        let mut cfg = OperatorConfig::default();
+        // The crosscheck command's setting: visibility accurate beyond the tracer's error.
+        cfg.visibility.rays = 4096;
+        let prep =
+            prepare(&s, Discretisation::Count(200), &cfg, Solver::Neumann, false).expect("prepare");
+        let terms = bounce_terms(&prep.op, &prep.le, 5);
+        (s, prep, terms)
+    })
+}
+
+fn cornell_check(cfg: TraceConfig, terms: &[Vec<[f64; 3]>]) -> CrossCheckReport {
+    let (s, prep, _) = cornell();
+    let mc = probe_patches(&Tracer::new(s, &prep.patches, cfg), 32000, false);
+    cross_check(terms, &mc, "discrete", 0.01, &[0, 1, 2, 3, 4, 5])
+}
+
+#[test]
+fn cornell_discrete_crosscheck_passes_for_bounces_0_to_5() {
+    let (_, _, terms) = cornell();
+    let cfg = TraceConfig {
+        mode: Mode::Discrete,
+        max_bounces: 5,
+        seed: 1,
+        ..Default::default()
+    };
+    let r = cornell_check(cfg, terms);
+    assert!(
+        r.pass,
+        "{:#?} (see {})",
+        r.bounces,
+        save_artifact("cornell_discrete", &r)
+    );
+}
+
+#[test]
+fn error_bars_are_calibrated_over_many_seeds() {
+    // Furnace (exact answer), 24 patches × bounces 1..=4, 25 seeds: 2400
+    // independent z-scores (grey: one per patch). Under correct error bars
+    // P(|z| > 3) = 0.27%, so the count is ≈ Poisson(6.5); [1, 18] holds with
+    // probability > 99.9%. The mean of z² must be 1 within 0.15: its
+    // standard deviation is √(2/2400) ≈ 0.03 for normal z, but the per-path
+    // contributions are skewed, and a standard error estimated from the same
+    // samples inflates E[z²] at finite n (measured 1.107 at 2000 samples per
+    // patch, empirical, 2026-12-12); too-narrow error bars would give ≥ 1.3.
+    let albedo = 0.7;
+    let (s, p) = furnace(albedo);
+    let terms = furnace_terms(albedo, p.len(), 4);
+    let (mut above, mut n, mut sum_z2) = (0usize, 0usize, 0.0);
+    for seed in 0..25u64 {
+        let cfg = TraceConfig {
+            mode: Mode::Discrete,
+            max_bounces: 4,
+            seed,
+            ..Default::default()
+        };
+        let mc = probe_patches(&Tracer::new(&s, &p, cfg), 4000, false);
+        for i in 0..p.len() {
+            for (k, term) in terms.iter().enumerate().skip(1) {
+                let z = (mc.mean[i][k][0] - term[i][0]) / mc.stderr[i][k][0];
+                n += 1;
+                sum_z2 += z * z;
+                if z.abs() > 3.0 {
+                    above += 1;
+                }
+            }
+        }
+    }
+    let frac = above as f64 / n as f64;
+    assert!(
+        (1..=18).contains(&above),
+        "{above} of {n} |z| > 3 ({:.3}%, expected 0.27%)",
+        100.0 * frac
+    );
+    let mean_z2 = sum_z2 / n as f64;
+    assert!((mean_z2 - 1.0).abs() < 0.15, "mean z² = {mean_z2}");
+}
+
+#[test]
+fn render_is_bit_identical_with_one_and_two_threads() {
+    let (s, prep, _) = cornell();
+    let mut cam = s.camera.clone().expect("camera");
+    cam.resolution = [24, 24];
+    let cfg = TraceConfig {
+        seed: 3,
+        ..Default::default()
+    };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        pool.install(|| render(&Tracer::new(s, &prep.patches, cfg), &cam, 16, false))
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.total.data, b.total.data);
+    for k in 0..a.bounce.len() {
+        assert_eq!(a.bounce[k].data, b.bounce[k].data, "bounce {k}");
+    }
+    // And the bins sum to the total (to f32 rounding of the per-bin means).
+    for (px, t) in a.total.data.iter().enumerate() {
+        let sum: f32 = a.bounce.iter().map(|img| img.data[px][0]).sum();
+        assert!(
+            (sum - t[0]).abs() <= 1e-4 * t[0].max(1.0),
+            "pixel {px}: {sum} vs {}",
+            t[0]
+        );
+    }
+}
+
+/// The Cornell box with a second, dimmer light just in front of the red
+/// wall, facing into the room. (Not behind the tall box: a small light in
+/// that cavity makes the per-path contributions so skewed — rare paths
+/// carry 10⁴ times the mean — that 32000 paths give negative z outliers;
+/// measured 2026-12-12.)
+pub fn two_lights() -> &'static (Scene, neumann::run::Prepared, Vec<Vec<[f64; 3]>>) {
+    static C: OnceLock<(Scene, neumann::run::Prepared, Vec<Vec<[f64; 3]>>)> = OnceLock::new();
+    C.get_or_init(|| {
+        let mut s = load_scene("cornell", &[], false).expect("cornell");
+        s.materials.push(neumann::scene::Material {
+            name: "lamp2".into(),
+            albedo: [0.5; 3],
+            emission: [2.0, 3.0, 4.0],
+        });
+        s.surfaces.push(neumann::scene::Surface {
+            name: "lamp2".into(),
+            shape: neumann::scene::Shape::Quad {
+                origin: glam::DVec3::new(-0.99, 0.1, -0.2),
+                u: glam::DVec3::new(0.0, 0.3, 0.0),
+                v: glam::DVec3::new(0.0, 0.0, 0.3),
+            },
+            material: neumann::scene::MaterialId(s.materials.len() as u32 - 1),
+        });
+        s.validate(false).expect("valid");
+        let mut op_cfg = OperatorConfig::default();
+        op_cfg.visibility.rays = 4096;
+        let prep = prepare(
+            &s,
+            Discretisation::Count(200),
+            &op_cfg,
+            Solver::Neumann,
+            false,
+        )
+        .expect("prepare");
+        let terms = bounce_terms(&prep.op, &prep.le, 5);
+        (s, prep, terms)
+    })
+}
+
+/// Planted faults: each must fail the Cornell discrete cross-check at the
+/// default sample count. Built only with `--features faults`.
+#[cfg(feature = "faults")]
+mod power {
+    use super::*;
+    use neumann::trace::Fault;
+
+    fn faulty(fault: Fault) -> CrossCheckReport {
+        let (_, _, terms) = cornell();
+        let cfg = TraceConfig {
+            mode: Mode::Discrete,
+            max_bounces: 5,
+            seed: 1,
+            fault: Some(fault),
+            ..Default::default()
+        };
+        cornell_check(cfg, terms)
+    }
+
+    #[test]
+    fn crosscheck_catches_a_wrong_direction_pdf() {
+        assert!(!faulty(Fault::WrongPdf).pass);
+    }
+
+    #[test]
+    fn crosscheck_catches_roulette_without_reweighting() {
+        assert!(!faulty(Fault::RouletteNoReweight).pass);
+    }
+
+    #[test]
+    fn crosscheck_catches_a_light_choice_without_its_pdf() {
+        // The choice of a light only matters with several lights: the
+        // Cornell box plus a second, dimmer light on the back wall.
+        let (s, prep, terms) = two_lights();
+        let check = |fault| {
+            let cfg = TraceConfig {
+                mode: Mode::Discrete,
+                max_bounces: 5,
+                seed: 1,
+                fault,
+                ..Default::default()
+            };
+            let mc = probe_patches(&Tracer::new(s, &prep.patches, cfg), 32000, false);
+            cross_check(terms, &mc, "discrete", 0.01, &[0, 1, 2, 3, 4, 5])
+        };
+        let good = check(None);
+        assert!(
+            good.pass,
+            "the two-light scene itself must pass: {:#?} (see {})",
+            good.bounces,
+            save_artifact("two_lights", &good)
+        );
+        assert!(!check(Some(Fault::LightChoiceNoPdf)).pass);
+    }
+
+    #[test]
+    fn crosscheck_catches_form_factors_scaled_by_1_02() {
+        let (s, prep, _) = cornell();
+        let mut op = prep.op.clone();
+        op.t.scale(1.02);
+        let terms = bounce_terms(&op, &prep.le, 5);
+        let cfg = TraceConfig {
+            mode: Mode::Discrete,
+            max_bounces: 5,
+            seed: 1,
+            ..Default::default()
+        };
+        let mc = probe_patches(&Tracer::new(s, &prep.patches, cfg), 32000, false);
+        assert!(!cross_check(&terms, &mc, "discrete", 0.01, &[0, 1, 2, 3, 4, 5]).pass);
+    }
+}
