@@ -26,7 +26,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 QUICK = "--quick" in sys.argv
 RES, SPP, BOUNCES = 256, 64, 8
-SEEDS = 2 if QUICK else 4
+SEEDS = 2 if QUICK else 8
 AGREE_SPP = 4 if QUICK else 16
 
 
@@ -44,10 +44,17 @@ def run_neumann(binary, out, spp, seed, rr_depth):
 
 
 def find_libllvm():
+    """Candidate libLLVMs: the user's choice, else Debian's, newest first.
+    Dr.Jit 1.5 rejects LLVM 14 and its IR trips LLVM 15's x86 back end here;
+    Debian's libllvm19 works (apt-get install libllvm19)."""
     if os.environ.get("DRJIT_LIBLLVM_PATH"):
-        return os.environ["DRJIT_LIBLLVM_PATH"]
-    hits = sorted(glob.glob("/usr/lib/x86_64-linux-gnu/libLLVM*.so*"))
-    return hits[-1] if hits else None
+        return [os.environ["DRJIT_LIBLLVM_PATH"]]
+    hits = glob.glob("/usr/lib/x86_64-linux-gnu/libLLVM*.so*")
+
+    def version(path):
+        digits = "".join(ch if ch.isdigit() else " " for ch in os.path.basename(path)).split()
+        return int(digits[0]) if digits else 0
+    return sorted(set(hits), key=version, reverse=True)
 
 
 def mitsuba_scene(mi, max_depth, rr_depth, spp, seed=0):
@@ -116,8 +123,7 @@ def main():
     scalar = mitsuba_speed("scalar_rgb")
     print(f"mitsuba 3 scalar_rgb, max_depth {BOUNCES + 1}: {scalar / 1e6:.3f} M paths/s")
     print(f"ratio neumann / mitsuba scalar_rgb: {ours / scalar:.2f}x")
-    llvm = find_libllvm()
-    if llvm:
+    for llvm in find_libllvm():
         # In a child process: an incompatible libLLVM aborts the process.
         env = dict(os.environ, DRJIT_LIBLLVM_PATH=llvm)
         code = (f"import sys; sys.path.insert(0, {os.path.dirname(os.path.abspath(__file__))!r}); "
@@ -127,11 +133,12 @@ def main():
             vec = float(r.stdout.strip().splitlines()[-1])
             print(f"mitsuba 3 llvm_ad_rgb ({os.path.basename(llvm)}): {vec / 1e6:.3f} M paths/s")
             print(f"ratio neumann / mitsuba llvm_ad_rgb: {ours / vec:.2f}x")
+            break
         except (ValueError, IndexError):
             print(f"mitsuba llvm_ad_rgb failed with {os.path.basename(llvm)} (exit {r.returncode}): "
                   f"{(r.stderr.strip().splitlines() or ['no message'])[0][:200]}")
     else:
-        print("mitsuba llvm_ad_rgb skipped: no libLLVM (apt-get install libllvm14, or set DRJIT_LIBLLVM_PATH)")
+        print("mitsuba llvm_ad_rgb: no working libLLVM (apt-get install libllvm19, or set DRJIT_LIBLLVM_PATH)")
     print(f"\nper-bounce image means ({SEEDS} seeds x {AGREE_SPP} spp each side), channel-averaged:")
     m, n = mitsuba_bounce_means(), neumann_bounce_means(binary)
     print(f"{'k':>2} {'neumann':>12} {'mitsuba':>12} {'z (max over rgb)':>18}")

@@ -51,6 +51,31 @@ pub struct TraceArgs {
     /// beyond --max-bounces and up to this cap go to rest.exr.
     #[arg(long, default_value_t = 1000)]
     max_depth: usize,
+    /// Direct light: mis, light, cosine or uniform-hemisphere.
+    #[arg(long, default_value = "mis")]
+    strategy: String,
+    /// Light samples per vertex (per light with --all-lights).
+    #[arg(long, default_value_t = 1)]
+    light_samples: usize,
+    /// Sample every light at each vertex instead of one chosen ∝ power.
+    #[arg(long)]
+    all_lights: bool,
+}
+
+impl TraceArgs {
+    fn strategy(&self) -> Result<neumann::trace::DirectStrategy> {
+        use neumann::trace::DirectStrategy::*;
+        match self.strategy.as_str() {
+            "mis" => Ok(Mis),
+            "light" => Ok(Light),
+            "cosine" => Ok(Cosine),
+            "uniform-hemisphere" => Ok(UniformHemisphere),
+            s => Err(Error::config(
+                "--strategy",
+                format!("unknown strategy `{s}`; choose mis, light, cosine or uniform-hemisphere"),
+            )),
+        }
+    }
 }
 
 /// `neumann render`.
@@ -467,6 +492,9 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
         max_bounces: a.max_bounces,
         rr_depth: a.trace.rr_depth,
         max_depth: a.trace.max_depth.max(1),
+        strategy: a.trace.strategy()?,
+        light_samples: a.trace.light_samples.max(1),
+        all_lights: a.trace.all_lights,
         seed: a.common.seed,
         ..Default::default()
     };

@@ -15,6 +15,9 @@ use neumann::trace::{Mode, TraceConfig, Tracer};
 use neumann::verify::{cross_check, sidak_z, CrossCheckReport};
 use std::sync::OnceLock;
 
+/// A scene, its prepared operator and its bounce terms L₀..L₅.
+type Fixture = (Scene, neumann::run::Prepared, Vec<Vec<[f64; 3]>>);
+
 /// On failure, the per-patch means, stderrs and operator values go to
 /// target/test-artifacts/<name>.json (STYLE B6); returns the path.
 fn save_artifact(name: &str, report: &CrossCheckReport) -> String {
@@ -100,8 +103,8 @@ fn furnace_render_every_pixel_matches_albedo_power() {
 }
 
 /// The Cornell box at ~200 patches with its operator terms (shared by tests).
-fn cornell() -> &'static (Scene, neumann::run::Prepared, Vec<Vec<[f64; 3]>>) {
-    static C: OnceLock<(Scene, neumann::run::Prepared, Vec<Vec<[f64; 3]>>)> = OnceLock::new();
+fn cornell() -> &'static Fixture {
+    static C: OnceLock<Fixture> = OnceLock::new();
     C.get_or_init(|| {
         let s = load_scene("cornell", &[], false).expect("cornell");
         let mut cfg = OperatorConfig::default();
@@ -218,8 +221,9 @@ fn render_is_bit_identical_with_one_and_two_threads() {
 /// that cavity makes the per-path contributions so skewed — rare paths
 /// carry 10⁴ times the mean — that 32000 paths give negative z outliers;
 /// measured 2026-12-12.)
-pub fn two_lights() -> &'static (Scene, neumann::run::Prepared, Vec<Vec<[f64; 3]>>) {
-    static C: OnceLock<(Scene, neumann::run::Prepared, Vec<Vec<[f64; 3]>>)> = OnceLock::new();
+#[cfg(feature = "faults")]
+fn two_lights() -> &'static Fixture {
+    static C: OnceLock<Fixture> = OnceLock::new();
     C.get_or_init(|| {
         let mut s = load_scene("cornell", &[], false).expect("cornell");
         s.materials.push(neumann::scene::Material {
