@@ -581,7 +581,8 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
             Discretisation::Size(h) => Discretisation::Size(h / 2f64.powi(level as i32)),
         };
         let prep = prepare(&scene, disc, &op_cfg, Solver::Neumann, !a.common.quiet)?;
-        let terms = neumann::solve::bounce_terms(&prep.op, &prep.le, a.bounces);
+        let terms =
+            neumann::solve::bounce_terms_with_direct(&prep.op, &prep.le, &prep.direct, a.bounces);
         let cfg = TraceConfig {
             mode,
             max_bounces: a.bounces,

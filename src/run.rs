@@ -8,7 +8,7 @@ use crate::operator::{
 };
 use crate::patches::{build_patches, plan_patches, planned_count, Discretisation, PatchSet};
 use crate::scene::Scene;
-use crate::solve::{available_memory, check_memory, solve, SolveConfig, SolveReport, Solver};
+use crate::solve::{available_memory, check_memory, SolveConfig, SolveReport, Solver};
 use std::time::Instant;
 
 /// Scene, patches and operator, ready to solve.
@@ -20,6 +20,8 @@ pub struct Prepared {
     pub op: Operator,
     /// Emission Le per patch.
     pub le: Vec<[f64; 3]>,
+    /// First-bounce source E₁ from point lights (zeros without them).
+    pub direct: Vec<[f64; 3]>,
     /// Assembly counts.
     pub stats: AssemblyStats,
     /// ρ(K).
@@ -58,10 +60,13 @@ pub fn prepare(
     let op = Operator::new(t, &patches);
     let spectral_radius = op.spectral_radius(1e-6, 2000);
     let le = patches.patches.iter().map(|p| p.emission).collect();
+    let direct =
+        crate::operator::point_lights::direct_from_point_lights(scene, &patches, 4096, cfg.seed);
     Ok(Prepared {
         patches,
         op,
         le,
+        direct,
         stats,
         spectral_radius,
         t_patches,
@@ -148,7 +153,13 @@ pub fn solve_prepared(
     cfg: &SolveConfig,
     op_cfg: &OperatorConfig,
 ) -> Result<(SolveReport, SolveJson)> {
-    let report = solve(&prep.op, &prep.le, &prep.spectral_radius, cfg)?;
+    let report = crate::solve::solve_with_direct(
+        &prep.op,
+        &prep.le,
+        &prep.direct,
+        &prep.spectral_radius,
+        cfg,
+    )?;
     let rows = prep.op.t.row_sums();
     let (lo, hi) = rows
         .iter()

@@ -8,7 +8,7 @@ use neumann::operator::OperatorConfig;
 use neumann::patches::{discretise, Discretisation, PatchSet};
 use neumann::run::prepare;
 use neumann::scene::{load_scene, Scene};
-use neumann::solve::{bounce_terms, Solver};
+use neumann::solve::{bounce_terms, bounce_terms_with_direct, Solver};
 use neumann::trace::probe::probe_patches;
 use neumann::trace::render::render;
 use neumann::trace::{Mode, TraceConfig, Tracer};
@@ -326,4 +326,150 @@ mod power {
         let mc = probe_patches(&Tracer::new(s, &prep.patches, cfg), 32000, false);
         assert!(!cross_check(&terms, &mc, "discrete", 0.01, &[0, 1, 2, 3, 4, 5]).pass);
     }
+}
+
+/// A closed cube of albedo 0.5 lit only by a point light at its centre.
+const POINT_CUBE: &str = r#"
+[materials.wall]
+albedo = [0.5, 0.5, 0.5]
+[[box]]
+material = "wall"
+size = [2.0, 2.0, 2.0]
+[[point_light]]
+position = [0.0, 0.0, 0.0]
+intensity = [1.0, 2.0, 3.0]
+"#;
+
+/// The cube's walls face inward: flip the box's outward quads.
+fn point_cube() -> Scene {
+    let mut s = neumann::scene::file::parse_scene(POINT_CUBE, "point_cube.toml").expect("parse");
+    for surf in &mut s.surfaces {
+        if let neumann::scene::Shape::Quad { origin, u, v } = surf.shape {
+            surf.shape = neumann::scene::Shape::Quad { origin, u: v, v: u };
+        }
+    }
+    s.validate(false).expect("valid");
+    s
+}
+
+#[test]
+fn point_light_direct_term_is_exact_in_a_closed_cube() {
+    // Each wall subtends 4π/6 from the centre: E₁ = (ρ/π)·I·(2π/3)/A with
+    // A = 4 per wall, i.e. I/12 for ρ = 0.5, averaged over the wall's patches
+    // (area-weighted). The solid angle is closed-form, so 1e-12 relative.
+    let s = point_cube();
+    let prep = prepare(
+        &s,
+        Discretisation::Count(54),
+        &OperatorConfig::default(),
+        Solver::Neumann,
+        false,
+    )
+    .expect("prepare");
+    for (k, surf) in s.surfaces.iter().enumerate() {
+        let range = prep.patches.of_surface(neumann::scene::SurfaceId(k as u32));
+        let area: f64 = range.clone().map(|i| prep.patches.patches[i].area).sum();
+        for c in 0..3 {
+            let e: f64 = range
+                .clone()
+                .map(|i| prep.direct[i][c] * prep.patches.patches[i].area)
+                .sum::<f64>()
+                / area;
+            let exact = (c + 1) as f64 / 12.0;
+            assert!(
+                (e - exact).abs() < 1e-12 * exact,
+                "{}: {e} vs {exact}",
+                surf.name
+            );
+        }
+    }
+}
+
+#[test]
+fn point_light_probe_matches_the_operator_in_both_modes() {
+    // Bounce 1 from a delta light is exact in both modes (constant albedo);
+    // the discrete mode matches every bounce.
+    let s = point_cube();
+    let prep = prepare(
+        &s,
+        Discretisation::Count(54),
+        &OperatorConfig::default(),
+        Solver::Neumann,
+        false,
+    )
+    .expect("prepare");
+    let terms = bounce_terms_with_direct(&prep.op, &prep.le, &prep.direct, 4);
+    for (mode, checked) in [
+        (Mode::Discrete, vec![0, 1, 2, 3, 4]),
+        (Mode::Continuous, vec![0, 1]),
+    ] {
+        let cfg = TraceConfig {
+            mode,
+            max_bounces: 4,
+            seed: 2,
+            ..Default::default()
+        };
+        let mc = probe_patches(&Tracer::new(&s, &prep.patches, cfg), 8000, false);
+        let r = cross_check(&terms, &mc, "point", 0.01, &checked);
+        assert!(r.pass, "{mode:?}: {:#?}", r.bounces);
+    }
+}
+
+#[test]
+fn brdf_sampling_alone_never_finds_a_point_light() {
+    // A delta light has zero solid angle: cosine sampling without light
+    // sampling must give exactly 0 at every bounce (the failure the
+    // stability experiment shows), while MIS finds it.
+    let s = point_cube();
+    let p = discretise(&s, Discretisation::Count(6)).expect("patches");
+    let cfg = TraceConfig {
+        strategy: neumann::trace::DirectStrategy::Cosine,
+        max_bounces: 3,
+        ..Default::default()
+    };
+    let mc = probe_patches(&Tracer::new(&s, &p, cfg), 2000, false);
+    assert!(mc.mean.iter().all(|m| m.iter().all(|b| *b == [0.0; 3])));
+    let cfg = TraceConfig {
+        max_bounces: 3,
+        ..Default::default()
+    };
+    let mc = probe_patches(&Tracer::new(&s, &p, cfg), 2000, false);
+    assert!(mc.mean.iter().all(|m| m[1][0] > 0.0));
+}
+
+#[test]
+fn point_light_with_occluders_passes_the_cornell_discrete_crosscheck() {
+    // A point light whose shadows of the two boxes cross many patches: the
+    // partly lit patches' E₁ comes from the sampled shaft, which must be
+    // accurate beyond the tracer's error.
+    let mut s = load_scene("cornell", &[], false).expect("cornell");
+    s.point_lights.push(neumann::scene::PointLight {
+        position: glam::DVec3::new(0.3, 0.5, 0.2),
+        intensity: [1.0, 2.0, 3.0],
+    });
+    let mut op_cfg = OperatorConfig::default();
+    op_cfg.visibility.rays = 4096;
+    let prep = prepare(
+        &s,
+        Discretisation::Count(200),
+        &op_cfg,
+        Solver::Neumann,
+        false,
+    )
+    .expect("prepare");
+    let terms = bounce_terms_with_direct(&prep.op, &prep.le, &prep.direct, 5);
+    let cfg = TraceConfig {
+        mode: Mode::Discrete,
+        max_bounces: 5,
+        seed: 1,
+        ..Default::default()
+    };
+    let mc = probe_patches(&Tracer::new(&s, &prep.patches, cfg), 32000, false);
+    let r = cross_check(&terms, &mc, "discrete", 0.01, &[0, 1, 2, 3, 4, 5]);
+    assert!(
+        r.pass,
+        "{:#?} (see {})",
+        r.bounces,
+        save_artifact("cornell_point_light", &r)
+    );
 }

@@ -9,6 +9,7 @@
 //! bounds, which bracket it rigorously for a non-negative K.
 
 pub mod form_factor;
+pub mod point_lights;
 pub mod transport;
 pub mod visibility;
 

@@ -95,7 +95,7 @@ pub fn occluders_of(scene: &Scene) -> Vec<Occluder> {
 impl Occluder {
     /// True when the open segment x→y crosses this polygon's interior.
     #[inline]
-    fn blocks(&self, x: DVec3, y: DVec3) -> bool {
+    pub fn blocks(&self, x: DVec3, y: DVec3) -> bool {
         let dx = self.normal.dot(x) - self.offset;
         let dy = self.normal.dot(y) - self.offset;
         if (dx > 0.0) == (dy > 0.0) || dx == 0.0 || dy == 0.0 {
@@ -228,6 +228,12 @@ pub fn classify(o: &Occluder, a: &[DVec3], b: &[DVec3]) -> ShaftClass {
     let side = |p: &DVec3| o.normal.dot(*p) - o.offset;
     let da: Vec<f64> = a.iter().map(side).collect();
     let db: Vec<f64> = b.iter().map(side).collect();
+    // Both in one closed half-space of the occluder's plane: no segment
+    // crosses it.
+    let all = |f: &dyn Fn(f64) -> bool| da.iter().chain(&db).all(|&x| f(x));
+    if all(&|x| x >= 0.0) || all(&|x| x <= 0.0) {
+        return ShaftClass::Clear;
+    }
     let strictly = |d: &[f64], pos: bool| d.iter().all(|&x| if pos { x > 0.0 } else { x < 0.0 });
     let opposite = (strictly(&da, true) && strictly(&db, false))
         || (strictly(&da, false) && strictly(&db, true));

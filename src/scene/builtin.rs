@@ -227,6 +227,7 @@ pub fn cornell() -> Scene {
         ],
         surfaces,
         camera: Some(Camera::default()),
+        point_lights: Vec::new(),
     }
 }
 
@@ -264,6 +265,7 @@ pub fn furnace(albedo: [f64; 3], emission: [f64; 3]) -> Scene {
             fov_deg: 90.0,
             resolution: [64, 64],
         }),
+        point_lights: Vec::new(),
     }
 }
 
@@ -292,6 +294,7 @@ pub fn plates(albedo: [f64; 3], emission: [f64; 3]) -> Scene {
             ),
         ],
         camera: None,
+        point_lights: Vec::new(),
     }
 }
 
@@ -314,6 +317,7 @@ pub fn corner(albedo: [f64; 3], emission: [f64; 3]) -> Scene {
             quad("wall", 1, [0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]),
         ],
         camera: None,
+        point_lights: Vec::new(),
     }
 }
 

@@ -55,7 +55,15 @@ fn syntax_message(text: &str, e: &toml::de::Error) -> String {
     }
 }
 
-const TOP_KEYS: [&str; 5] = ["materials", "quad", "triangle", "box", "camera"];
+const TOP_KEYS: [&str; 6] = [
+    "materials",
+    "quad",
+    "triangle",
+    "box",
+    "camera",
+    "point_light",
+];
+const POINT_LIGHT_KEYS: [&str; 2] = ["position", "intensity"];
 const MATERIAL_KEYS: [&str; 2] = ["albedo", "emission"];
 const QUAD_KEYS: [&str; 5] = ["material", "origin", "u", "v", "name"];
 const TRIANGLE_KEYS: [&str; 3] = ["material", "vertices", "name"];
@@ -192,6 +200,22 @@ impl Reader<'_> {
                 )?);
             }
         }
+        let mut point_lights = Vec::new();
+        for (k, l) in self.array_of_tables(t, "point_light")?.iter().enumerate() {
+            let at = format!("point_light[{k}]");
+            self.check_keys(l, &POINT_LIGHT_KEYS, &at)?;
+            let intensity = self.req_vec3(l, "intensity", &at)?;
+            if intensity.iter().any(|x| *x < 0.0) {
+                return Err(self.err(
+                    format!("{at}.intensity"),
+                    "every channel must be ≥ 0 (W/sr)",
+                ));
+            }
+            point_lights.push(super::PointLight {
+                position: self.req_vec3(l, "position", &at)?.into(),
+                intensity,
+            });
+        }
         let camera = match t.get("camera") {
             None => None,
             Some(v) => Some(self.camera(v)?),
@@ -207,6 +231,7 @@ impl Reader<'_> {
             materials,
             surfaces,
             camera,
+            point_lights,
         })
     }
 
@@ -488,6 +513,23 @@ size = [0.5, 0.5, 0.5]
         .unwrap_err()
         .to_string();
         assert!(e.contains("degenerate triangle"), "{e}");
+    }
+
+    #[test]
+    fn point_lights_parse_and_negative_intensity_is_refused() {
+        let text =
+            format!("{GOOD}\n[[point_light]]\nposition = [0, 0.5, 0]\nintensity = [1, 2, 3]\n");
+        let s = parse_scene(&text, "f.toml").unwrap();
+        assert_eq!(s.point_lights.len(), 1);
+        assert_eq!(s.point_lights[0].intensity, [1.0, 2.0, 3.0]);
+        let e = parse_scene(&text.replace("[1, 2, 3]", "[1, -2, 3]"), "f.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("point_light[0].intensity"), "{e}");
+        let e = parse_scene(&text.replace("position =", "postion ="), "f.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("did you mean `position`"), "{e}");
     }
 
     #[test]

@@ -145,6 +145,17 @@ pub struct Scene {
     pub surfaces: Vec<Surface>,
     /// Camera, if the scene has one.
     pub camera: Option<Camera>,
+    /// Point lights (delta lights: found only by light sampling).
+    pub point_lights: Vec<PointLight>,
+}
+
+/// An isotropic point light.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PointLight {
+    /// Position.
+    pub position: DVec3,
+    /// Radiant intensity per channel, W/sr (power = 4π · intensity).
+    pub intensity: [f64; 3],
 }
 
 impl Scene {
@@ -227,6 +238,14 @@ impl Scene {
             }
             if s.material.0 as usize >= self.materials.len() {
                 return Err(err(name, "refers to a material that does not exist".into()));
+            }
+        }
+        for (k, l) in self.point_lights.iter().enumerate() {
+            if !l.position.is_finite() || l.intensity.iter().any(|x| !x.is_finite() || *x < 0.0) {
+                return Err(err(
+                    format!("point_light[{k}]"),
+                    "position must be finite and intensity a finite number ≥ 0 per channel".into(),
+                ));
             }
         }
         if let Some(c) = &self.camera {

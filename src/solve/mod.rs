@@ -172,6 +172,52 @@ pub fn bounce_terms(op: &Operator, le: &[[f64; 3]], k_max: usize) -> Vec<Vec<[f6
     terms
 }
 
+/// Lₖ with a first-bounce source E₁ (direct light of point lights, see
+/// [`crate::operator::point_lights`]): L₀ = Le, L₁ = K Le + E₁, Lₖ = K Lₖ₋₁.
+pub fn bounce_terms_with_direct(
+    op: &Operator,
+    le: &[[f64; 3]],
+    direct: &[[f64; 3]],
+    k_max: usize,
+) -> Vec<Vec<[f64; 3]>> {
+    let mut terms = vec![le.to_vec()];
+    for k in 1..=k_max {
+        let mut next = vec![[0.0; 3]; le.len()];
+        op.apply_k(&terms[k - 1], &mut next);
+        if k == 1 {
+            for (n, d) in next.iter_mut().zip(direct) {
+                for c in 0..3 {
+                    n[c] += d[c];
+                }
+            }
+        }
+        terms.push(next);
+    }
+    terms
+}
+
+/// Solves L = Le + E₁ + K L where E₁ is a first-bounce source (point
+/// lights); the bounce terms attribute E₁ to bounce 1.
+pub fn solve_with_direct(
+    op: &Operator,
+    le: &[[f64; 3]],
+    direct: &[[f64; 3]],
+    sr: &SpectralRadius,
+    cfg: &SolveConfig,
+) -> Result<SolveReport> {
+    if direct.iter().all(|d| *d == [0.0; 3]) {
+        return solve(op, le, sr, cfg);
+    }
+    let source: Vec<[f64; 3]> = le
+        .iter()
+        .zip(direct)
+        .map(|(a, b)| [a[0] + b[0], a[1] + b[1], a[2] + b[2]])
+        .collect();
+    let mut report = solve(op, &source, sr, cfg)?;
+    report.bounces = bounce_terms_with_direct(op, le, direct, cfg.bounces);
+    Ok(report)
+}
+
 /// Solves L = Le + K L. `sr` is ρ(K) from [`Operator::spectral_radius`];
 /// refuses divergent or singular systems before any iteration.
 pub fn solve(

@@ -1,9 +1,12 @@
 //! Light selection and sampling for next-event estimation.
 //!
-//! Lights are the emissive surfaces. One is chosen with probability
-//! P(s) = Φ_s / Σ Φ, Φ_s = π A_s Σ_c Le_s,c (its power), and a point on it
+//! Lights are the emissive surfaces and the point lights. One is chosen with
+//! probability P(s) = Φ_s / Σ Φ — Φ_s = π A_s Σ_c Le_s,c for a surface,
+//! 4π Σ_c I_c for a point light — and, for a surface, a point on it
 //! uniformly by area, so pdf_area(y) = P(s)/A_s; with "all lights" every
-//! light is sampled and pdf_area(y) = 1/A_s.
+//! light is sampled and pdf_area(y) = 1/A_s. A point light is a delta light:
+//! its "pdf" is the discrete choice probability, and BRDF sampling can never
+//! find it (so it takes no MIS weight).
 
 use crate::sampling::Pcg32;
 use crate::scene::{Scene, Shape, SurfaceId};
@@ -26,12 +29,18 @@ pub struct LightSample {
     pub pdf_area: f64,
     /// Density per unit area given the light (1/A_s).
     pub pdf_area_given_light: f64,
+    /// A point light: `pdf_area` is then the choice probability and
+    /// `intensity` its radiant intensity.
+    pub delta: bool,
+    /// Radiant intensity of a point light (W/sr), else 0.
+    pub intensity: [f64; 3],
 }
 
 /// The emissive surfaces with their selection probabilities.
 #[derive(Clone, Debug)]
 pub struct LightSampler {
     surfaces: Vec<(SurfaceId, Shape, f64, DVec3)>, // id, shape, area, normal
+    points: Vec<(DVec3, [f64; 3])>,                // position, intensity; after the surfaces
     cdf: Vec<f64>,
     prob: Vec<f64>,
     /// prob_of[surface] (0 for non-emitters).
@@ -57,6 +66,15 @@ impl LightSampler {
                 power.push(phi);
             }
         }
+        let points: Vec<(DVec3, [f64; 3])> = scene
+            .point_lights
+            .iter()
+            .filter(|l| l.intensity.iter().sum::<f64>() > 0.0)
+            .map(|l| (l.position, l.intensity))
+            .collect();
+        for (_, i) in &points {
+            power.push(4.0 * std::f64::consts::PI * (i[0] + i[1] + i[2]));
+        }
         let total: f64 = power.iter().sum();
         let prob: Vec<f64> = power.iter().map(|p| p / total).collect();
         let mut acc = 0.0;
@@ -75,6 +93,7 @@ impl LightSampler {
         }
         LightSampler {
             surfaces,
+            points,
             cdf,
             prob,
             prob_of,
@@ -82,32 +101,43 @@ impl LightSampler {
         }
     }
 
-    /// Number of lights.
+    /// Number of lights (surfaces, then point lights).
     pub fn len(&self) -> usize {
-        self.surfaces.len()
+        self.surfaces.len() + self.points.len()
     }
 
     /// True when the scene has no light.
     pub fn is_empty(&self) -> bool {
-        self.surfaces.is_empty()
+        self.len() == 0
     }
 
     /// A point on light `which`, or on a light chosen ∝ power when `which`
     /// is `usize::MAX`. `None` when there are no lights.
     pub fn sample(&self, which: usize, rng: &mut Pcg32) -> Option<LightSample> {
-        if self.surfaces.is_empty() {
+        if self.is_empty() {
             return None;
         }
         let (idx, choice) = if which == usize::MAX {
             let u = rng.next_f64();
-            let i = self
-                .cdf
-                .partition_point(|&c| c <= u)
-                .min(self.surfaces.len() - 1);
+            let i = self.cdf.partition_point(|&c| c <= u).min(self.len() - 1);
             (i, self.prob[i])
         } else {
             (which, 1.0)
         };
+        if idx >= self.surfaces.len() {
+            let (p, intensity) = self.points[idx - self.surfaces.len()];
+            return Some(LightSample {
+                p,
+                n: DVec3::ZERO,
+                surface: SurfaceId(u32::MAX),
+                s: 0.0,
+                t: 0.0,
+                pdf_area: choice,
+                pdf_area_given_light: 1.0,
+                delta: true,
+                intensity,
+            });
+        }
         let (id, shape, area, n) = self.surfaces[idx];
         let (u1, u2) = (rng.next_f64(), rng.next_f64());
         let (p, s, t) = match shape {
@@ -128,6 +158,8 @@ impl LightSampler {
             t,
             pdf_area: choice / area,
             pdf_area_given_light: 1.0 / area,
+            delta: false,
+            intensity: [0.0; 3],
         })
     }
 

@@ -386,6 +386,34 @@ impl<'a> Tracer<'a> {
                 let Some(ls) = self.lights.sample(which, rng) else {
                     continue;
                 };
+                if ls.delta {
+                    // Point light: (ρ/π) I cos θ / r², no MIS (BRDF rays never hit it).
+                    let d = ls.p - v.p;
+                    let r2 = d.length_squared();
+                    let r = r2.sqrt();
+                    if r2 == 0.0 || v.n.dot(d) <= 0.0 {
+                        continue;
+                    }
+                    let cos_x = v.n.dot(d) / r;
+                    stats.rays += 1;
+                    let o = offset_point(v.p, v.n, d);
+                    let to = ls.p.as_vec3a() - o;
+                    let len = to.length();
+                    if self.accel.occluded(o, to / len, len, v.surface.0, u32::MAX) {
+                        continue;
+                    }
+                    #[allow(unused_mut)]
+                    let mut choice = ls.pdf_area;
+                    #[cfg(feature = "faults")]
+                    if cfg.fault == Some(Fault::LightChoiceNoPdf) {
+                        choice = 1.0;
+                    }
+                    let g = cos_x / (std::f64::consts::PI * r2) / choice / m as f64;
+                    for c in 0..3 {
+                        sum[c] += rho[c] * ls.intensity[c] * g;
+                    }
+                    continue;
+                }
                 if ls.surface == v.surface {
                     continue; // a planar surface cannot light itself
                 }
