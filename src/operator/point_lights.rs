@@ -97,8 +97,8 @@ pub fn direct_from_point_lights(
                     0.0
                 }
             };
-            for c in 0..3 {
-                out[i][c] += p.albedo[c] / PI * light.intensity[c] * omega * visible / p.area;
+            for (c, o) in out[i].iter_mut().enumerate() {
+                *o += p.albedo[c] / PI * light.intensity[c] * omega * visible / p.area;
             }
         }
     }
