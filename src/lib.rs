@@ -38,9 +38,11 @@
 pub mod accel;
 pub mod camera;
 pub mod error;
+pub mod experiment;
 pub mod operator;
 pub mod output;
 pub mod patches;
+pub mod plot;
 pub mod run;
 pub mod sampling;
 pub mod scene;

@@ -94,6 +94,23 @@ pub fn write_png(path: &Path, img: &Image, exposure: f32) -> Result<()> {
     write_atomic(path, &bytes)
 }
 
+/// Writes an 8-bit RGB PNG from raw bytes (row-major, 3 per pixel), atomically.
+pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, width, height);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let enc_err = |e: png::EncodingError| Error::Encode {
+            path: path.into(),
+            message: e.to_string(),
+        };
+        let mut writer = enc.write_header().map_err(enc_err)?;
+        writer.write_image_data(rgb).map_err(enc_err)?;
+    }
+    write_atomic(path, &bytes)
+}
+
 /// Writes T as Matrix Market `coordinate real general` (1-based indices,
 /// non-zero entries only), atomically.
 pub fn write_matrix_market(path: &Path, t: &TransportMatrix) -> Result<()> {

@@ -1,0 +1,2 @@
+//! e02_neumann_convergence: placeholder until the experiment lands.
+fn main() {}

@@ -1,0 +1,2 @@
+//! e04_stability: placeholder until the experiment lands.
+fn main() {}

@@ -1,0 +1,2 @@
+//! e07_spp_convergence: placeholder until the experiment lands.
+fn main() {}

@@ -1,0 +1,157 @@
+//! Run plumbing shared by the experiments (STYLE B7): command-line flags,
+//! the results folder, `config.json` (the resolved configuration and seed),
+//! `run.json` (command line, version, commit, threads, timings per stage)
+//! and `results.csv` in long format, one row per observation:
+//! `experiment,scene,n_patches,solver,bounce,spp,patch,metric,value`.
+
+use crate::error::{Error, Result};
+use crate::output::{create_dir, write_atomic, write_json, RunRecord};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Flags every experiment takes.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ExperimentArgs {
+    /// `--quick`: the setting for CI (well under a minute).
+    pub quick: bool,
+    /// `--out DIR`: results folder (default `results/<experiment>`).
+    pub out: PathBuf,
+    /// `--seed N`: master seed (default 1).
+    pub seed: u64,
+}
+
+/// Parses `--quick`, `--out DIR`, `--seed N` from the process arguments.
+pub fn parse_args(name: &str) -> Result<ExperimentArgs> {
+    let mut a = ExperimentArgs {
+        quick: false,
+        out: PathBuf::from("results").join(name),
+        seed: 1,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(arg) = it.next() {
+        match arg.as_str() {
+            "--quick" => a.quick = true,
+            "--out" => {
+                a.out = it
+                    .next()
+                    .map(PathBuf::from)
+                    .ok_or_else(|| Error::config("--out", "needs a folder"))?
+            }
+            "--seed" => {
+                a.seed = it
+                    .next()
+                    .and_then(|s| s.parse().ok())
+                    .ok_or_else(|| Error::config("--seed", "needs a non-negative integer"))?
+            }
+            other => {
+                return Err(Error::config(
+                    other,
+                    format!("unknown flag; {name} takes --quick, --out DIR, --seed N"),
+                ))
+            }
+        }
+    }
+    Ok(a)
+}
+
+/// One observation of `results.csv`.
+#[derive(Clone, Debug, Default)]
+pub struct Row {
+    /// Scene name.
+    pub scene: String,
+    /// Patch count (if the observation has one).
+    pub n_patches: Option<usize>,
+    /// Solver or method label.
+    pub solver: String,
+    /// Bounce k.
+    pub bounce: Option<usize>,
+    /// Samples per pixel or per patch.
+    pub spp: Option<usize>,
+    /// Patch index.
+    pub patch: Option<usize>,
+    /// What was measured.
+    pub metric: String,
+    /// Its value.
+    pub value: f64,
+}
+
+/// A results folder being written.
+pub struct RunDir {
+    /// The folder.
+    pub dir: PathBuf,
+    name: String,
+    timings: BTreeMap<String, f64>,
+    rows: Vec<Row>,
+    start: Instant,
+}
+
+impl RunDir {
+    /// Creates the folder and writes `config.json` (the resolved config with
+    /// the flags and seed).
+    pub fn create<C: serde::Serialize>(
+        name: &str,
+        args: &ExperimentArgs,
+        config: &C,
+    ) -> Result<RunDir> {
+        create_dir(&args.out)?;
+        write_json(
+            &args.out.join("config.json"),
+            &serde_json::json!({ "experiment": name, "args": args, "config": config }),
+        )?;
+        Ok(RunDir {
+            dir: args.out.clone(),
+            name: name.into(),
+            timings: BTreeMap::new(),
+            rows: Vec::new(),
+            start: Instant::now(),
+        })
+    }
+
+    /// Runs a stage and records its wall time under `stage`.
+    pub fn time<T>(&mut self, stage: &str, f: impl FnOnce() -> T) -> T {
+        let t0 = Instant::now();
+        let out = f();
+        *self.timings.entry(stage.into()).or_default() += t0.elapsed().as_secs_f64();
+        out
+    }
+
+    /// Adds an observation.
+    pub fn push(&mut self, row: Row) {
+        self.rows.push(row);
+    }
+
+    /// The rows so far.
+    pub fn rows(&self) -> &[Row] {
+        &self.rows
+    }
+
+    /// Writes `results.csv` and `run.json`.
+    pub fn finish(mut self) -> Result<PathBuf> {
+        self.timings
+            .insert("total".into(), self.start.elapsed().as_secs_f64());
+        let opt = |x: Option<usize>| x.map_or(String::new(), |v| v.to_string());
+        let mut csv =
+            String::from("experiment,scene,n_patches,solver,bounce,spp,patch,metric,value\n");
+        for r in &self.rows {
+            csv.push_str(&format!(
+                "{},{},{},{},{},{},{},{},{:e}\n",
+                self.name,
+                r.scene,
+                opt(r.n_patches),
+                r.solver,
+                opt(r.bounce),
+                opt(r.spp),
+                opt(r.patch),
+                r.metric,
+                r.value
+            ));
+        }
+        write_atomic(&self.dir.join("results.csv"), csv.as_bytes())?;
+        write_json(
+            &self.dir.join("run.json"),
+            &RunRecord::current(self.timings.clone()),
+        )?;
+        Ok(self.dir)
+    }
+}
