@@ -369,29 +369,35 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
     Ok(0)
 }
 
-/// The main job: the Cornell box solved bounce by bounce, the per-bounce
-/// table (share of the energy, cumulative error of Σ Kⁱ Le against LU),
-/// images and JSON in `dir`.
+/// The main job: the Cornell box solved bounce by bounce — the per-bounce
+/// table (share of the energy, cumulative error of Σ Kⁱ Le against LU), the
+/// bounce decomposition from the operator and the path tracer side by side,
+/// the convergence of Σ Kⁱ Le, the discrete cross-check — written to `dir`
+/// with the self-contained page `dir/report.html`.
 pub fn main_job(dir: &Path) -> Result<i32> {
+    use neumann::plot::{line_chart, Axes, Series};
+    use neumann::report::{
+        bounce_decomposition, write_contact_sheet, write_report_html, DecompositionConfig, Section,
+    };
+    let t_start = std::time::Instant::now();
     let scene = load_scene("cornell", &[], false)?;
-    let op_cfg = OperatorConfig::default();
-    let prep = prepare(
-        &scene,
-        Discretisation::Count(1000),
-        &op_cfg,
-        Solver::Lu,
-        true,
-    )?;
-    let k_max = 16;
+    create_dir(dir)?;
+    // 1. Operator and path tracer, bounce by bounce.
+    let dcfg = DecompositionConfig::main_job();
+    let d = bounce_decomposition(&scene, &dcfg, true)?;
+    let prep = &d.prep;
+    let k_max = dcfg.max_bounce;
     let cfg = SolveConfig {
         solver: Solver::Neumann,
         bounces: k_max,
         ..Default::default()
     };
-    let (report, json) = solve_prepared(&scene, &prep, &cfg, &op_cfg)?;
-    let lu = neumann::solve::solve(
+    let op_cfg = OperatorConfig::default();
+    let (report, json) = solve_prepared(&scene, prep, &cfg, &op_cfg)?;
+    let lu = neumann::solve::solve_with_direct(
         &prep.op,
         &prep.le,
+        &prep.direct,
         &prep.spectral_radius,
         &SolveConfig {
             solver: Solver::Lu,
@@ -399,19 +405,28 @@ pub fn main_job(dir: &Path) -> Result<i32> {
             ..cfg
         },
     )?;
-    // Table: share of energy (power Φ = Σ Aᵢ π Lᵢ, summed over channels) and
+    // 2. The table: share of energy (power Φ = Σ Aᵢ π Lᵢ over channels) and
     // the cumulative error ‖Sₙ − L_LU‖/‖L_LU‖ (area-weighted L2).
     let area = &prep.op.area;
+    let diff_norm = |a: &[[f64; 3]], b: &[[f64; 3]]| {
+        area_norm(
+            area,
+            &a.iter()
+                .zip(b)
+                .map(|(x, y)| [x[0] - y[0], x[1] - y[1], x[2] - y[2]])
+                .collect::<Vec<_>>(),
+        )
+    };
     let power = |x: &[[f64; 3]]| {
         x.iter()
             .zip(area)
             .map(|(v, a)| a * (v[0] + v[1] + v[2]))
             .sum::<f64>()
     };
-    let p_total = power(&lu.total);
-    let lu_norm = area_norm(area, &lu.total);
+    let (p_total, lu_norm) = (power(&lu.total), area_norm(area, &lu.total));
     let mut partial = vec![[0.0; 3]; prep.patches.len()];
     let mut rows = Vec::new();
+    let mut table = Vec::new();
     println!(
         "Cornell box, {} patches, ρ(K) = {:.6} (T in {:.2} s)",
         prep.patches.len(),
@@ -422,36 +437,30 @@ pub fn main_job(dir: &Path) -> Result<i32> {
         "{:>6} {:>14} {:>22}",
         "bounce", "energy share", "‖Σ_{k≤n} Lk − L‖/‖L‖"
     );
+    let mut errors = Vec::new();
     for (k, term) in report.bounces.iter().enumerate() {
         for (s, t) in partial.iter_mut().zip(term) {
             for c in 0..3 {
                 s[c] += t[c];
             }
         }
-        let diff: Vec<[f64; 3]> = partial
-            .iter()
-            .zip(&lu.total)
-            .map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]])
-            .collect();
         let share = power(term) / p_total;
-        let err = area_norm(area, &diff) / lu_norm;
+        let err = diff_norm(&partial, &lu.total) / lu_norm;
+        errors.push(err);
         println!("{k:>6} {:>13.4}% {err:>22.3e}", 100.0 * share);
-        rows.push(serde_json::json!({"bounce": k, "energy_share": share, "cumulative_error": err}));
+        rows.push(serde_json::json!({"bounce": k, "energy_share": share, "cumulative_error": err, "path_tracer_share": d.pt_share.get(k)}));
+        table.push(vec![
+            k.to_string(),
+            format!("{:.4}%", 100.0 * share),
+            format!("{:.4}%", 100.0 * d.pt_share.get(k).copied().unwrap_or(0.0)),
+            format!("{err:.3e}"),
+        ]);
     }
-    let agree = area_norm(
-        area,
-        &report
-            .total
-            .iter()
-            .zip(&lu.total)
-            .map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]])
-            .collect::<Vec<_>>(),
-    ) / lu_norm;
+    let agree = diff_norm(&report.total, &lu.total) / lu_norm;
     println!(
         "Neumann to convergence ({} terms) vs LU: {agree:.2e} relative",
         report.iterations + 1
     );
-    create_dir(dir)?;
     write_json(&dir.join("solve.json"), &json)?;
     write_json(&dir.join("bounce_table.json"), &rows)?;
     write_camera_views(
@@ -461,13 +470,124 @@ pub fn main_job(dir: &Path) -> Result<i32> {
         &report.total,
         dir,
     )?;
+    // 3. Figures: the contact sheet and the convergence of Σ Kⁱ Le.
+    let sheet_rows: Vec<usize> = (0..=8).chain(std::iter::once(k_max)).collect();
+    write_contact_sheet(&dir.join("contact_sheet.png"), &d, &sheet_rows)?;
+    let rho = prep.spectral_radius.max();
+    line_chart(
+        &dir.join("convergence"),
+        &Axes {
+            title: format!(
+                "Cornell box: convergence of Σ Kⁱ Le ({} patches)",
+                prep.patches.len()
+            ),
+            x_label: "terms n".into(),
+            y_label: "‖Sₙ − L‖ / ‖L‖".into(),
+            log_x: false,
+            log_y: true,
+        },
+        &[
+            Series::new(
+                "‖Sₙ − L_LU‖/‖L_LU‖ (area-weighted L2)",
+                errors
+                    .iter()
+                    .enumerate()
+                    .map(|(n, &e)| (n as f64, e))
+                    .collect(),
+            ),
+            Series::reference(
+                format!("ρ(K)ⁿ⁺¹ · c, ρ(K) = {rho:.4}"),
+                (0..errors.len())
+                    .map(|n| (n as f64, errors[0] * rho.powi(n as i32)))
+                    .collect(),
+            ),
+        ],
+    )?;
+    // 4. The discrete cross-check (the operator with accurate visibility).
+    let t_cc = std::time::Instant::now();
+    let mut cc_cfg = OperatorConfig::default();
+    cc_cfg.visibility.rays = 4096;
+    let cc_prep = prepare(
+        &scene,
+        Discretisation::Count(200),
+        &cc_cfg,
+        Solver::Neumann,
+        true,
+    )?;
+    let cc_terms =
+        neumann::solve::bounce_terms_with_direct(&cc_prep.op, &cc_prep.le, &cc_prep.direct, 5);
+    let tcfg = neumann::trace::TraceConfig {
+        mode: neumann::trace::Mode::Discrete,
+        max_bounces: 5,
+        seed: 1,
+        ..Default::default()
+    };
+    let samples = 32000;
+    let mc = neumann::trace::probe::probe_patches(
+        &neumann::trace::Tracer::new(&scene, &cc_prep.patches, tcfg),
+        samples,
+        true,
+    );
+    let checked: Vec<usize> = (0..=5).collect();
+    let cc = neumann::verify::cross_check(&cc_terms, &mc, "discrete", 0.01, &checked);
+    let t_cc = t_cc.elapsed().as_secs_f64();
+    println!(
+        "discrete cross-check, {} patches × {samples} paths:",
+        cc_prep.patches.len()
+    );
+    print_crosscheck_table(&cc, &checked);
+    println!("verdict: {}", if cc.pass { "PASS" } else { "FAIL" });
+    write_json(&dir.join("crosscheck.json"), &cc)?;
+    // 5. The report page.
     let mut timings = BTreeMap::new();
     timings.insert("form_factors".to_string(), prep.t_form_factors);
     timings.insert("solve".to_string(), report.seconds);
     timings.insert("lu".to_string(), lu.seconds);
+    timings.insert("render".to_string(), d.seconds[2]);
+    timings.insert("crosscheck".to_string(), t_cc);
+    timings.insert("total".to_string(), t_start.elapsed().as_secs_f64());
+    let verdict = if cc.pass {
+        "<span class=\"pass\">PASS</span>"
+    } else {
+        "<span class=\"fail\">FAIL</span>"
+    };
+    let cc_rows = cc
+        .bounces
+        .iter()
+        .map(|b| {
+            vec![
+                b.k.to_string(),
+                format!("{:.2}", b.chi2),
+                b.dof.to_string(),
+                format!("{:.4}", b.p_value),
+                format!("{:.3}", b.max_abs_z),
+                format!("{:.3}%", 100.0 * b.frac_z_above_3),
+                b.untestable.to_string(),
+                if b.pass { "pass".into() } else { "FAIL".into() },
+            ]
+        })
+        .collect();
+    let timing_rows = timings
+        .iter()
+        .map(|(k, v)| vec![k.clone(), format!("{v:.2} s")])
+        .collect();
+    let sections = vec![
+        Section::Text("What this is".into(), format!("The Cornell box (Mitsuba 3's <code>cornell_box()</code>) cut into {} patches; K = R∘T built explicitly (ρ(K) = {rho:.4}); the Neumann series Σ Kᵏ Le summed term by term and each term rendered from the operator and from the path tracer ({} spp, {:.2} M paths/s) side by side. Neumann to convergence agrees with LU to {agree:.1e}.", prep.patches.len(), dcfg.spp, d.paths_per_s / 1e6)),
+        Section::Image("Bounce decomposition (each row exposed so the operator's mean is mid-grey)".into(), dir.join("contact_sheet.png")),
+        Section::Table("Energy per bounce".into(), vec!["k".into(), "share (operator)".into(), "share (path tracer)".into(), "‖Σ_{k≤n} Lₖ − L‖/‖L‖".into()], table),
+        Section::Image("Convergence of Σ Kⁱ Le".into(), dir.join("convergence.png")),
+        Section::Table(format!("Discrete cross-check: {} patches × {samples} paths, α = 0.01 — verdict {}", cc_prep.patches.len(), if cc.pass { "PASS" } else { "FAIL" }), vec!["k".into(), "χ²".into(), "dof".into(), "p".into(), "max |z|".into(), "|z| > 3".into(), "untestable".into(), "verdict".into()], cc_rows),
+        Section::Text("Verdict".into(), format!("The path tracer's discrete chain estimates (Kᵏ Le)ᵢ exactly; the comparison per patch, channel and bounce {verdict}.")),
+        Section::Table("Timings".into(), vec!["stage".into(), "wall time".into()], timing_rows),
+    ];
+    write_report_html(
+        &dir.join("report.html"),
+        "neumann — the Cornell box, bounce by bounce",
+        &sections,
+    )?;
     write_json(&dir.join("run.json"), &RunRecord::current(timings))?;
-    println!("wrote {}/", dir.display());
-    Ok(0)
+    println!("wrote {}/ (report.html)", dir.display());
+    Ok(if cc.pass { 0 } else { 1 })
 }
 
 fn cmd_render(a: RenderArgs) -> Result<i32> {

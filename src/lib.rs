@@ -43,6 +43,7 @@ pub mod operator;
 pub mod output;
 pub mod patches;
 pub mod plot;
+pub mod report;
 pub mod run;
 pub mod sampling;
 pub mod scene;

@@ -609,4 +609,19 @@ fn main_job_writes_the_cornell_bounce_decomposition() {
         image_mean(&px).iter().all(|m| *m > 0.0),
         "total image is black"
     );
+    // The report page (issue: experiments): self-contained, with the
+    // contact sheet, the convergence plot, the cross-check verdict, timings.
+    let html = std::fs::read_to_string(out.join("report.html")).expect("out/report.html");
+    assert!(
+        html.matches("data:image/png;base64,").count() >= 2,
+        "contact sheet and convergence plot embedded"
+    );
+    assert!(
+        html.contains("Discrete cross-check") && html.contains("verdict PASS"),
+        "cross-check verdict"
+    );
+    assert!(html.contains("Timings"));
+    assert!(!html.contains("http://") && !html.contains("https://") && !html.contains("<script"));
+    let cc = read_json(&out.join("crosscheck.json"));
+    assert_eq!(cc["pass"], serde_json::Value::Bool(true));
 }

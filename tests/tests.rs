@@ -27,6 +27,7 @@ mod common;
 
 mod bad_input;
 mod cli;
+mod experiments_e01;
 mod form_factors;
 mod furnace;
 mod invariants;

@@ -168,20 +168,8 @@ where
         .y_label_area_size(78)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| e.to_string())?;
-    let fmt_x = |v: &f64| {
-        if axes.log_x {
-            format!("1e{:.1}", v)
-        } else {
-            format!("{v:.3}")
-        }
-    };
-    let fmt_y = |v: &f64| {
-        if axes.log_y {
-            format!("1e{:.1}", v)
-        } else {
-            format!("{v:.3}")
-        }
-    };
+    let fmt_x = |v: &f64| tick_label(*v, axes.log_x);
+    let fmt_y = |v: &f64| tick_label(*v, axes.log_y);
     chart
         .configure_mesh()
         .x_desc(&axes.x_label)
@@ -227,6 +215,18 @@ where
     Ok(())
 }
 
+/// A tick label: 10^v on a log axis (as 3.2e-2), else v without trailing zeros.
+fn tick_label(v: f64, log: bool) -> String {
+    if log {
+        format!("{:.1e}", 10f64.powf(v))
+    } else if v.abs() >= 1e4 || (v != 0.0 && v.abs() < 1e-3) {
+        format!("{v:.1e}")
+    } else {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
 /// Linear → 8-bit sRGB with an exposure scale.
 pub fn to_srgb8(x: f32, exposure: f32) -> u8 {
     let x = (x * exposure).clamp(0.0, 1.0);
@@ -258,7 +258,7 @@ pub fn contact_sheet(
         .max()
         .unwrap_or(0)
         .max(col_labels.len()) as u32;
-    let (left, top, gap) = (150u32, 34u32, 4u32);
+    let (left, top, gap) = (230u32, 34u32, 4u32);
     let (w, h) = (
         left + ncols * (tw + gap),
         top + rows.len() as u32 * (th + gap),
