@@ -3,7 +3,8 @@
 //! The Cornell box's terms Lₖ = Kᵏ Le for k = 0..8 (…16) and their partial
 //! sums Σ_{k≤n} Lₖ, from the operator (camera view of the patch values) and
 //! from the path tracer (continuous mode, per-bounce bins) side by side as
-//! one contact sheet, with each bounce's share of the energy.
+//! one contact sheet, with each bounce's share of the energy. Any scene with
+//! a camera: `--scene FILE|NAME` (default the Cornell box).
 //!
 //! Writes results/e01_bounce_decomposition/: config.json, run.json,
 //! results.csv (metrics `energy_share` for solver `operator` and
@@ -40,7 +41,9 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
     };
     cfg.seed = args.seed;
     let mut dir = RunDir::create("e01_bounce_decomposition", args, &cfg)?;
-    let scene = neumann::scene::load_scene("cornell", &[], false)?;
+    // `--scene S` decomposes any scene with a camera; the tests pass none.
+    let scene_name = if cfg!(test) { "cornell".to_string() } else { neumann::experiment::scene_arg("cornell") };
+    let scene = neumann::scene::load_scene(&scene_name, &[], false)?;
     let d = dir.time("decomposition", || {
         bounce_decomposition(&scene, &cfg, false)
     })?;
@@ -66,7 +69,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
     for (method, shares) in [("operator", &d.op_share), ("path_tracer", &d.pt_share)] {
         for (k, &v) in shares.iter().enumerate() {
             dir.push(Row {
-                scene: "cornell".into(),
+                scene: scene_name.clone(),
                 n_patches: Some(n),
                 solver: method.into(),
                 bounce: Some(k),
@@ -79,7 +82,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
     }
     for (k, &e) in d.partial_sum_error.iter().enumerate() {
         dir.push(Row {
-            scene: "cornell".into(),
+            scene: scene_name.clone(),
             n_patches: Some(n),
             solver: "operator".into(),
             bounce: Some(k),
@@ -97,7 +100,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
     line_chart(
         &dir.dir.join("energy_share"),
         &Axes {
-            title: "Cornell box: share of the energy per bounce".into(),
+            title: format!("{scene_name}: share of the energy per bounce"),
             x_label: "bounce k".into(),
             y_label: "share".into(),
             log_x: false,

@@ -44,15 +44,28 @@ pub fn parse_args(name: &str) -> Result<ExperimentArgs> {
                     .and_then(|s| s.parse().ok())
                     .ok_or_else(|| Error::config("--seed", "needs a non-negative integer"))?
             }
+            // Read by scene_arg (experiments that take any scene).
+            "--scene" => {
+                it.next()
+                    .ok_or_else(|| Error::config("--scene", "needs a scene file or built-in name"))?;
+            }
             other => {
                 return Err(Error::config(
                     other,
-                    format!("unknown flag; {name} takes --quick, --out DIR, --seed N"),
+                    format!("unknown flag; {name} takes --quick, --out DIR, --seed N (and --scene S where it says so)"),
                 ))
             }
         }
     }
     Ok(a)
+}
+
+/// The `--scene S` flag (a scene file or built-in name), or `default`.
+pub fn scene_arg(default: &str) -> String {
+    let args: Vec<String> = std::env::args().collect();
+    args.windows(2)
+        .find(|w| w[0] == "--scene")
+        .map_or_else(|| default.to_string(), |w| w[1].clone())
 }
 
 /// One observation of `results.csv`.
