@@ -738,6 +738,15 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
         dashed: true,
         markers: true,
     });
+    // Errors much below the reference's own difference from the tracer are
+    // not resolved: draw that level.
+    let (t_lo, t_hi) = points.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| {
+        (a.min(p.seconds), b.max(p.seconds))
+    });
+    series.push(Series::reference(
+        "reference vs long path-tracer run",
+        vec![(t_lo, check.rel_diff), (t_hi, check.rel_diff)],
+    ));
     line_chart(
         &rd.dir.join("speed_vs_accuracy"),
         &Axes {

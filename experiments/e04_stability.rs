@@ -424,13 +424,15 @@ fn part_albedo(
     let mut out = Vec::new();
     for &a in &c.albedos {
         let scene = builtin::furnace(grey(a), grey(1.0));
-        let prep = prepare(
-            &scene,
-            Discretisation::Count(c.patches),
-            &tight(),
-            Solver::Neumann,
-            false,
-        )?;
+        let prep = rd.time("a_prepare", || {
+            prepare(
+                &scene,
+                Discretisation::Count(c.patches),
+                &tight(),
+                Solver::Neumann,
+                false,
+            )
+        })?;
         let n = prep.patches.len();
         let scfg = SolveConfig {
             solver: Solver::Neumann,
@@ -616,7 +618,10 @@ fn part_quadrature(
                 max_iterations: 10_000_000,
                 ..Default::default()
             };
-            let (refused, outcome) = match solve(&prep.op, &prep.le, &prep.spectral_radius, &cfg) {
+            let solved = rd.time("b_solve", || {
+                solve(&prep.op, &prep.le, &prep.spectral_radius, &cfg)
+            });
+            let (refused, outcome) = match solved {
                 Err(e) => (true, e.to_string()),
                 Ok(r) => (
                     false,

@@ -438,8 +438,8 @@ fn write_study(
         &out.join(&sheet),
         &[
             format!("{} spp", study.equal_spp),
-            "equal time".into(),
-            "reference".into(),
+            "eq. time".into(),
+            "ref.".into(),
         ],
         &rows,
         exposure,

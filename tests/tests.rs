@@ -28,6 +28,8 @@ mod common;
 mod bad_input;
 mod cli;
 mod experiments_e01;
+mod experiments_e06;
+mod experiments_e07;
 mod form_factors;
 mod furnace;
 mod invariants;
