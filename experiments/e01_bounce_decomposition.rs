@@ -42,7 +42,11 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
     cfg.seed = args.seed;
     let mut dir = RunDir::create("e01_bounce_decomposition", args, &cfg)?;
     // `--scene S` decomposes any scene with a camera; the tests pass none.
-    let scene_name = if cfg!(test) { "cornell".to_string() } else { neumann::experiment::scene_arg("cornell") };
+    let scene_name = if cfg!(test) {
+        "cornell".to_string()
+    } else {
+        neumann::experiment::scene_arg("cornell")
+    };
     let scene = neumann::scene::load_scene(&scene_name, &[], false)?;
     let d = dir.time("decomposition", || {
         bounce_decomposition(&scene, &cfg, false)

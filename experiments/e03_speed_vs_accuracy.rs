@@ -26,8 +26,16 @@
 //! is checked against a long continuous path-tracer run; the summary reports
 //! their difference and the part of it the tracer's standard error explains
 //! (the reference still carries its own discretisation error, which the
-//! continuous tracer does not have). The Pareto front over (a)–(d) (points
-//! no other point beats in both time and error) is its own series.
+//! continuous tracer does not have: measured in the quick setting at
+//! ≈ 2.2e-3 against a tracer standard error of ≈ 4e-4, so errors much
+//! below ≈ 2e-3 are not resolved by this reference; the figure draws that
+//! level). Every point therefore also carries `error_vs_tracer`, its error
+//! against the long tracer run, and the tracer's convergence rate
+//! (`pt_slope`) is fitted on that one, since the operator reference's floor
+//! is not the tracer's. The Pareto front over (a)–(d) (points no other
+//! point beats in both time and error against the reference) is its own
+//! series; the summary also gives the front for the errors against the
+//! tracer run, which does not favour the operator's discretisation.
 //!
 //! Writes into `results/e03_speed_vs_accuracy/` (or `--out DIR`):
 //! `config.json`, `run.json`, `results.csv` (every point: seconds and error
@@ -58,6 +66,8 @@ use rayon::prelude::*;
 use std::time::Instant;
 
 const NAME: &str = "e03_speed_vs_accuracy";
+
+type BoxError = Box<dyn std::error::Error>;
 
 /// Settings of the experiment.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -101,7 +111,7 @@ impl Config {
             fixed_patches: 100,
             mc_rays: vec![16, 64, 256, 1024],
             ref_patches: 400,
-            check_spp: 4096,
+            check_spp: 16384,
             ..Config::full()
         }
     }
@@ -116,7 +126,7 @@ impl Config {
             fixed_patches: 200,
             order_scales: vec![1.0, 2.0, 3.0, 5.0],
             vis_rays: vec![4, 16, 64, 256],
-            mc_rays: vec![16, 64, 256, 1024, 4096],
+            mc_rays: vec![16, 64, 256, 1024, 4096, 16384],
             solver_tols: vec![1e-2, 1e-4, 1e-6, 1e-9],
             solve_tol: 1e-10,
             ref_patches: 1600,
@@ -129,7 +139,7 @@ impl Config {
                 rays: 1024,
                 ..VisibilityConfig::default()
             },
-            check_spp: 65536,
+            check_spp: 131072,
         }
     }
 }
@@ -191,8 +201,19 @@ pub struct Summary {
     pub pareto: Vec<(f64, f64)>,
     /// The method and setting of each Pareto point.
     pub pareto_labels: Vec<String>,
-    /// Least-squares slope of ln(error) against ln(spp) of the path tracer.
+    /// The Pareto front when errors are taken against the long tracer run
+    /// (`error_vs_tracer`): (seconds, error), time increasing.
+    pub pareto_vs_tracer: Vec<(f64, f64)>,
+    /// Its method and setting labels.
+    pub pareto_vs_tracer_labels: Vec<String>,
+    /// Least-squares slope of ln(error) against ln(spp) of the path tracer,
+    /// the error taken against the long tracer run: the rate of its noise.
+    /// (Against the operator reference the curve flattens at the
+    /// reference's own discretisation error, `reference.rel_diff`, which is
+    /// not the tracer's.)
     pub pt_slope: f64,
+    /// The same slope with the error against the operator reference.
+    pub pt_slope_vs_reference: f64,
     /// (patches, error) of the operator at default settings, (b).
     pub op_by_patches: Vec<(usize, f64)>,
 }
@@ -289,18 +310,18 @@ fn probe_total(tracer: &Tracer, spp: usize) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
         .unzip()
 }
 
-/// Points of `pts` that no other point beats in both time and error, by
-/// time increasing (so their errors decrease).
-fn pareto_front(pts: &[Point]) -> Vec<&Point> {
-    let mut sorted: Vec<&Point> = pts.iter().filter(|p| p.error.is_finite()).collect();
+/// Points of `pts` that no other point beats in both time and the error
+/// `err`, by time increasing (so their errors decrease).
+fn pareto_front(pts: &[Point], err: fn(&Point) -> f64) -> Vec<&Point> {
+    let mut sorted: Vec<&Point> = pts.iter().filter(|p| err(p).is_finite()).collect();
     sorted.sort_by(|a, b| {
         a.seconds
             .total_cmp(&b.seconds)
-            .then(a.error.total_cmp(&b.error))
+            .then(err(a).total_cmp(&err(b)))
     });
     let mut front: Vec<&Point> = Vec::new();
     for p in sorted {
-        if front.last().is_none_or(|q| p.error < q.error) {
+        if front.last().is_none_or(|q| err(p) < err(q)) {
             front.push(p);
         }
     }
@@ -326,7 +347,7 @@ fn operator_point(
     n: usize,
     op_cfg: &OperatorConfig,
     tol: f64,
-) -> Result<(f64, Vec<[f64; 3]>), Box<dyn std::error::Error>> {
+) -> Result<(f64, Vec<[f64; 3]>), BoxError> {
     let t0 = Instant::now();
     let prep = prepare(
         scene,
@@ -351,7 +372,7 @@ fn operator_point(
 }
 
 /// Runs the experiment (see the module docs).
-pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>> {
+pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
     let cfg = if args.quick {
         Config::quick()
     } else {
@@ -538,6 +559,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
     // (a) The path tracer over samples per patch (RMS over replicates).
     let mut points = Vec::new();
     let mut pt_fit = Vec::new();
+    let mut pt_fit_ref = Vec::new();
     for &spp in &cfg.pt_spp {
         let (mut secs, mut sq, mut sq_t) = (0.0, 0.0, 0.0);
         for rep in 0..cfg.pt_replicates {
@@ -558,11 +580,13 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
             error: sq.sqrt(),
             error_vs_tracer: sq_t.sqrt(),
         };
-        pt_fit.push(((spp as f64).ln(), p.error.ln()));
+        pt_fit.push(((spp as f64).ln(), p.error_vs_tracer.ln()));
+        pt_fit_ref.push(((spp as f64).ln(), p.error.ln()));
         push(&mut rd, &p);
         points.push(p);
     }
     let pt_slope = ls_slope(&pt_fit);
+    let pt_slope_vs_reference = ls_slope(&pt_fit_ref);
 
     // (b) The operator over patch counts, default settings.
     let mut op_by_patches = Vec::new();
@@ -693,7 +717,32 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
     }
 
     // The Pareto front of (a)–(d).
-    let front = pareto_front(&points);
+    let front = pareto_front(&points, |p| p.error);
+    let front_t = pareto_front(&points, |p| p.error_vs_tracer);
+    let pareto_vs_tracer: Vec<(f64, f64)> = front_t
+        .iter()
+        .map(|p| (p.seconds, p.error_vs_tracer))
+        .collect();
+    let pareto_vs_tracer_labels: Vec<String> = front_t
+        .iter()
+        .map(|p| format!("{} [{}]", p.method, p.setting))
+        .collect();
+    for (k, p) in front_t.iter().enumerate() {
+        for (m, v) in [
+            ("pareto_vs_tracer_seconds", p.seconds),
+            ("pareto_vs_tracer_rel_err", p.error_vs_tracer),
+        ] {
+            rd.push(Row {
+                scene: "cornell".into(),
+                n_patches: Some(p.n_patches),
+                solver: format!("{} [{}]", p.method, p.setting),
+                patch: Some(k),
+                metric: m.into(),
+                value: v,
+                ..Row::default()
+            });
+        }
+    }
     let pareto: Vec<(f64, f64)> = front.iter().map(|p| (p.seconds, p.error)).collect();
     let pareto_labels: Vec<String> = front
         .iter()
@@ -790,7 +839,10 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
         solvers,
         pareto,
         pareto_labels,
+        pareto_vs_tracer,
+        pareto_vs_tracer_labels,
         pt_slope,
+        pt_slope_vs_reference,
         op_by_patches,
     };
     rd.push(Row {
@@ -800,6 +852,13 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
         value: summary.pt_slope,
         ..Row::default()
     });
+    rd.push(Row {
+        scene: "cornell".into(),
+        solver: "path tracer".into(),
+        metric: "slope_ln_err_vs_reference_vs_ln_spp".into(),
+        value: summary.pt_slope_vs_reference,
+        ..Row::default()
+    });
     write_json(&rd.dir.join("summary.json"), &summary)?;
     rd.finish()?;
     Ok(summary)
@@ -807,7 +866,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
 
 fn main() {
     let result = parse_args(NAME)
-        .map_err(|e| Box::new(e) as Box<dyn std::error::Error>)
+        .map_err(|e| Box::new(e) as BoxError)
         .and_then(|a| run(&a));
     let s = match result {
         Ok(s) => s,
@@ -833,11 +892,15 @@ fn main() {
         );
     }
     println!(
-        "\npath tracer: slope of ln(error) vs ln(spp) = {:.3}",
-        s.pt_slope
+        "\npath tracer: slope of ln(error) vs ln(spp) = {:.3} against the long tracer run, {:.3} against the operator reference",
+        s.pt_slope, s.pt_slope_vs_reference
     );
     println!("Pareto front (seconds, error):");
     for ((t, e), l) in s.pareto.iter().zip(&s.pareto_labels) {
+        println!("  {t:>10.4} {e:>10.3e}  {l}");
+    }
+    println!("Pareto front with errors against the long tracer run:");
+    for ((t, e), l) in s.pareto_vs_tracer.iter().zip(&s.pareto_vs_tracer_labels) {
         println!("  {t:>10.4} {e:>10.3e}  {l}");
     }
 }

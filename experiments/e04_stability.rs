@@ -46,7 +46,9 @@ use neumann::plot::{line_chart, Axes, Series};
 use neumann::run::prepare;
 use neumann::sampling::Pcg32;
 use neumann::scene::{builtin, load_scene, PointLight, Scene, Shape};
-use neumann::solve::{bounce_terms_with_direct, solve, SolveConfig, Solver};
+use neumann::solve::{
+    bounce_terms_with_direct, check_convergent, is_closed_unit_albedo, solve, SolveConfig, Solver,
+};
 use neumann::trace::probe::probe_patches;
 use neumann::trace::{DirectStrategy, Mode, PathStats, TraceConfig, Tracer};
 use neumann::verify::cross_check;
@@ -325,6 +327,8 @@ pub struct Summary {
     pub tiny_eps_acne_at_largest_scale: f64,
     /// Part (d).
     pub point_light: Vec<PointLightPoint>,
+    /// The operator's area-mean Lₖ of the cube per bounce (channel 0).
+    pub point_light_operator: Vec<f64>,
     /// Largest |estimate| of BRDF-only (cosine) sampling: exactly 0.
     pub brdf_only_point_light: f64,
     /// The exact E₁ of the cube, channel 0: (ρ/π) I (2π/3)/A.
@@ -613,21 +617,21 @@ fn part_quadrature(
                 .sum::<f64>()
                 / area_total
                 - 1.0;
-            let cfg = SolveConfig {
-                tol: 1e-6,
-                max_iterations: 10_000_000,
-                ..Default::default()
-            };
-            let solved = rd.time("b_solve", || {
-                solve(&prep.op, &prep.le, &prep.spectral_radius, &cfg)
-            });
-            let (refused, outcome) = match solved {
-                Err(e) => (true, e.to_string()),
-                Ok(r) => (
-                    false,
-                    format!("solved: {} terms, converged {}", r.iterations, r.converged),
-                ),
-            };
+            // The refusal test `solve` runs before iterating (the series
+            // itself, ~1.4e5 terms at ρ ≈ 0.9999, is part (a)'s subject).
+            let sr = &prep.spectral_radius;
+            let (refused, outcome) =
+                match check_convergent(sr, is_closed_unit_albedo(&prep.op, 1e-3)) {
+                    Err(e) => (true, e.to_string()),
+                    Ok(()) => (
+                        false,
+                        format!(
+                            "accepted: ρ(K) = {:.7} < 1, about {:.0} terms to 1e-6",
+                            sr.max(),
+                            (1e-6f64).ln() / sr.max().ln()
+                        ),
+                    ),
+                };
             let p = QuadraturePoint {
                 label: label.clone(),
                 order,
@@ -791,7 +795,7 @@ fn part_point_light(
     c: &PointLightConfig,
     seed: u64,
     rd: &mut RunDir,
-) -> Result<Vec<PointLightPoint>, Box<dyn Error>> {
+) -> Result<(Vec<PointLightPoint>, Vec<f64>), Box<dyn Error>> {
     let mut scene = builtin::furnace(grey(c.albedo), grey(0.0));
     scene.point_lights.push(PointLight {
         position: DVec3::ZERO,
@@ -809,11 +813,13 @@ fn part_point_light(
     let area: Vec<f64> = prep.patches.patches.iter().map(|p| p.area).collect();
     let a_total: f64 = area.iter().sum();
     let n = Some(prep.patches.len());
+    let mut operator = Vec::new();
     for (k, t) in terms.iter().enumerate() {
         let m = t.iter().zip(&area).map(|(v, a)| v[0] * a).sum::<f64>() / a_total;
         let mut r = row("point_light_operator", "point_cube", n, "area_mean", m);
         r.bounce = Some(k);
         rd.push(r);
+        operator.push(m);
     }
     let mut out = Vec::new();
     for (strategy, label) in [
@@ -882,7 +888,7 @@ fn part_point_light(
             bounce1_pass: b1.pass,
         });
     }
-    Ok(out)
+    Ok((out, operator))
 }
 
 fn part_roulette(
@@ -1056,8 +1062,12 @@ fn plots(dir: &std::path::Path, s: &Summary) -> Result<(), Box<dyn Error>> {
         })
         .collect();
     series.push(Series::reference(
-        "exact E₁",
-        vec![(1.0, s.point_light_exact), (1.0, 0.0)],
+        "operator Lₖ (E₁ at k = 1)",
+        s.point_light_operator
+            .iter()
+            .enumerate()
+            .map(|(k, &m)| (k as f64, m))
+            .collect(),
     ));
     line_chart(
         &dir.join("d_point_light"),
@@ -1119,7 +1129,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn Error>> {
     let [singular, divergent] = part_refusals(&mut rd)?;
     let quadrature = part_quadrature(&cfg.quadrature, &mut rd)?;
     let acne = part_acne(&cfg.acne, seed, &mut rd);
-    let point_light = part_point_light(&cfg.point_light, seed, &mut rd)?;
+    let (point_light, point_light_operator) = part_point_light(&cfg.point_light, seed, &mut rd)?;
     let roulette = part_roulette(&cfg.roulette, seed, &mut rd)?;
 
     let coarse_row_sum_excess = quadrature
@@ -1167,6 +1177,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn Error>> {
         robust_acne_by_scale,
         tiny_eps_acne_at_largest_scale,
         point_light,
+        point_light_operator,
         brdf_only_point_light,
         point_light_exact,
         roulette,
@@ -1207,7 +1218,7 @@ fn print_summary(s: &Summary) {
             p.energy_gain,
             p.corner_rel_error,
             p.spectral_radius,
-            if p.refused { "REFUSED" } else { "solved" }
+            if p.refused { "REFUSED" } else { "accepted" }
         );
     }
     println!("(c) shadow acne fraction");

@@ -46,9 +46,15 @@ pub struct Config {
     pub samples: usize,
     /// Bounces compared, k = 0..=bounces.
     pub bounces: usize,
-    /// Shadow segments per partly visible pair (×16 for emitter pairs): the
-    /// operator must be more accurate than the tracer it is compared with.
+    /// Shadow segments per partly visible pair: the operator must be more
+    /// accurate than the tracer it is compared with.
     pub visibility_rays: usize,
+    /// Multiplier of `visibility_rays` for pairs with an emitter: those
+    /// alone make bounce 1, the exact comparison. Measured 2026-12-12 at 62
+    /// patches × 8000 paths: 256 × 16 segments fail bounce 1's χ² (p =
+    /// 3e-4, the operator's visibility noise), × 64 pass narrowly (p =
+    /// 0.013 against 0.0025), × 256 pass clearly (p = 0.13).
+    pub emitter_boost: usize,
     /// Family-wise false-alarm rate of the bounce-0/1 verdict.
     pub alpha: f64,
 }
@@ -61,6 +67,7 @@ impl Config {
             samples: 8000,
             bounces: 5,
             visibility_rays: 256,
+            emitter_boost: 256,
             alpha: 0.01,
         }
     }
@@ -157,6 +164,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn Error>> {
         ..Default::default()
     };
     op_cfg.visibility.rays = cfg.visibility_rays;
+    op_cfg.visibility.emitter_boost = cfg.emitter_boost;
     let checked = [0, 1];
     let mut levels = Vec::new();
     for &n_req in &cfg.levels {
@@ -189,13 +197,13 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn Error>> {
         let noise: Vec<f64> = (0..=cfg.bounces)
             .map(|k| {
                 let (mut se2, mut op2) = (0.0, 0.0);
-                for i in 0..n {
+                for (se, op) in mc.stderr.iter().zip(&terms[k]) {
                     for c in 0..3 {
-                        let s = mc.stderr[i][k][c];
+                        let s = se[k][c];
                         if s.is_finite() {
                             se2 += s * s;
                         }
-                        op2 += terms[k][i][c].powi(2);
+                        op2 += op[c] * op[c];
                     }
                 }
                 if op2 > 0.0 {
@@ -223,7 +231,13 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn Error>> {
             "bounces01_pass",
             level.bounces01_pass as u8 as f64,
         ));
-        rd.push(row(n, None, cfg.samples, "seconds_operator", level.seconds[0]));
+        rd.push(row(
+            n,
+            None,
+            cfg.samples,
+            "seconds_operator",
+            level.seconds[0],
+        ));
         rd.push(row(n, None, cfg.samples, "seconds_probe", level.seconds[1]));
         for b in &report.bounces {
             let k = Some(b.k);
@@ -273,7 +287,11 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn Error>> {
         .map(|k| {
             Series::new(
                 format!("bounce {k}"),
-                summary.levels.iter().map(|l| (l.h, l.rel_diff[k])).collect(),
+                summary
+                    .levels
+                    .iter()
+                    .map(|l| (l.h, l.rel_diff[k]))
+                    .collect(),
             )
         })
         .collect();

@@ -33,7 +33,7 @@
 //! `reference_noise_rmse`), `summary.json`, `rmse_vs_spp.svg/.png` and
 //! `lights_rmse_vs_spp.svg/.png`, `direct_<method>_equal_spp.exr/.png`,
 //! `direct_<method>_equal_time.exr/.png`, `reference.exr/.png`,
-//! `lights_*` likewise, and the contact sheets `direct.png`, `lights.png`.
+//! `lights_*` likewise, and the contact sheets `direct.png`, `lights_sheet.png`.
 //!
 //! Regenerate: `cargo run --release --example e06_direct_lighting_strategies -- --quick`
 //! (or without `--quick` for the full run).

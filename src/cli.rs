@@ -339,7 +339,10 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
     let mut timings = BTreeMap::new();
     timings.insert("patches".to_string(), prep.t_patches);
     timings.insert("form_factors".to_string(), prep.t_form_factors);
-    write_json(&a.out.join("run.json"), &serde_json::json!({ "run": RunRecord::current(timings), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len() }))?;
+    write_json(
+        &a.out.join("run.json"),
+        &serde_json::json!({ "run": RunRecord::current(timings), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len() }),
+    )?;
     let rows = prep.op.t.row_sums();
     println!(
         "{}: {} patches, T in {:.2} s, row sums in [{:.6}, {:.6}], written to {}",

@@ -20,7 +20,14 @@
 //! - `trace`: the path tracer against exact furnace answers (probe and every
 //!   pixel, both modes), the Cornell discrete cross-check, calibration of
 //!   the error bars, power against planted faults (`--features faults`),
-//!   and bit-identical renders with 1 and 2 threads.
+//!   and bit-identical renders with 1 and 2 threads;
+//! - `experiments_e0N`: each experiment of experiments/ on its `--quick`
+//!   setting (the source is included with `#[path]` and its `run` called),
+//!   asserting the science: shares and partial sums (e01), fitted slopes
+//!   against log ρ and solver agreement (e02), a non-empty monotone Pareto
+//!   front (e03), acne, refusals and the point-light zero (e04), bounces 0–1
+//!   passing and k ≥ 2 shrinking under refinement (e05), MIS/light against
+//!   BRDF sampling (e06), RMSE ∝ N^(−1/2) (e07).
 
 #[macro_use]
 mod common;
@@ -28,6 +35,10 @@ mod common;
 mod bad_input;
 mod cli;
 mod experiments_e01;
+mod experiments_e02;
+mod experiments_e03;
+mod experiments_e04;
+mod experiments_e05;
 mod experiments_e06;
 mod experiments_e07;
 mod form_factors;

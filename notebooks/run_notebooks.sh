@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# Regenerates the --quick results the notebooks read and executes every
+# notebook top to bottom (nbclient, kernel python3, 300 s per cell).
+# Fails (non-zero exit) when an experiment or a notebook fails.
+#
+#   notebooks/run_notebooks.sh                 # install, run e01..e07 --quick, execute
+#   SKIP_EXPERIMENTS=1 notebooks/run_notebooks.sh   # only execute, on the results there are
+#   SKIP_INSTALL=1 ...                              # do not pip install
+#
+# Executed copies (with outputs) go to results/notebooks/; the notebooks in
+# notebooks/ stay as committed, outputs cleared.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+root="$(cd "$here/.." && pwd)"
+cd "$root"
+python="${PYTHON:-python3}"
+
+if [[ -z "${SKIP_INSTALL:-}" ]]; then
+    echo "== pip install -r notebooks/requirements.txt"
+    "$python" -m pip install --quiet -r "$here/requirements.txt"
+fi
+
+if [[ -z "${SKIP_EXPERIMENTS:-}" ]]; then
+    for name in e01_bounce_decomposition e02_neumann_convergence e03_speed_vs_accuracy \
+        e04_stability e05_mesh_refinement e06_direct_lighting_strategies e07_spp_convergence; do
+        echo "== cargo run --release --example $name -- --quick"
+        cargo run --release --quiet --example "$name" -- --quick
+    done
+fi
+
+echo "== executing notebooks"
+mkdir -p results/notebooks
+"$python" - "$here" "$root/results/notebooks" <<'PY'
+import sys, time
+from pathlib import Path
+import nbformat
+from nbclient import NotebookClient
+
+src, dst = Path(sys.argv[1]), Path(sys.argv[2])
+failed = []
+for path in sorted(src.glob("[0-9][0-9]_*.ipynb")):
+    nb = nbformat.read(path, as_version=4)
+    t0 = time.time()
+    try:
+        NotebookClient(nb, timeout=300, kernel_name="python3",
+                       resources={"metadata": {"path": str(src)}}).execute()
+        status = "ok"
+    except Exception as e:  # CellExecutionError, timeouts, a dead kernel
+        status = "FAILED"
+        failed.append(path.name)
+        print(f"{path.name}: {type(e).__name__}: {str(e)[-2000:]}", file=sys.stderr)
+    nbformat.write(nb, dst / path.name)
+    notes = sum(o.get("text", "").count("NOTE:") for c in nb.cells if c.cell_type == "code"
+                for o in c.get("outputs", []) if o.get("output_type") == "stream")
+    print(f"{path.name}: {status} in {time.time() - t0:.1f} s ({notes} notes) -> {dst / path.name}")
+if failed:
+    sys.exit(f"notebooks failed: {', '.join(failed)}")
+PY
