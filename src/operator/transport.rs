@@ -273,12 +273,19 @@ pub fn assemble_transport(
             bar.inc(1);
         });
     bar.finish_and_clear();
-    // Both triangles from G: F_ij = G/A_i, F_ji = G/A_j.
-    for i in 0..n {
-        for j in i + 1..n {
-            let g = data[i * n + j];
-            data[i * n + j] = g / patches.patches[i].area;
-            data[j * n + i] = g / patches.patches[j].area;
+    // Both triangles from G: F_ij = G/A_i, F_ji = G/A_j, in 64×64 tiles so
+    // the transposed writes stay in cache.
+    let inv_area: Vec<f64> = patches.patches.iter().map(|p| 1.0 / p.area).collect();
+    const TILE: usize = 64;
+    for bi in (0..n).step_by(TILE) {
+        for bj in (bi..n).step_by(TILE) {
+            for i in bi..(bi + TILE).min(n) {
+                for j in bj.max(i + 1)..(bj + TILE).min(n) {
+                    let g = data[i * n + j];
+                    data[i * n + j] = g * inv_area[i];
+                    data[j * n + i] = g * inv_area[j];
+                }
+            }
         }
     }
     let stats = AssemblyStats {
