@@ -815,7 +815,7 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
 fn print_crosscheck_table(report: &neumann::verify::CrossCheckReport, checked: &[usize]) {
     println!(
         "{:>3} {:>12} {:>7} {:>10} {:>8} {:>9} {:>9} {:>10}  verdict",
-        "k", "chi2", "dof", "p", "max|z|", "|z|>3", "mean z", "rel.diff"
+        "k", "chi2", "dof", "p", "max|z|", "|z|>3", "mean z", "rel.L2"
     );
     for b in &report.bounces {
         let verdict = if !checked.contains(&b.k) {
@@ -837,4 +837,5 @@ fn print_crosscheck_table(report: &neumann::verify::CrossCheckReport, checked: &
             b.rel_diff_debiased
         );
     }
+    println!("rel.L2: relative L2 difference with the Monte Carlo noise removed (in continuous mode, the discretisation error)");
 }
