@@ -13,7 +13,7 @@
 //! path_tracer_bounce_K.exr. Regenerate: `cargo run --release --example
 //! e01_bounce_decomposition -- [--quick]`.
 
-use neumann::experiment::{parse_args, ExperimentArgs, Row, RunDir};
+use neumann::experiment::{ExperimentArgs, Row, RunDir};
 use neumann::plot::{line_chart, Axes, Series};
 use neumann::report::{bounce_decomposition, write_contact_sheet, DecompositionConfig};
 
@@ -129,27 +129,18 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
 }
 
 fn main() {
-    let result = parse_args("e01_bounce_decomposition")
-        .map_err(|e| e.into())
-        .and_then(|a| run(&a));
-    match result {
-        Ok(s) => {
+    neumann::experiment::main_with("e01_bounce_decomposition", run, |s| {
+        println!(
+            "{:>3} {:>12} {:>12} {:>12}",
+            "k", "operator", "path tracer", "‖Sₖ−L‖/‖L‖"
+        );
+        for k in 0..s.operator_share.len() {
             println!(
-                "{:>3} {:>12} {:>12} {:>12}",
-                "k", "operator", "path tracer", "‖Sₖ−L‖/‖L‖"
+                "{k:>3} {:>11.4}% {:>11.4}% {:>12.3e}",
+                100.0 * s.operator_share[k],
+                100.0 * s.path_tracer_share[k],
+                s.partial_sum_error[k]
             );
-            for k in 0..s.operator_share.len() {
-                println!(
-                    "{k:>3} {:>11.4}% {:>11.4}% {:>12.3e}",
-                    100.0 * s.operator_share[k],
-                    100.0 * s.path_tracer_share[k],
-                    s.partial_sum_error[k]
-                );
-            }
         }
-        Err(e) => {
-            eprintln!("e01_bounce_decomposition: {e}");
-            std::process::exit(2);
-        }
-    }
+    });
 }

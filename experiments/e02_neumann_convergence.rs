@@ -30,7 +30,7 @@
 //! Regenerate: `cargo run --release --example e02_neumann_convergence`
 //! (add `--quick` for the CI setting, `--out DIR`, `--seed N`).
 
-use neumann::experiment::{parse_args, ExperimentArgs, Row, RunDir};
+use neumann::experiment::{ExperimentArgs, Row, RunDir};
 use neumann::operator::{Operator, OperatorConfig};
 use neumann::output::write_json;
 use neumann::patches::Discretisation;
@@ -474,60 +474,52 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
 }
 
 fn main() {
-    let result = parse_args(NAME)
-        .map_err(|e| Box::new(e) as Box<dyn std::error::Error>)
-        .and_then(|a| run(&a));
-    let s = match result {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("{NAME}: {e}");
-            std::process::exit(1);
-        }
-    };
-    println!("reference: {}", s.reference);
-    println!(
-        "{:<15} {:>6} {:>10} {:>11} {:>11} {:>8} {:>7} {:>10}",
-        "scene", "N", "rho(K)", "ln rho", "slope", "rel.diff", "terms", "final L2"
-    );
-    for c in &s.curves {
+    neumann::experiment::main_with(NAME, run, |s| {
+        println!("reference: {}", s.reference);
         println!(
-            "{:<15} {:>6} {:>10.6} {:>11.4e} {:>11.4e} {:>8.2e} {:>7}{} {:>10.2e}",
-            c.scene,
-            c.n_patches,
-            c.spectral_radius,
-            c.log_rho,
-            c.fitted_slope,
-            c.slope_rel_diff,
-            c.terms,
-            if c.cap_hit { "*" } else { " " },
-            c.final_error_l2
+            "{:<15} {:>6} {:>10} {:>11} {:>11} {:>8} {:>7} {:>10}",
+            "scene", "N", "rho(K)", "ln rho", "slope", "rel.diff", "terms", "final L2"
         );
-    }
-    println!("(* = stopped at the cap on terms)\n");
-    println!(
-        "{:<15} {:<13} {:>16} {:>16} {:>16}",
-        "scene", "solver", "1e-3 it / ms", "1e-6 it / ms", "1e-9 it / ms"
-    );
-    for chunk in s.solver_table.chunks(3) {
-        let cell = |r: &SolverRun| {
-            if r.converged {
-                format!("{} / {:.2}", r.iterations, r.seconds * 1e3)
-            } else {
-                format!(">{} / {:.2}", r.iterations, r.seconds * 1e3)
-            }
-        };
-        let cells: Vec<String> = chunk.iter().map(cell).collect();
+        for c in &s.curves {
+            println!(
+                "{:<15} {:>6} {:>10.6} {:>11.4e} {:>11.4e} {:>8.2e} {:>7}{} {:>10.2e}",
+                c.scene,
+                c.n_patches,
+                c.spectral_radius,
+                c.log_rho,
+                c.fitted_slope,
+                c.slope_rel_diff,
+                c.terms,
+                if c.cap_hit { "*" } else { " " },
+                c.final_error_l2
+            );
+        }
+        println!("(* = stopped at the cap on terms)\n");
         println!(
             "{:<15} {:<13} {:>16} {:>16} {:>16}",
-            chunk[0].scene,
-            chunk[0].solver,
-            cells.first().cloned().unwrap_or_default(),
-            cells.get(1).cloned().unwrap_or_default(),
-            cells.get(2).cloned().unwrap_or_default()
+            "scene", "solver", "1e-3 it / ms", "1e-6 it / ms", "1e-9 it / ms"
         );
-    }
-    println!(
-        "\nmax relative difference of Neumann / Jacobi / Gauss–Seidel from LU: {:.2e}",
-        s.max_rel_diff_vs_lu
-    );
+        for chunk in s.solver_table.chunks(3) {
+            let cell = |r: &SolverRun| {
+                if r.converged {
+                    format!("{} / {:.2}", r.iterations, r.seconds * 1e3)
+                } else {
+                    format!(">{} / {:.2}", r.iterations, r.seconds * 1e3)
+                }
+            };
+            let cells: Vec<String> = chunk.iter().map(cell).collect();
+            println!(
+                "{:<15} {:<13} {:>16} {:>16} {:>16}",
+                chunk[0].scene,
+                chunk[0].solver,
+                cells.first().cloned().unwrap_or_default(),
+                cells.get(1).cloned().unwrap_or_default(),
+                cells.get(2).cloned().unwrap_or_default()
+            );
+        }
+        println!(
+            "\nmax relative difference of Neumann / Jacobi / Gauss–Seidel from LU: {:.2e}",
+            s.max_rel_diff_vs_lu
+        );
+    });
 }

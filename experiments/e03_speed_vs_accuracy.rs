@@ -49,7 +49,7 @@
 
 use neumann::accel::offset_point;
 use neumann::camera::scene_accel;
-use neumann::experiment::{parse_args, ExperimentArgs, Row, RunDir};
+use neumann::experiment::{ExperimentArgs, Row, RunDir};
 use neumann::operator::form_factor::FormFactorConfig;
 use neumann::operator::visibility::VisibilityConfig;
 use neumann::operator::{Operator, OperatorConfig, TransportMatrix};
@@ -865,42 +865,34 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
 }
 
 fn main() {
-    let result = parse_args(NAME)
-        .map_err(|e| Box::new(e) as BoxError)
-        .and_then(|a| run(&a));
-    let s = match result {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("{NAME}: {e}");
-            std::process::exit(1);
-        }
-    };
-    let r = &s.reference;
-    println!("quantity: {}", s.quantity);
-    println!(
+    neumann::experiment::main_with(NAME, run, |s| {
+        let r = &s.reference;
+        println!("quantity: {}", s.quantity);
+        println!(
         "reference: operator at {} patches ({:.2} s), ρ(K) = {:.4}; path tracer ({} spp × {} patches, {:.2} s) differs by {:.2e} (stderr {:.2e}, max |z| {:.1})\n",
         r.n_patches, r.seconds, r.spectral_radius, r.pt_spp, r.pt_patches, r.pt_seconds, r.rel_diff, r.rel_stderr, r.max_abs_z
     );
-    println!(
-        "{:<24} {:<18} {:>6} {:>10} {:>10} {:>10}",
-        "method", "setting", "N", "seconds", "error", "vs tracer"
-    );
-    for p in s.points.iter().chain(&s.solvers) {
         println!(
-            "{:<24} {:<18} {:>6} {:>10.4} {:>10.3e} {:>10.3e}",
-            p.method, p.setting, p.n_patches, p.seconds, p.error, p.error_vs_tracer
+            "{:<24} {:<18} {:>6} {:>10} {:>10} {:>10}",
+            "method", "setting", "N", "seconds", "error", "vs tracer"
         );
-    }
-    println!(
+        for p in s.points.iter().chain(&s.solvers) {
+            println!(
+                "{:<24} {:<18} {:>6} {:>10.4} {:>10.3e} {:>10.3e}",
+                p.method, p.setting, p.n_patches, p.seconds, p.error, p.error_vs_tracer
+            );
+        }
+        println!(
         "\npath tracer: slope of ln(error) vs ln(spp) = {:.3} against the long tracer run, {:.3} against the operator reference",
         s.pt_slope, s.pt_slope_vs_reference
     );
-    println!("Pareto front (seconds, error):");
-    for ((t, e), l) in s.pareto.iter().zip(&s.pareto_labels) {
-        println!("  {t:>10.4} {e:>10.3e}  {l}");
-    }
-    println!("Pareto front with errors against the long tracer run:");
-    for ((t, e), l) in s.pareto_vs_tracer.iter().zip(&s.pareto_vs_tracer_labels) {
-        println!("  {t:>10.4} {e:>10.3e}  {l}");
-    }
+        println!("Pareto front (seconds, error):");
+        for ((t, e), l) in s.pareto.iter().zip(&s.pareto_labels) {
+            println!("  {t:>10.4} {e:>10.3e}  {l}");
+        }
+        println!("Pareto front with errors against the long tracer run:");
+        for ((t, e), l) in s.pareto_vs_tracer.iter().zip(&s.pareto_vs_tracer_labels) {
+            println!("  {t:>10.4} {e:>10.3e}  {l}");
+        }
+    });
 }

@@ -38,7 +38,7 @@
 
 use glam::DVec3;
 use neumann::accel::{offset_point, offset_point_fixed, Accel};
-use neumann::experiment::{parse_args, ExperimentArgs, Row, RunDir};
+use neumann::experiment::{ExperimentArgs, Row, RunDir};
 use neumann::operator::form_factor::FormFactorConfig;
 use neumann::operator::OperatorConfig;
 use neumann::patches::{discretise, Discretisation, PatchId, PatchSet};
@@ -1254,21 +1254,7 @@ fn print_summary(s: &Summary) {
 }
 
 fn main() {
-    let args = match parse_args(NAME) {
-        Ok(a) => a,
-        Err(e) => {
-            eprintln!("{NAME}: {e}");
-            std::process::exit(2);
-        }
-    };
-    match run(&args) {
-        Ok(s) => {
-            print_summary(&s);
-            println!("results in {}", args.out.display());
-        }
-        Err(e) => {
-            eprintln!("{NAME}: {e}");
-            std::process::exit(1);
-        }
-    }
+    neumann::experiment::main_with(NAME, run, |s| {
+        print_summary(s);
+    });
 }

@@ -23,7 +23,7 @@
 //! Regenerate: `cargo run --release --example e05_mesh_refinement --
 //! [--quick] [--out results/e05_mesh_refinement] [--seed 1]`.
 
-use neumann::experiment::{parse_args, ExperimentArgs, Row, RunDir};
+use neumann::experiment::{ExperimentArgs, Row, RunDir};
 use neumann::operator::OperatorConfig;
 use neumann::patches::Discretisation;
 use neumann::plot::{line_chart, Axes, Series};
@@ -354,21 +354,7 @@ fn print_summary(s: &Summary) {
 }
 
 fn main() {
-    let args = match parse_args(NAME) {
-        Ok(a) => a,
-        Err(e) => {
-            eprintln!("{NAME}: {e}");
-            std::process::exit(2);
-        }
-    };
-    match run(&args) {
-        Ok(s) => {
-            print_summary(&s);
-            println!("results in {}", args.out.display());
-        }
-        Err(e) => {
-            eprintln!("{NAME}: {e}");
-            std::process::exit(1);
-        }
-    }
+    neumann::experiment::main_with(NAME, run, |s| {
+        print_summary(s);
+    });
 }

@@ -39,7 +39,7 @@
 //! (or without `--quick` for the full run).
 
 use neumann::camera::Image;
-use neumann::experiment::{parse_args, ExperimentArgs, Row, RunDir};
+use neumann::experiment::{ExperimentArgs, Row, RunDir};
 use neumann::output::{write_exr, write_json, write_png};
 use neumann::patches::{discretise, Discretisation, PatchSet};
 use neumann::plot::{contact_sheet, line_chart, Axes, Series};
@@ -626,18 +626,9 @@ fn print_study(s: &Study) {
 }
 
 fn main() {
-    let result = parse_args(NAME)
-        .map_err(|e| e.into())
-        .and_then(|args| run(&args));
-    match result {
-        Ok(s) => {
-            println!("{NAME}: RMSE of the direct-light image against an MIS reference");
-            print_study(&s.strategies);
-            print_study(&s.lights);
-        }
-        Err(e) => {
-            eprintln!("{NAME}: error: {e}");
-            std::process::exit(1);
-        }
-    }
+    neumann::experiment::main_with(NAME, run, |s| {
+        println!("{NAME}: RMSE of the direct-light image against an MIS reference");
+        print_study(&s.strategies);
+        print_study(&s.lights);
+    });
 }

@@ -36,7 +36,7 @@
 //! (or without `--quick` for the full run).
 
 use neumann::camera::Image;
-use neumann::experiment::{parse_args, ExperimentArgs, Row, RunDir};
+use neumann::experiment::{ExperimentArgs, Row, RunDir};
 use neumann::output::{write_exr, write_json, write_png};
 use neumann::patches::{discretise, Discretisation};
 use neumann::plot::{contact_sheet, line_chart, Axes, Series};
@@ -384,34 +384,25 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
 }
 
 fn main() {
-    let result = parse_args(NAME)
-        .map_err(|e| e.into())
-        .and_then(|args| run(&args));
-    match result {
-        Ok(s) => {
-            println!("{NAME}: RMSE of the total image against the reference");
+    neumann::experiment::main_with(NAME, run, |s| {
+        println!("{NAME}: RMSE of the total image against the reference");
+        println!(
+            "{:>6} {:>12} {:>12} {:>12} {:>9}",
+            "spp", "rmse", "rmse_raw", "rmse_all", "seconds"
+        );
+        for k in 0..s.spp.len() {
             println!(
-                "{:>6} {:>12} {:>12} {:>12} {:>9}",
-                "spp", "rmse", "rmse_raw", "rmse_all", "seconds"
-            );
-            for k in 0..s.spp.len() {
-                println!(
-                    "{:>6} {:>12.4e} {:>12.4e} {:>12.4e} {:>9.3}",
-                    s.spp[k], s.rmse[k], s.rmse_raw[k], s.rmse_all[k], s.seconds[k]
-                );
-            }
-            println!(
-                "reference noise: {:.4e} ({:.4e} every pixel); {} pixels without the emitter",
-                s.reference_noise_rmse, s.reference_noise_rmse_all, s.masked_pixels
-            );
-            println!(
-                "log-log slope: {:.3} (raw {:.3}, every pixel {:.3}; −0.5 expected)",
-                s.slope, s.slope_raw, s.slope_all
+                "{:>6} {:>12.4e} {:>12.4e} {:>12.4e} {:>9.3}",
+                s.spp[k], s.rmse[k], s.rmse_raw[k], s.rmse_all[k], s.seconds[k]
             );
         }
-        Err(e) => {
-            eprintln!("{NAME}: error: {e}");
-            std::process::exit(1);
-        }
-    }
+        println!(
+            "reference noise: {:.4e} ({:.4e} every pixel); {} pixels without the emitter",
+            s.reference_noise_rmse, s.reference_noise_rmse_all, s.masked_pixels
+        );
+        println!(
+            "log-log slope: {:.3} (raw {:.3}, every pixel {:.3}; −0.5 expected)",
+            s.slope, s.slope_raw, s.slope_all
+        );
+    });
 }

@@ -60,6 +60,32 @@ pub fn parse_args(name: &str) -> Result<ExperimentArgs> {
     Ok(a)
 }
 
+/// The `main` of every experiment: parses the flags (exit 2 on bad ones),
+/// runs, prints the summary and where the results went (exit 1 on failure).
+pub fn main_with<S>(
+    name: &str,
+    run: impl FnOnce(&ExperimentArgs) -> std::result::Result<S, Box<dyn std::error::Error>>,
+    print: impl FnOnce(&S),
+) {
+    let args = match parse_args(name) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("{name}: {e}");
+            std::process::exit(2);
+        }
+    };
+    match run(&args) {
+        Ok(s) => {
+            print(&s);
+            println!("results in {}", args.out.display());
+        }
+        Err(e) => {
+            eprintln!("{name}: error: {e}");
+            std::process::exit(1);
+        }
+    }
+}
+
 /// The `--scene S` flag (a scene file or built-in name), or `default`.
 pub fn scene_arg(default: &str) -> String {
     let args: Vec<String> = std::env::args().collect();
