@@ -644,6 +644,7 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
         "paths": r.paths, "rays": r.rays, "seconds": r.seconds,
         "paths_per_s": r.paths as f64 / r.seconds, "rays_per_s": r.rays as f64 / r.seconds,
         "threads": rayon::current_num_threads(), "config": cfg, "mean_total": r.total.mean(),
+        "run": RunRecord::current(BTreeMap::from([("render".to_string(), r.seconds)])),
     });
     write_json(&a.out.join("render.json"), &info)?;
     if let Some(p) = &a.common.json {
