@@ -432,9 +432,8 @@ impl<'a> Tracer<'a> {
                 {
                     continue;
                 }
-                let le = self.patches.patches
-                    [self.patches.locate(ls.surface, ls.s, ls.t).0 as usize]
-                    .emission;
+                // Emission is constant over a surface (its material's).
+                let le = self.scene.material_of(ls.surface).emission;
                 // pdf of the light point per unit area, with the choice probability.
                 #[allow(unused_mut)]
                 let mut pdf_area = ls.pdf_area;

@@ -151,21 +151,22 @@ fn render_impl(
                             tracer.trace_from(v, &mut rng, &mut bins, &mut stats);
                         }
                     }
-                    // Welford updates, with one division per sample.
+                    // Sums and sums of squares (turned into means and M2
+                    // after the loop; f64 keeps the cancellation harmless at
+                    // these magnitudes), Welford for the paired differences.
                     let inv = 1.0 / (s + 1) as f64;
                     let mut t = [0.0f64; 3];
                     for k in 0..nb {
                         for c in 0..3 {
-                            let d = bins[k][c] - mean[k][c];
-                            mean[k][c] += d * inv;
-                            m2[k][c] += d * (bins[k][c] - mean[k][c]);
-                            t[c] += bins[k][c];
+                            let b = bins[k][c];
+                            mean[k][c] += b;
+                            m2[k][c] += b * b;
+                            t[c] += b;
                         }
                     }
                     for c in 0..3 {
-                        let d = t[c] - tm[c];
-                        tm[c] += d * inv;
-                        tm2[c] += d * (t[c] - tm[c]);
+                        tm[c] += t[c];
+                        tm2[c] += t[c] * t[c];
                     }
                     if let Some(op) = op {
                         for k in 0..n_op {
@@ -196,6 +197,19 @@ fn render_impl(
                         }
                     }
                 }
+                // Sums → mean and M2 = Σ(x − mean)² = Σx² − (Σx)²/n.
+                let n = spp.max(1) as f64;
+                let to_moments = |sum: &mut [f64; 3], sq: &mut [f64; 3]| {
+                    for c in 0..3 {
+                        let m = sum[c] / n;
+                        sq[c] = (sq[c] - sum[c] * m).max(0.0);
+                        sum[c] = m;
+                    }
+                };
+                for k in 0..nb {
+                    to_moments(&mut mean[k], &mut m2[k]);
+                }
+                to_moments(&mut tm, &mut tm2);
                 let se = |m2: f64| {
                     if spp > 1 {
                         (m2 / (spp - 1) as f64 / spp as f64).sqrt() as f32
