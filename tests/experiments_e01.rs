@@ -55,8 +55,7 @@ fn e01_shares_agree_and_the_series_converges() {
     ] {
         assert!(tmp.path().join(f).is_file(), "{f} missing");
     }
-    let csv = std::fs::read_to_string(tmp.path().join("results.csv")).expect("csv");
-    assert!(csv.starts_with("experiment,scene,n_patches,solver,bounce,spp,patch,metric,value\n"));
+    let csv = crate::common::read_run_folder(tmp.path());
     assert!(
         csv.lines().filter(|l| l.contains(",energy_share,")).count() >= 2 * s.operator_share.len()
     );

@@ -85,10 +85,6 @@ fn e02_neumann_convergence_matches_spectral_radius_and_writes_its_files() {
         }
     }
     assert!(s.plots.iter().any(|p| p == "convergence"));
-    let csv = std::fs::read_to_string(d.join("results.csv")).expect("results.csv");
-    assert_eq!(
-        csv.lines().next(),
-        Some("experiment,scene,n_patches,solver,bounce,spp,patch,metric,value")
-    );
+    let csv = crate::common::read_run_folder(d);
     assert!(csv.lines().count() > 100, "results.csv has too few rows");
 }

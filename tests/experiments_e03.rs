@@ -103,9 +103,5 @@ fn e03_speed_vs_accuracy_has_a_monotone_front_and_expected_rates() {
     ] {
         assert!(d.join(f).is_file(), "{f} missing in {}", d.display());
     }
-    let csv = std::fs::read_to_string(d.join("results.csv")).expect("results.csv");
-    assert_eq!(
-        csv.lines().next(),
-        Some("experiment,scene,n_patches,solver,bounce,spp,patch,metric,value")
-    );
+    crate::common::read_run_folder(d);
 }

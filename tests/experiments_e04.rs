@@ -115,10 +115,6 @@ fn e04_stability_quick_measures_the_failures_and_writes_its_folder() {
             assert!(p.is_file(), "{} missing", p.display());
         }
     }
-    let csv = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");
-    assert_eq!(
-        csv.lines().next(),
-        Some("experiment,scene,n_patches,solver,bounce,spp,patch,metric,value")
-    );
+    let csv = crate::common::read_run_folder(&out);
     assert!(csv.lines().count() > 100, "too few rows");
 }

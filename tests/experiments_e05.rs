@@ -71,9 +71,5 @@ fn e05_mesh_refinement_quick_passes_bounces_0_1_and_bounce_2_converges() {
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
-    let csv = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");
-    assert_eq!(
-        csv.lines().next(),
-        Some("experiment,scene,n_patches,solver,bounce,spp,patch,metric,value")
-    );
+    crate::common::read_run_folder(&out);
 }

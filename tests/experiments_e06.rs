@@ -94,8 +94,7 @@ fn e06_mis_and_light_sampling_beat_brdf_sampling_at_equal_spp() {
     ] {
         assert!(s.files.iter().any(|x| x == f), "{f} not written");
     }
-    let csv = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");
-    assert!(csv.starts_with("experiment,scene,n_patches,solver,bounce,spp,patch,metric,value\n"));
+    let csv = crate::common::read_run_folder(out);
     for metric in ["rmse_equal_spp", "rmse_equal_time", "seconds_per_sample"] {
         assert!(
             csv.lines().any(|l| l.contains(&format!(",{metric},"))),

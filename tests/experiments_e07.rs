@@ -66,8 +66,7 @@ fn e07_rmse_falls_like_inverse_sqrt_spp() {
     ] {
         assert!(s.files.iter().any(|x| x == f), "{f} not written");
     }
-    let csv = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");
-    assert!(csv.starts_with("experiment,scene,n_patches,solver,bounce,spp,patch,metric,value\n"));
+    let csv = crate::common::read_run_folder(out);
     assert!(csv.lines().any(|l| l.contains(",rmse,")));
     assert!(csv.lines().any(|l| l.contains(",slope,")));
 }

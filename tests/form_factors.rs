@@ -74,76 +74,43 @@ fn form_factor_corner_one_patch_matches_closed_form() {
     assert_close!(a.t.get(1, 0), F_CORNER, rel <= FF_TOL, "wall → floor");
 }
 
-#[test]
-fn form_factor_refined_plates_sum_to_the_one_patch_value() {
+/// Cuts both squares of a two-square built-in into cells×cells patches and
+/// checks the area-weighted sum Σ AᵢFᵢⱼ over each square (area 1, so it is
+/// F itself) against the 1-patch value and the closed form. Tolerance: the
+/// issue's 1e-4 relative.
+fn assert_refined_sums_match(name: &str, closed_form: f64) {
     let one = assemble(
-        scene("plates", &[]),
+        scene(name, &[]),
         Discretisation::Count(1),
         &OperatorConfig::default(),
     );
     let f1 = one.t.get(0, 1);
     for cells in [4usize, 8, 16] {
         let a = assemble(
-            scene("plates", &[]),
+            scene(name, &[]),
             Discretisation::Size(1.0 / cells as f64),
             &OperatorConfig::default(),
         );
         assert_eq!(a.n(), 2 * cells * cells);
-        // Each square has area 1, so Σ AᵢFᵢⱼ over the squares is F itself.
-        // Tolerance: the 1e-4 relative, against both the 1-patch
-        // value and the closed form.
         for (from, to) in [(0, 1), (1, 0)] {
             let g = surface_to_surface(&a, from, to);
-            assert_close!(
-                g,
-                f1,
-                rel <= FF_TOL,
-                "{cells}×{cells}, surface {from} → {to}"
-            );
-            assert_close!(
-                g,
-                F_PLATES,
-                rel <= FF_TOL,
-                "{cells}×{cells}, surface {from} → {to}"
-            );
+            let what = format!("{name} {cells}×{cells}, surface {from} → {to}");
+            assert_close!(g, f1, rel <= FF_TOL, "{what}");
+            assert_close!(g, closed_form, rel <= FF_TOL, "{what}");
         }
     }
 }
 
 #[test]
+fn form_factor_refined_plates_sum_to_the_one_patch_value() {
+    assert_refined_sums_match("plates", F_PLATES);
+}
+
+#[test]
 fn form_factor_refined_corner_sums_to_the_one_patch_value() {
-    let one = assemble(
-        scene("corner", &[]),
-        Discretisation::Count(1),
-        &OperatorConfig::default(),
-    );
-    let f1 = one.t.get(0, 1);
-    for cells in [4usize, 8, 16] {
-        let a = assemble(
-            scene("corner", &[]),
-            Discretisation::Size(1.0 / cells as f64),
-            &OperatorConfig::default(),
-        );
-        assert_eq!(a.n(), 2 * cells * cells);
-        // The `cells` pairs along the shared edge are edge-adjacent, the
-        // others vertex-adjacent or apart; their sum must still be F.
-        // Tolerance: the 1e-4 relative.
-        for (from, to) in [(0, 1), (1, 0)] {
-            let g = surface_to_surface(&a, from, to);
-            assert_close!(
-                g,
-                f1,
-                rel <= FF_TOL,
-                "{cells}×{cells}, surface {from} → {to}"
-            );
-            assert_close!(
-                g,
-                F_CORNER,
-                rel <= FF_TOL,
-                "{cells}×{cells}, surface {from} → {to}"
-            );
-        }
-    }
+    // The `cells` pairs along the shared edge are edge-adjacent, the others
+    // vertex-adjacent or apart; their sum must still be F.
+    assert_refined_sums_match("corner", F_CORNER);
 }
 
 #[test]

@@ -352,11 +352,8 @@ fn point_cube() -> Scene {
     s
 }
 
-#[test]
-fn point_light_direct_term_is_exact_in_a_closed_cube() {
-    // Each wall subtends 4π/6 from the centre: E₁ = (ρ/π)·I·(2π/3)/A with
-    // A = 4 per wall, i.e. I/12 for ρ = 0.5, averaged over the wall's patches
-    // (area-weighted). The solid angle is closed-form, so 1e-12 relative.
+/// The point-light cube and its operator at 54 patches.
+fn point_cube_prepared() -> (Scene, neumann::run::Prepared) {
     let s = point_cube();
     let prep = prepare(
         &s,
@@ -366,6 +363,15 @@ fn point_light_direct_term_is_exact_in_a_closed_cube() {
         false,
     )
     .expect("prepare");
+    (s, prep)
+}
+
+#[test]
+fn point_light_direct_term_is_exact_in_a_closed_cube() {
+    // Each wall subtends 4π/6 from the centre: E₁ = (ρ/π)·I·(2π/3)/A with
+    // A = 4 per wall, i.e. I/12 for ρ = 0.5, averaged over the wall's patches
+    // (area-weighted). The solid angle is closed-form, so 1e-12 relative.
+    let (s, prep) = point_cube_prepared();
     for (k, surf) in s.surfaces.iter().enumerate() {
         let range = prep.patches.of_surface(neumann::scene::SurfaceId(k as u32));
         let area: f64 = range.clone().map(|i| prep.patches.patches[i].area).sum();
@@ -389,15 +395,7 @@ fn point_light_direct_term_is_exact_in_a_closed_cube() {
 fn point_light_probe_matches_the_operator_in_both_modes() {
     // Bounce 1 from a delta light is exact in both modes (constant albedo);
     // the discrete mode matches every bounce.
-    let s = point_cube();
-    let prep = prepare(
-        &s,
-        Discretisation::Count(54),
-        &OperatorConfig::default(),
-        Solver::Neumann,
-        false,
-    )
-    .expect("prepare");
+    let (s, prep) = point_cube_prepared();
     let terms = bounce_terms_with_direct(&prep.op, &prep.le, &prep.direct, 4);
     for (mode, checked) in [
         (Mode::Discrete, vec![0, 1, 2, 3, 4]),

@@ -409,3 +409,23 @@ pub fn decimal_after(text: &str, prefix: &str) -> Option<f64> {
         .collect();
     s.parse().ok()
 }
+
+/// The header of every experiment's results.csv (STYLE B7, long format).
+pub const RESULTS_HEADER: &str = "experiment,scene,n_patches,solver,bounce,spp,patch,metric,value";
+
+/// The standard files of an experiment's results folder: config.json,
+/// run.json and results.csv exist and the CSV starts with the long-format
+/// header. Returns the CSV text for further checks.
+pub fn read_run_folder(dir: &Path) -> String {
+    for f in ["config.json", "run.json", "results.csv"] {
+        assert!(dir.join(f).is_file(), "{f} missing in {}", dir.display());
+    }
+    let csv = std::fs::read_to_string(dir.join("results.csv")).expect("results.csv");
+    assert_eq!(
+        csv.lines().next(),
+        Some(RESULTS_HEADER),
+        "results.csv header in {}",
+        dir.display()
+    );
+    csv
+}
