@@ -77,23 +77,18 @@ fn e06_mis_and_light_sampling_beat_brdf_sampling_at_equal_spp() {
 
     // The run folder holds what the experiment says it wrote.
     let out = &args.out;
-    for f in ["config.json", "run.json", "results.csv"]
-        .iter()
-        .map(|f| f.to_string())
-        .chain(s.files.iter().cloned())
-    {
-        assert!(out.join(&f).is_file(), "{} missing", out.join(&f).display());
-    }
-    for f in [
-        "rmse_vs_spp.png",
-        "lights_rmse_vs_spp.svg",
-        "direct.png",
-        "direct_mis_equal_spp.exr",
-        "direct_uniform_hemisphere_equal_time.png",
-        "reference.exr",
-    ] {
-        assert!(s.files.iter().any(|x| x == f), "{f} not written");
-    }
+    crate::common::assert_files_written(
+        out,
+        &s.files,
+        &[
+            "rmse_vs_spp.png",
+            "lights_rmse_vs_spp.svg",
+            "direct.png",
+            "direct_mis_equal_spp.exr",
+            "direct_uniform_hemisphere_equal_time.png",
+            "reference.exr",
+        ],
+    );
     let csv = crate::common::read_run_folder(out);
     for metric in ["rmse_equal_spp", "rmse_equal_time", "seconds_per_sample"] {
         assert!(

@@ -50,22 +50,17 @@ fn e07_rmse_falls_like_inverse_sqrt_spp() {
 
     // The run folder holds what the experiment says it wrote.
     let out = &args.out;
-    for f in ["config.json", "run.json", "results.csv"]
-        .iter()
-        .map(|f| f.to_string())
-        .chain(s.files.iter().cloned())
-    {
-        assert!(out.join(&f).is_file(), "{} missing", out.join(&f).display());
-    }
-    for f in [
-        "rmse_vs_spp.svg",
-        "rmse_vs_spp.png",
-        "total_1spp.exr",
-        "total_64spp.png",
-        "reference.exr",
-    ] {
-        assert!(s.files.iter().any(|x| x == f), "{f} not written");
-    }
+    crate::common::assert_files_written(
+        out,
+        &s.files,
+        &[
+            "rmse_vs_spp.svg",
+            "rmse_vs_spp.png",
+            "total_1spp.exr",
+            "total_64spp.png",
+            "reference.exr",
+        ],
+    );
     let csv = crate::common::read_run_folder(out);
     assert!(csv.lines().any(|l| l.contains(",rmse,")));
     assert!(csv.lines().any(|l| l.contains(",slope,")));

@@ -429,3 +429,14 @@ pub fn read_run_folder(dir: &Path) -> String {
     );
     csv
 }
+
+/// Every file an experiment lists as written exists in `dir`, and the list
+/// holds each of `expected`.
+pub fn assert_files_written(dir: &Path, written: &[String], expected: &[&str]) {
+    for f in written {
+        assert!(dir.join(f).is_file(), "{} missing", dir.join(f).display());
+    }
+    for f in expected {
+        assert!(written.iter().any(|x| x == f), "{f} not written");
+    }
+}
