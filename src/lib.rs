@@ -48,6 +48,7 @@ pub mod run;
 pub mod sampling;
 pub mod scene;
 pub mod solve;
+pub mod stats;
 pub mod trace;
 pub mod verify;
 

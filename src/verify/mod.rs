@@ -21,6 +21,7 @@
 //! Channels of a patch with identical (mean, stderr, operator) — grey
 //! scenes — count once, so the χ² degrees of freedom are not inflated.
 
+pub use crate::stats::dist::{gamma_q, normal_quantile_upper, normal_upper_tail, sidak_z};
 use crate::trace::probe::ProbeResult;
 
 /// Fewest contributing samples for a comparison to enter the z-test.
@@ -185,128 +186,5 @@ pub fn cross_check(
         alpha,
         bounces,
         patches,
-    }
-}
-
-/// Two-sided threshold z* with P(max of n |N(0,1)| > z*) = a (Šidák).
-pub fn sidak_z(a: f64, n: usize) -> f64 {
-    let per = 1.0 - (1.0 - a).powf(1.0 / n as f64);
-    normal_quantile_upper(per / 2.0)
-}
-
-/// z with P(N(0,1) > z) = p, by bisection on the complementary error function.
-pub fn normal_quantile_upper(p: f64) -> f64 {
-    let (mut lo, mut hi) = (0.0f64, 40.0f64);
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if normal_upper_tail(mid) > p {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    0.5 * (lo + hi)
-}
-
-/// P(N(0,1) > z) = Q(1/2, z²/2)/2 for z ≥ 0.
-pub fn normal_upper_tail(z: f64) -> f64 {
-    if z < 0.0 {
-        1.0 - normal_upper_tail(-z)
-    } else {
-        0.5 * gamma_q(0.5, 0.5 * z * z)
-    }
-}
-
-/// ln Γ(x), Lanczos (g = 7, n = 9), |error| < 1e-13 for x > 0.
-pub fn ln_gamma(x: f64) -> f64 {
-    const C: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.5203681218851,
-        -1259.1392167224028,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507343278686905,
-        -0.13857109526572012,
-        9.984_369_578_019_572e-6,
-        1.5056327351493116e-7,
-    ];
-    if x < 0.5 {
-        return (std::f64::consts::PI / (std::f64::consts::PI * x).sin()).ln() - ln_gamma(1.0 - x);
-    }
-    let x = x - 1.0;
-    let mut a = C[0];
-    let t = x + 7.5;
-    for (i, c) in C.iter().enumerate().skip(1) {
-        a += c / (x + i as f64);
-    }
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
-}
-
-/// Upper regularised incomplete gamma Q(a, x) = Γ(a, x)/Γ(a): series for
-/// x < a + 1, Lentz continued fraction otherwise (Numerical Recipes §6.2).
-pub fn gamma_q(a: f64, x: f64) -> f64 {
-    if x <= 0.0 {
-        return 1.0;
-    }
-    let ln_pre = a * x.ln() - x - ln_gamma(a);
-    if x < a + 1.0 {
-        let (mut sum, mut term, mut ap) = (1.0 / a, 1.0 / a, a);
-        for _ in 0..10_000 {
-            ap += 1.0;
-            term *= x / ap;
-            sum += term;
-            if term.abs() < sum.abs() * 1e-16 {
-                break;
-            }
-        }
-        (1.0 - sum * ln_pre.exp()).clamp(0.0, 1.0)
-    } else {
-        let tiny = 1e-300;
-        let mut b = x + 1.0 - a;
-        let mut c = 1.0 / tiny;
-        let mut d = 1.0 / b;
-        let mut h = d;
-        for i in 1..10_000 {
-            let an = -(i as f64) * (i as f64 - a);
-            b += 2.0;
-            d = an * d + b;
-            if d.abs() < tiny {
-                d = tiny;
-            }
-            c = b + an / c;
-            if c.abs() < tiny {
-                c = tiny;
-            }
-            d = 1.0 / d;
-            let del = d * c;
-            h *= del;
-            if (del - 1.0).abs() < 1e-16 {
-                break;
-            }
-        }
-        (ln_pre.exp() * h).clamp(0.0, 1.0)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn gamma_q_matches_known_chi2_tail_values() {
-        // χ² with 1 dof: P(X > 3.841459) = 0.05; with 10 dof: P(X > 23.20925) = 0.01.
-        assert!((gamma_q(0.5, 3.841459 / 2.0) - 0.05).abs() < 1e-6);
-        assert!((gamma_q(5.0, 23.20925 / 2.0) - 0.01).abs() < 1e-6);
-        // Large dof: P(X > 1000) with 1000 dof ≈ 0.4941
-        assert!((gamma_q(500.0, 500.0) - 0.49405).abs() < 1e-3);
-    }
-
-    #[test]
-    fn normal_tail_and_sidak() {
-        assert!((normal_upper_tail(1.959964) - 0.025).abs() < 1e-6);
-        assert!((normal_quantile_upper(0.00135) - 3.0).abs() < 1e-3);
-        // One comparison: Šidák is the plain two-sided quantile.
-        assert!((sidak_z(0.05, 1) - 1.959964).abs() < 1e-5);
-        assert!(sidak_z(0.01, 1000) > sidak_z(0.01, 10));
     }
 }
