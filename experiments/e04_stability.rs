@@ -840,7 +840,13 @@ fn part_point_light(
             },
         );
         let mc = rd.time("d_probe", || probe_patches(&tracer, c.samples, false));
-        let report = cross_check(&terms, &mc, "continuous", 0.01, &[1]);
+        let report = cross_check(
+            &terms,
+            &mc,
+            Mode::Continuous,
+            &neumann::verify::VerdictConfig::default(),
+            &[1],
+        );
         let mean_by_bounce: Vec<f64> = (0..=c.bounces)
             .map(|k| {
                 mc.mean
@@ -871,7 +877,7 @@ fn part_point_light(
         }
         for (metric, v) in [
             ("max_abs", max_abs),
-            ("bounce1_p_value", b1.p_value),
+            ("bounce1_p_value", b1.p_value.unwrap_or(f64::NAN)),
             ("bounce1_max_abs_z", b1.max_abs_z),
             ("bounce1_pass", b1.pass as u8 as f64),
         ] {
@@ -884,7 +890,7 @@ fn part_point_light(
             strategy: label.into(),
             mean_by_bounce,
             max_abs,
-            bounce1_p_value: b1.p_value,
+            bounce1_p_value: b1.p_value.unwrap_or(f64::NAN),
             bounce1_pass: b1.pass,
         });
     }

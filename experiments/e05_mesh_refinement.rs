@@ -192,7 +192,16 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn Error>> {
             },
         );
         let mc = rd.time("probe", || probe_patches(&tracer, cfg.samples, false));
-        let report = cross_check(&terms, &mc, "continuous", cfg.alpha, &checked);
+        let report = cross_check(
+            &terms,
+            &mc,
+            Mode::Continuous,
+            &neumann::verify::VerdictConfig {
+                alpha: cfg.alpha,
+                ..Default::default()
+            },
+            &checked,
+        );
         // Noise level per bounce, comparable to rel_diff_debiased.
         let noise: Vec<f64> = (0..=cfg.bounces)
             .map(|k| {
@@ -218,7 +227,11 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn Error>> {
             h: (n as f64).powf(-0.5),
             rel_diff: report.bounces.iter().map(|b| b.rel_diff_debiased).collect(),
             noise,
-            p_value: report.bounces.iter().map(|b| b.p_value).collect(),
+            p_value: report
+                .bounces
+                .iter()
+                .map(|b| b.p_value.unwrap_or(f64::NAN))
+                .collect(),
             max_abs_z: report.bounces.iter().map(|b| b.max_abs_z).collect(),
             bounces01_pass: checked.iter().all(|&k| report.bounces[k].pass),
             seconds: [prep.t_form_factors, mc.seconds],
@@ -247,7 +260,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn Error>> {
                 ("noise_rel", level.noise[b.k]),
                 ("chi2", b.chi2),
                 ("dof", b.dof as f64),
-                ("p_value", b.p_value),
+                ("p_value", b.p_value.unwrap_or(f64::NAN)),
                 ("max_abs_z", b.max_abs_z),
                 ("mean_z", b.mean_z),
                 ("untestable", b.untestable as f64),

@@ -36,6 +36,8 @@ pub enum Command {
     Render(RenderArgs),
     /// Compare the operator with the path tracer per patch and per bounce.
     Crosscheck(CrosscheckArgs),
+    /// Run many independent cross-checks of the correct tracer and count false alarms.
+    Calibrate(CalibrateArgs),
 }
 
 /// Path-tracer options shared by render and crosscheck.
@@ -131,6 +133,31 @@ pub struct CrosscheckArgs {
     /// discretisation error of bounces k ≥ 2 and its observed order.
     #[arg(long, default_value_t = 1)]
     levels: usize,
+}
+
+/// `neumann calibrate`.
+#[derive(Args, Debug)]
+pub struct CalibrateArgs {
+    #[command(flatten)]
+    common: Common,
+    /// Independent cross-checks (seeds derived from --seed, none a default run's).
+    #[arg(long, default_value_t = 40)]
+    seeds: usize,
+    /// discrete or continuous.
+    #[arg(long, default_value = "discrete")]
+    mode: String,
+    /// Paths per patch of each cross-check.
+    #[arg(long, default_value_t = 32000)]
+    samples: usize,
+    /// Bounces compared, k = 0..=K.
+    #[arg(long, default_value_t = 5)]
+    bounces: usize,
+    /// The family-wise false-alarm rate the verdict claims.
+    #[arg(long, default_value_t = 0.01)]
+    alpha: f64,
+    /// Folder for the QQ plot of the p-values and calibrate.json.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 /// Options every command shares.
@@ -246,6 +273,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Some(Command::Operator(a)) => cmd_operator(a),
         Some(Command::Render(a)) => cmd_render(a),
         Some(Command::Crosscheck(a)) => cmd_crosscheck(a),
+        Some(Command::Calibrate(a)) => cmd_calibrate(a),
     }
 }
 
@@ -536,14 +564,20 @@ pub fn main_job(dir: &Path) -> Result<i32> {
         true,
     );
     let checked: Vec<usize> = (0..=5).collect();
-    let cc = neumann::verify::cross_check(&cc_terms, &mc, "discrete", 0.01, &checked);
+    let cc = neumann::verify::cross_check(
+        &cc_terms,
+        &mc,
+        neumann::trace::Mode::Discrete,
+        &neumann::verify::VerdictConfig::default(),
+        &checked,
+    );
     let t_cc = t_cc.elapsed().as_secs_f64();
     println!(
         "discrete cross-check, {} patches × {samples} paths:",
         cc_prep.patches.len()
     );
-    print_crosscheck_table(&cc, &checked);
-    println!("verdict: {}", if cc.pass { "PASS" } else { "FAIL" });
+    print_crosscheck_table(&cc);
+    println!("verdict: {}", cc.outcome.label().to_uppercase());
     write_json(&dir.join("crosscheck.json"), &cc)?;
     // 5. The report page.
     let mut timings = BTreeMap::new();
@@ -566,11 +600,11 @@ pub fn main_job(dir: &Path) -> Result<i32> {
                 b.k.to_string(),
                 format!("{:.2}", b.chi2),
                 b.dof.to_string(),
-                format!("{:.4}", b.p_value),
+                fmt_p(b.p_value),
                 format!("{:.3}", b.max_abs_z),
                 format!("{:.3}%", 100.0 * b.frac_z_above_3),
                 b.untestable.to_string(),
-                if b.pass { "pass".into() } else { "FAIL".into() },
+                b.outcome.label().into(),
             ]
         })
         .collect();
@@ -594,7 +628,7 @@ pub fn main_job(dir: &Path) -> Result<i32> {
     )?;
     write_json(&dir.join("run.json"), &RunRecord::current(timings))?;
     println!("wrote {}/ (report.html)", dir.display());
-    Ok(if cc.pass { 0 } else { 1 })
+    Ok(cc.exit_code())
 }
 
 fn cmd_render(a: RenderArgs) -> Result<i32> {
@@ -664,84 +698,154 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
     Ok(0)
 }
 
-fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
-    use neumann::trace::{probe::probe_patches, render::render_paired, Mode, TraceConfig, Tracer};
-    let scene = a.common.load()?;
-    let mode: Mode = a.mode.parse()?;
-    if a.samples < 2 {
+/// The cross-check's configuration from the command line (library defaults
+/// where a flag is absent).
+fn crosscheck_config(
+    common: &Common,
+    mode: &str,
+    samples: usize,
+    bounces: usize,
+    alpha: f64,
+) -> Result<neumann::verify::calibrate::CrossCheckConfig> {
+    use neumann::verify::calibrate::CrossCheckConfig;
+    let d = CrossCheckConfig::default();
+    if samples < 2 {
         return Err(Error::config(
             "--samples",
             "must be at least 2 (a standard error needs two samples)",
         ));
     }
-    if !(a.alpha > 0.0 && a.alpha < 1.0) {
+    if !(alpha > 0.0 && alpha < 1.0) {
         return Err(Error::config(
             "--alpha",
-            format!("{} is not in (0, 1)", a.alpha),
+            format!("{alpha} is not in (0, 1)"),
         ));
     }
+    let tracer = neumann::trace::TraceConfig::default();
+    let cap = neumann::verify::calibrate::MAX_BOUNCES;
+    let bounces = if bounces > cap {
+        eprintln!(
+            "note: --bounces {bounces} capped at {cap}: beyond it Russian roulette leaves too few paths to test any comparison at a practical --samples, and each extra bin costs every path"
+        );
+        cap
+    } else {
+        bounces
+    };
+    let mut verdict = d.verdict;
+    verdict.alpha = alpha;
+    Ok(CrossCheckConfig {
+        mode: mode.parse()?,
+        samples,
+        bounces,
+        discretisation: common.discretisation(200)?,
+        operator: common.operator_config_with(d.operator.visibility.rays)?,
+        tracer,
+        verdict,
+        seed: common.seed,
+    })
+}
+
+/// Drops trailing bounces no path reached (and the operator gives ~0), so a
+/// huge `--bounces` does not print rows of nothing.
+fn trim_unreached(report: &mut neumann::verify::CrossCheckReport, requested: usize) {
+    let last = report
+        .patches
+        .iter()
+        .flat_map(|p| {
+            p.mc_events
+                .iter()
+                .enumerate()
+                .filter(|(_, &e)| e > 0)
+                .map(|(k, _)| k)
+        })
+        .max()
+        .unwrap_or(0);
+    if last + 2 < report.bounces.len() {
+        let keep = (last + 2).min(report.bounces.len());
+        eprintln!(
+            "note: no path reached bounce {} or beyond; reporting k = 0..={} of the {requested} requested",
+            last + 1,
+            keep - 1
+        );
+        report.bounces.truncate(keep);
+        for p in &mut report.patches {
+            p.operator.truncate(keep);
+            p.mc_mean.truncate(keep);
+            p.mc_stderr.truncate(keep);
+            p.mc_events.truncate(keep);
+            p.t2.truncate(keep);
+        }
+    }
+}
+
+fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
+    use neumann::trace::{render::render_paired, Mode};
+    use neumann::verify::calibrate::run_crosscheck;
+    use neumann::verify::{overall, Outcome};
+    let scene = a.common.load()?;
+    let cfg = crosscheck_config(&a.common, &a.mode, a.samples, a.bounces, a.alpha)?;
     if a.levels == 0 || a.levels > 4 {
         return Err(Error::config(
             "--levels",
             format!("{} is not in 1..=4", a.levels),
         ));
     }
-    if a.camera && mode != Mode::Discrete {
+    if a.camera && cfg.mode != Mode::Discrete {
         return Err(Error::config(
             "--camera",
             "the pixel-by-pixel check is exact only in --mode discrete",
         ));
     }
-    let op_cfg = a.common.operator_config_with(4096)?;
-    let base = a.common.discretisation(200)?;
-    // Discrete: every bounce is exact. Continuous: only 0 and 1 are.
-    let checked: Vec<usize> = match mode {
-        Mode::Discrete => (0..=a.bounces).collect(),
-        Mode::Continuous => (0..=a.bounces.min(1)).collect(),
-    };
+    if a.camera && a.camera_resolution == 0 {
+        return Err(Error::config(
+            "--camera-resolution",
+            "must be at least 1 pixel",
+        ));
+    }
     let mut levels = Vec::new();
     let mut first: Option<neumann::verify::CrossCheckReport> = None;
     let mut camera_checks = None;
-    let mut all_pass = true;
+    let mut all_bounces = Vec::new();
     for level in 0..a.levels {
-        let disc = match base {
+        let disc = match cfg.discretisation {
             Discretisation::Count(n) => Discretisation::Count(n * 4usize.pow(level as u32)),
             Discretisation::Size(h) => Discretisation::Size(h / 2f64.powi(level as i32)),
         };
-        let prep = prepare(&scene, disc, &op_cfg, Solver::Neumann, !a.common.quiet)?;
-        let terms =
-            neumann::solve::bounce_terms_with_direct(&prep.op, &prep.le, &prep.direct, a.bounces);
-        let cfg = TraceConfig {
-            mode,
-            max_bounces: a.bounces,
-            seed: a.common.seed,
-            ..Default::default()
-        };
-        let tracer = Tracer::new(&scene, &prep.patches, cfg);
-        let mc = probe_patches(&tracer, a.samples, !a.common.quiet);
-        let report = neumann::verify::cross_check(&terms, &mc, &a.mode, a.alpha, &checked);
+        let run = run_crosscheck(&scene, &cfg, disc, !a.common.quiet)?;
+        let mut report = run.report;
+        trim_unreached(&mut report, a.bounces);
         println!(
             "{} crosscheck, {}: {} patches × {} paths ({:.2} s), α = {}",
             a.mode,
             scene.source,
-            prep.patches.len(),
+            run.prep.patches.len(),
             a.samples,
-            mc.seconds,
+            run.mc.seconds,
             a.alpha
         );
-        print_crosscheck_table(&report, &checked);
-        all_pass &= report.pass;
+        print_crosscheck_table(&report);
+        all_bounces.extend(report.bounces.iter().cloned());
         if a.camera && level == 0 {
             if let Some(cam) = &scene.camera {
                 let mut cam = cam.clone();
-                let r = a.camera_resolution.max(1);
+                let r = a.camera_resolution;
                 let s = r as f64 / cam.resolution[0].min(cam.resolution[1]) as f64;
                 cam.resolution = [
                     ((cam.resolution[0] as f64 * s).round() as u32).max(1),
                     ((cam.resolution[1] as f64 * s).round() as u32).max(1),
                 ];
-                let (_, checks) = render_paired(&tracer, &cam, a.spp, &terms, !a.common.quiet);
-                println!("camera check ({}×{} at {} spp): per bounce, z of (render − operator image) per pixel", cam.resolution[0], cam.resolution[1], a.spp);
+                let tracer = neumann::trace::Tracer::new(
+                    &scene,
+                    &run.prep.patches,
+                    neumann::trace::TraceConfig {
+                        mode: cfg.mode,
+                        max_bounces: cfg.bounces,
+                        seed: cfg.seed,
+                        ..cfg.tracer
+                    },
+                );
+                let (_, checks) = render_paired(&tracer, &cam, a.spp, &run.terms, !a.common.quiet);
+                println!("camera check ({}×{} at {} spp; reported beside the verdict, not part of it): per bounce, z of (render − operator image) per pixel", cam.resolution[0], cam.resolution[1], a.spp);
                 println!(
                     "{:>3} {:>8} {:>9} {:>9} {:>9}",
                     "k", "pixels", "mean z", "mean z²", "|z|>3"
@@ -756,12 +860,16 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
                         100.0 * c.frac_abs_z_above_3
                     );
                 }
+                if checks.iter().all(|c| c.pixels == 0) {
+                    println!("camera check: untestable — no pixel had enough contributing paths; raise --spp");
+                }
                 camera_checks = Some(checks);
             }
         }
         levels.push(serde_json::json!({
-            "patches": prep.patches.len(),
+            "patches": run.prep.patches.len(),
             "rel_diff_debiased": report.bounces.iter().map(|b| b.rel_diff_debiased).collect::<Vec<_>>(),
+            "outcome": report.outcome,
             "pass": report.pass,
         }));
         if first.is_none() {
@@ -769,74 +877,156 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
         }
     }
     if a.levels > 1 {
-        // Observed order: error ∝ h^p with h ∝ N^(-1/2), so p = log(e_l/e_{l+1}) / log 2.
-        println!("discretisation error of bounce k (noise-debiased relative L2) per mesh level, and observed order p:");
-        for k in 0..=a.bounces {
-            let e: Vec<f64> = levels
-                .iter()
-                .map(|l| l["rel_diff_debiased"][k].as_f64().unwrap_or(0.0))
-                .collect();
-            let orders: Vec<String> = e
-                .windows(2)
-                .map(|w| {
-                    if w[0] > 0.0 && w[1] > 0.0 {
-                        format!("{:.2}", (w[0] / w[1]).log2())
-                    } else {
-                        "-".into()
-                    }
-                })
-                .collect();
-            println!(
-                "  k={k}: {}  p: {}",
-                e.iter()
-                    .map(|x| format!("{x:.3e}"))
-                    .collect::<Vec<_>>()
-                    .join(" → "),
-                orders.join(", ")
-            );
+        print_levels(&levels, first.as_ref().map_or(0, |r| r.bounces.len()));
+    }
+    let mut report = first.expect("at least one level");
+    let outcome = overall(&all_bounces);
+    report.outcome = outcome;
+    report.pass = outcome == Outcome::Pass;
+    let tested = all_bounces
+        .iter()
+        .filter(|b| matches!(b.outcome, Outcome::Pass | Outcome::Fail))
+        .count();
+    println!(
+        "verdict: {} ({} of {} bounces tested)",
+        outcome.label().to_uppercase(),
+        tested,
+        all_bounces.len()
+    );
+    if outcome == Outcome::Untestable {
+        let need = all_bounces
+            .iter()
+            .filter_map(|b| b.samples_to_test)
+            .fold(f64::NAN, f64::min);
+        if need.is_finite() {
+            println!("nothing could be tested: about {need:.0} paths per patch (--samples) would make comparisons testable");
+        } else {
+            println!("nothing could be tested: no path contributed beyond bounce 0; raise --samples (now {})", a.samples);
         }
     }
-    let report = first.expect("at least one level");
-    println!("verdict: {}", if all_pass { "PASS" } else { "FAIL" });
     if let Some(p) = &a.common.json {
         let mut v = serde_json::to_value(&report).map_err(|e| Error::Encode {
             path: p.clone(),
             message: e.to_string(),
         })?;
-        v["pass"] = serde_json::Value::Bool(all_pass);
         v["levels"] = serde_json::Value::Array(levels);
+        v["config"] = serde_json::to_value(&cfg).unwrap_or_default();
         if let Some(c) = camera_checks {
             v["camera"] = serde_json::to_value(c).unwrap_or_default();
         }
         write_json(p, &v)?;
     }
-    Ok(if all_pass { 0 } else { 1 })
+    Ok(report.exit_code())
 }
 
-fn print_crosscheck_table(report: &neumann::verify::CrossCheckReport, checked: &[usize]) {
+/// Continuous mode over mesh levels: the debiased discretisation error and
+/// its observed order p (error ∝ h^p, h ∝ N^(−1/2): p = log₂(e_l/e_{l+1})).
+fn print_levels(levels: &[serde_json::Value], n_bounces: usize) {
+    println!("discretisation error of bounce k (noise-debiased relative L2) per mesh level, and observed order p:");
+    for k in 0..n_bounces {
+        let e: Vec<f64> = levels
+            .iter()
+            .map(|l| l["rel_diff_debiased"][k].as_f64().unwrap_or(0.0))
+            .collect();
+        let orders: Vec<String> = e
+            .windows(2)
+            .map(|w| {
+                if w[0] > 0.0 && w[1] > 0.0 {
+                    format!("{:.2}", (w[0] / w[1]).log2())
+                } else {
+                    "-".into()
+                }
+            })
+            .collect();
+        println!(
+            "  k={k}: {}  p: {}",
+            e.iter()
+                .map(|x| format!("{x:.3e}"))
+                .collect::<Vec<_>>()
+                .join(" → "),
+            orders.join(", ")
+        );
+    }
+}
+
+fn cmd_calibrate(a: CalibrateArgs) -> Result<i32> {
+    use neumann::verify::calibrate::{calibrate, write_qq_plot};
+    let scene = a.common.load()?;
+    let cfg = crosscheck_config(&a.common, &a.mode, a.samples, a.bounces, a.alpha)?;
+    if a.seeds == 0 {
+        return Err(Error::config("--seeds", "must be at least 1"));
+    }
+    let r = calibrate(&scene, &cfg, a.seeds, !a.common.quiet)?;
     println!(
-        "{:>3} {:>12} {:>7} {:>10} {:>8} {:>9} {:>9} {:>10}  verdict",
-        "k", "chi2", "dof", "p", "max|z|", "|z|>3", "mean z", "rel.L2"
+        "calibrate {}, {} mode: {} patches × {} paths, {} independent seeds ({:.1} s)",
+        r.scene, a.mode, r.n_patches, a.samples, r.seeds, r.seconds
+    );
+    println!(
+        "{:>3} {:>9} {:>7} {:>10} {:>8} {:>10}",
+        "k", "failures", "tested", "KS D (sum)", "KS p", "KS D (max)"
+    );
+    let opt = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
+    for b in &r.bounces {
+        println!(
+            "{:>3} {:>9} {:>7} {:>10} {:>8} {:>10}",
+            b.k,
+            b.failures,
+            b.tested,
+            opt(b.ks_d),
+            opt(b.ks_p),
+            opt(b.ks_d_max)
+        );
+    }
+    println!(
+        "false alarms: {} of {} (rate {:.3}, 95% interval [{:.3}, {:.3}]) against α = {}; untestable: {}",
+        r.false_alarms, r.seeds, r.false_alarm_rate, r.ci95[0], r.ci95[1], r.alpha, r.untestable
+    );
+    if let Some(dir) = &a.out {
+        create_dir(dir)?;
+        write_qq_plot(&dir.join("qq_p_values"), &r)?;
+        write_json(&dir.join("calibrate.json"), &r)?;
+        println!(
+            "wrote {}/qq_p_values.{{svg,png}} and calibrate.json",
+            dir.display()
+        );
+    }
+    if let Some(p) = &a.common.json {
+        write_json(p, &r)?;
+    }
+    // A calibration measures; its exit status says whether the rate is
+    // consistent with α (the interval's lower end not above it).
+    Ok(if r.ci95[0] > r.alpha { 1 } else { 0 })
+}
+
+fn fmt_p(p: Option<f64>) -> String {
+    p.map_or("-".into(), |p| format!("{p:.4}"))
+}
+
+fn print_crosscheck_table(report: &neumann::verify::CrossCheckReport) {
+    println!(
+        "{:>3} {:>11} {:>5} {:>8} {:>8} {:>7} {:>6} {:>6} {:>6} {:>9}  verdict",
+        "k", "chi2", "dof", "p(sum)", "p(max)", "max|t|", "tested", "untest", "unreac", "rel.L2"
     );
     for b in &report.bounces {
-        let verdict = if !checked.contains(&b.k) {
-            "reported"
-        } else if b.pass {
-            "pass"
+        let why = if b.failed_by.is_empty() {
+            String::new()
         } else {
-            "FAIL"
+            format!(" ({})", b.failed_by.join(", "))
         };
         println!(
-            "{:>3} {:>12.2} {:>7} {:>10.4} {:>8.3} {:>8.3}% {:>9.3} {:>10.2e}  {verdict}",
+            "{:>3} {:>11.2} {:>5} {:>8} {:>8} {:>7.3} {:>6} {:>6} {:>6} {:>9.2e}  {}{why}",
             b.k,
             b.chi2,
             b.dof,
-            b.p_value,
+            fmt_p(b.p_value),
+            fmt_p(b.p_max),
             b.max_abs_z,
-            100.0 * b.frac_z_above_3,
-            b.mean_z,
-            b.rel_diff_debiased
+            b.tested,
+            b.untestable,
+            b.unreached,
+            b.rel_diff_debiased,
+            b.outcome.label()
         );
     }
-    println!("rel.L2: relative L2 difference with the Monte Carlo noise removed (in continuous mode, the discretisation error)");
+    println!("tested: (patch, channel) comparisons covered; dof: channel directions tested; untest: directions too skewed to test; unreac: parts no path reached (not improbable); rel.L2: noise-debiased relative L2 difference (continuous mode: the discretisation error)");
 }

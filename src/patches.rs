@@ -16,7 +16,8 @@ use glam::DVec3;
 pub struct PatchId(pub u32);
 
 /// How finely to cut the surfaces.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Discretisation {
     /// About this many patches in total (patch edge h = √(A_total/N), adjusted).
     Count(usize),

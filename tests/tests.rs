@@ -48,3 +48,4 @@ mod refusals;
 mod solvers;
 mod spectral;
 mod trace;
+mod verdict;

@@ -12,7 +12,7 @@ use neumann::solve::{bounce_terms, bounce_terms_with_direct, Solver};
 use neumann::trace::probe::probe_patches;
 use neumann::trace::render::render;
 use neumann::trace::{Mode, TraceConfig, Tracer};
-use neumann::verify::{cross_check, sidak_z, CrossCheckReport};
+use neumann::verify::{cross_check, sidak_z, CrossCheckReport, VerdictConfig};
 use std::sync::OnceLock;
 
 /// A scene, its prepared operator and its bounce terms L₀..L₅.
@@ -59,8 +59,8 @@ fn furnace_probe_bounce_k_equals_albedo_power_in_both_modes() {
             let r = cross_check(
                 &furnace_terms(albedo, p.len(), 5),
                 &mc,
-                "furnace",
-                0.01,
+                mode,
+                &VerdictConfig::default(),
                 &[0, 1, 2, 3, 4, 5],
             );
             assert!(r.pass, "ρ = {albedo}, {mode:?}: {:#?}", r.bounces);
@@ -120,7 +120,13 @@ fn cornell() -> &'static Fixture {
 fn cornell_check(cfg: TraceConfig, terms: &[Vec<[f64; 3]>]) -> CrossCheckReport {
     let (s, prep, _) = cornell();
     let mc = probe_patches(&Tracer::new(s, &prep.patches, cfg), 32000, false);
-    cross_check(terms, &mc, "discrete", 0.01, &[0, 1, 2, 3, 4, 5])
+    cross_check(
+        terms,
+        &mc,
+        Mode::Discrete,
+        &VerdictConfig::default(),
+        &[0, 1, 2, 3, 4, 5],
+    )
 }
 
 #[test]
@@ -299,7 +305,13 @@ mod power {
                 ..Default::default()
             };
             let mc = probe_patches(&Tracer::new(s, &prep.patches, cfg), 32000, false);
-            cross_check(terms, &mc, "discrete", 0.01, &[0, 1, 2, 3, 4, 5])
+            cross_check(
+                terms,
+                &mc,
+                Mode::Discrete,
+                &VerdictConfig::default(),
+                &[0, 1, 2, 3, 4, 5],
+            )
         };
         let good = check(None);
         assert!(
@@ -324,7 +336,16 @@ mod power {
             ..Default::default()
         };
         let mc = probe_patches(&Tracer::new(s, &prep.patches, cfg), 32000, false);
-        assert!(!cross_check(&terms, &mc, "discrete", 0.01, &[0, 1, 2, 3, 4, 5]).pass);
+        assert!(
+            !cross_check(
+                &terms,
+                &mc,
+                Mode::Discrete,
+                &VerdictConfig::default(),
+                &[0, 1, 2, 3, 4, 5]
+            )
+            .pass
+        );
     }
 }
 
@@ -408,7 +429,7 @@ fn point_light_probe_matches_the_operator_in_both_modes() {
             ..Default::default()
         };
         let mc = probe_patches(&Tracer::new(&s, &prep.patches, cfg), 8000, false);
-        let r = cross_check(&terms, &mc, "point", 0.01, &checked);
+        let r = cross_check(&terms, &mc, mode, &VerdictConfig::default(), &checked);
         assert!(r.pass, "{mode:?}: {:#?}", r.bounces);
     }
 }
@@ -463,7 +484,13 @@ fn point_light_with_occluders_passes_the_cornell_discrete_crosscheck() {
         ..Default::default()
     };
     let mc = probe_patches(&Tracer::new(&s, &prep.patches, cfg), 32000, false);
-    let r = cross_check(&terms, &mc, "discrete", 0.01, &[0, 1, 2, 3, 4, 5]);
+    let r = cross_check(
+        &terms,
+        &mc,
+        Mode::Discrete,
+        &VerdictConfig::default(),
+        &[0, 1, 2, 3, 4, 5],
+    );
     assert!(
         r.pass,
         "{:#?} (see {})",

@@ -102,6 +102,26 @@ pub fn ks_uniform(samples: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Asymptotic p-value of a Kolmogorov–Smirnov distance d from n samples:
+/// Q_KS(λ) = 2 Σⱼ (−1)^(j−1) exp(−2 j² λ²) with Stephens' small-sample
+/// factor λ = (√n + 0.12 + 0.11/√n) d.
+pub fn ks_uniform_p(d: f64, n: usize) -> f64 {
+    let sn = (n.max(1) as f64).sqrt();
+    let lambda = (sn + 0.12 + 0.11 / sn) * d;
+    if lambda < 0.2 {
+        return 1.0;
+    }
+    let mut sum = 0.0;
+    for j in 1..=100 {
+        let term = (-2.0 * (j * j) as f64 * lambda * lambda).exp();
+        sum += if j % 2 == 1 { term } else { -term };
+        if term < 1e-12 {
+            break;
+        }
+    }
+    (2.0 * sum).clamp(0.0, 1.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -133,7 +153,10 @@ mod tests {
         assert!((hi - 0.0881).abs() < 1e-3, "{hi}");
         // 13 of 40: (0.186, 0.491) (R's binom.test).
         let [lo, hi] = clopper_pearson(13, 40, 0.05);
-        assert!((lo - 0.1857).abs() < 1e-3 && (hi - 0.4913).abs() < 1e-3, "{lo} {hi}");
+        assert!(
+            (lo - 0.1857).abs() < 1e-3 && (hi - 0.4913).abs() < 1e-3,
+            "{lo} {hi}"
+        );
         // P(X ≥ 3 | n = 40, p = 0.01) = 0.0075.
         assert!((binomial_upper(3, 40, 0.01) - 0.0075).abs() < 2e-4);
     }
@@ -143,5 +166,7 @@ mod tests {
         let g: Vec<f64> = (0..100).map(|i| (i as f64 + 0.5) / 100.0).collect();
         assert!((ks_uniform(&g) - 0.005).abs() < 1e-12);
         assert!((ks_uniform(&[0.0; 10]) - 1.0).abs() < 1e-12);
+        // Kolmogorov's distribution: P(√n D > 1.358) = 0.05 for large n.
+        assert!((ks_uniform_p(1.358 / 1000f64.sqrt(), 1_000_000) - 0.05).abs() < 2e-3);
     }
 }

@@ -6,3 +6,4 @@
 //! is computed here and nowhere else.
 
 pub mod dist;
+pub mod moments;

@@ -71,7 +71,7 @@ pub enum DirectStrategy {
 /// Deliberate faults, for tests that prove the cross-check catches them.
 /// Only compiled with the `faults` feature; never in a default build.
 #[cfg(feature = "faults")]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Fault {
     /// Cosine-sampled directions weighted as if uniform (wrong pdf).
     WrongPdf,
@@ -79,6 +79,11 @@ pub enum Fault {
     RouletteNoReweight,
     /// Light chosen ∝ power but its contribution not divided by that probability.
     LightChoiceNoPdf,
+    /// The wrong (uniform) pdf mixed in with weight ε: the cosine direction's
+    /// weight is (1 − ε)·1 + ε·2cos θ, a bias of 1 + ε/3 per bounce.
+    PdfMix(f64),
+    /// Russian roulette forgets 1/q at this scattering event only.
+    RouletteNoReweightAt(usize),
 }
 
 /// Tracer settings, recorded with every run.
@@ -283,10 +288,10 @@ impl<'a> Tracer<'a> {
                     break;
                 }
                 #[cfg(feature = "faults")]
-                let q = if cfg.fault == Some(Fault::RouletteNoReweight) {
-                    1.0
-                } else {
-                    q
+                let q = match cfg.fault {
+                    Some(Fault::RouletteNoReweight) => 1.0,
+                    Some(Fault::RouletteNoReweightAt(d)) if d == depth => 1.0,
+                    _ => q,
                 };
                 for b in &mut beta {
                     *b /= q;
@@ -307,12 +312,11 @@ impl<'a> Tracer<'a> {
                     let d = sample_cosine_hemisphere(v.n, u1, u2);
                     let pdf = pdf_cosine_hemisphere(d.dot(v.n));
                     #[cfg(feature = "faults")]
-                    if cfg.fault == Some(Fault::WrongPdf) {
+                    match cfg.fault {
                         // cos/π density mistaken for 1/(2π): weight 2 cos.
-                        let cos = d.dot(v.n);
-                        (d, 2.0 * cos, pdf)
-                    } else {
-                        (d, 1.0, pdf)
+                        Some(Fault::WrongPdf) => (d, 2.0 * d.dot(v.n), pdf),
+                        Some(Fault::PdfMix(eps)) => (d, 1.0 - eps + eps * 2.0 * d.dot(v.n), pdf),
+                        _ => (d, 1.0, pdf),
                     }
                     #[cfg(not(feature = "faults"))]
                     (d, 1.0, pdf)
