@@ -85,10 +85,10 @@ impl Config {
                 patches: 200,
                 bounces: 5,
                 samples: vec![4000, 32000],
-                seeds: 20,
+                seeds: 12,
                 eps_operator: vec![0.0, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05],
-                eps_pdf: vec![0.005, 0.01, 0.02, 0.05, 0.1],
-                roulette_q: vec![0.9, 0.7, 0.5],
+                eps_pdf: vec![0.01, 0.02, 0.05, 0.1],
+                roulette_q: vec![0.9, 0.7],
                 visibility_rays: 4096,
                 seed,
             }

@@ -3,7 +3,7 @@
 # notebook top to bottom (nbclient, kernel python3, 300 s per cell).
 # Fails (non-zero exit) when an experiment or a notebook fails.
 #
-#   notebooks/run_notebooks.sh                 # install, run e01..e07 --quick, execute
+#   notebooks/run_notebooks.sh                 # install, run e01..e08 --quick, execute
 #   SKIP_EXPERIMENTS=1 notebooks/run_notebooks.sh   # only execute, on the results there are
 #   SKIP_INSTALL=1 ...                              # do not pip install
 #
@@ -26,6 +26,9 @@ if [[ -z "${SKIP_EXPERIMENTS:-}" ]]; then
         echo "== cargo run --release --example $name -- --quick"
         cargo run --release --quiet --example "$name" -- --quick
     done
+    # e08 plants faults: it needs the `faults` feature (never in a default build).
+    echo "== cargo run --release --features faults --example e08_verdict_power -- --quick"
+    cargo run --release --quiet --features faults --example e08_verdict_power -- --quick
 fi
 
 echo "== executing notebooks"

@@ -17,6 +17,8 @@
 //!   field and the fix, no panic);
 //! - `cli`: CONTRACT.md's JSON, Matrix Market, CSV and EXR outputs,
 //!   determinism, and the main job;
+//! - `verdict`: the cross-check's calibration on coloured scenes (Cornell,
+//!   two rooms joined by a door), its coverage, outcomes and power;
 //! - `trace`: the path tracer against exact furnace answers (probe and every
 //!   pixel, both modes), the Cornell discrete cross-check, calibration of
 //!   the error bars, power against planted faults (`--features faults`),
@@ -41,6 +43,8 @@ mod experiments_e04;
 mod experiments_e05;
 mod experiments_e06;
 mod experiments_e07;
+#[cfg(feature = "faults")]
+mod experiments_e08;
 mod form_factors;
 mod furnace;
 mod invariants;

@@ -167,6 +167,6 @@ mod tests {
         assert!((ks_uniform(&g) - 0.005).abs() < 1e-12);
         assert!((ks_uniform(&[0.0; 10]) - 1.0).abs() < 1e-12);
         // Kolmogorov's distribution: P(√n D > 1.358) = 0.05 for large n.
-        assert!((ks_uniform_p(1.358 / 1000f64.sqrt(), 1_000_000) - 0.05).abs() < 2e-3);
+        assert!((ks_uniform_p(1.358 / 1000.0, 1_000_000) - 0.05).abs() < 2e-3);
     }
 }
