@@ -123,7 +123,7 @@ fn print_bounce1_accuracy(n: usize) {
         let op = Operator::new(t, &patches);
         let mut l1 = vec![[0.0; 3]; op.len()];
         op.apply_k(&le, &mut l1);
-        (l1, op.area, stats.seconds)
+        (l1, op.areas().to_vec(), stats.seconds)
     };
     let (l1, area, secs) = bounce1(&OperatorConfig::default());
     let reference = OperatorConfig {
@@ -188,6 +188,7 @@ fn bench_solvers(c: &mut Criterion) {
             bounces: 8,
             tol: 1e-10,
             max_iterations: 100_000,
+            ..SolveConfig::default()
         };
         group.bench_function(BenchmarkId::new(label, n), |b| {
             let p: &Prepared = input.get_or_init(|| {

@@ -202,7 +202,7 @@ fn max_rel_diff(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
 /// Errors of Sₙ for n = 0, 1, … (L2, L∞), until `target` or `max_terms`.
 fn neumann_curve(op: &Operator, le: &[[f64; 3]], l: &[[f64; 3]], cfg: &Config) -> Vec<(f64, f64)> {
     let n = op.len();
-    let l_norm = area_norm(&op.area, l);
+    let l_norm = area_norm(op.areas(), l);
     let l_max = l.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     let mut term = le.to_vec();
     let mut sum = le.to_vec();
@@ -225,7 +225,7 @@ fn neumann_curve(op: &Operator, le: &[[f64; 3]], l: &[[f64; 3]], cfg: &Config) -
                 diff[i][c] = sum[i][c] - l[i][c];
             }
         }
-        let e2 = area_norm(&op.area, &diff) / l_norm;
+        let e2 = area_norm(op.areas(), &diff) / l_norm;
         let einf = diff.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())) / l_max;
         out.push((e2, einf));
         if e2 <= cfg.target_error {
@@ -316,6 +316,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
                     bounces: 0,
                     tol,
                     max_iterations: cfg.max_iterations,
+                    ..SolveConfig::default()
                 },
             )
         };

@@ -408,6 +408,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
         form_factors: cfg.ref_form_factors,
         visibility: cfg.ref_visibility,
         seed: args.seed,
+        ..OperatorConfig::default()
     };
     let ref_prep = rd.time("reference", || {
         prepare(

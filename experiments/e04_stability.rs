@@ -250,14 +250,43 @@ pub struct QuadraturePoint {
     pub outcome: String,
 }
 
+/// Part (c): how a shadow ray leaves its surfaces.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AcneMethod {
+    /// A fixed offset ε along the normal.
+    Fixed,
+    /// The robust offset only (`offset_point`).
+    Robust,
+    /// The robust offset and the two end surfaces excluded
+    /// (`Accel::occluded_between`).
+    RobustExcluding,
+}
+
+impl AcneMethod {
+    /// Its label in results (as serialised).
+    pub fn label(self) -> &'static str {
+        match self {
+            AcneMethod::Fixed => "fixed",
+            AcneMethod::Robust => "robust",
+            AcneMethod::RobustExcluding => "robust_excluding",
+        }
+    }
+}
+
+impl std::fmt::Display for AcneMethod {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.label())
+    }
+}
+
 /// Part (c), one (scale, offset).
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct AcnePoint {
     /// Scene scale.
     pub scale: f64,
-    /// `fixed`, `robust` (offset only) or `robust_excluding` (offset and
-    /// the two end surfaces excluded: `Accel::occluded_between`).
-    pub method: String,
+    /// How the ray leaves its surfaces.
+    pub method: AcneMethod,
     /// ε for `fixed` (0 otherwise).
     pub epsilon: f64,
     /// Fraction of all pairs wrongly occluded.
@@ -443,6 +472,7 @@ fn part_albedo(
             bounces: 0,
             tol: c.tol,
             max_iterations: 100_000_000,
+            ..SolveConfig::default()
         };
         let report = rd.time("a_solve", || {
             solve(&prep.op, &prep.le, &prep.spectral_radius, &scfg)
@@ -588,7 +618,7 @@ fn part_quadrature(
             Solver::Neumann,
             false,
         )?;
-        let corner_rel_error = cprep.op.t.get(0, 1) / CORNER_EXACT - 1.0;
+        let corner_rel_error = cprep.op.form_factor(0, 1) / CORNER_EXACT - 1.0;
         rd.push(row(
             &format!("quadrature_{label}"),
             "corner",
@@ -606,13 +636,13 @@ fn part_quadrature(
                     false,
                 )
             })?;
-            let rows = prep.op.t.row_sums();
+            let rows = prep.op.row_sums();
             let excess = rows.iter().copied().fold(f64::MIN, f64::max) - 1.0;
             // Area-weighted: the energy a uniform radiance gains per bounce.
-            let area_total: f64 = prep.op.area.iter().sum();
+            let area_total: f64 = prep.op.areas().iter().sum();
             let gain = rows
                 .iter()
-                .zip(&prep.op.area)
+                .zip(prep.op.areas())
                 .map(|(r, a)| r * a)
                 .sum::<f64>()
                 / area_total
@@ -724,13 +754,13 @@ fn part_acne(c: &AcneConfig, seed: u64, rd: &mut RunDir) -> Vec<AcnePoint> {
         let accel: Accel = neumann::camera::scene_accel(&scene);
         let (id_f, n_f) = surface_facing(&scene, DVec3::Y);
         let (id_b, n_b) = surface_facing(&scene, DVec3::Z);
-        let mut methods: Vec<(String, f64)> = c
+        let mut methods: Vec<(AcneMethod, f64)> = c
             .epsilons
             .iter()
-            .map(|&e| ("fixed".to_string(), e as f64))
+            .map(|&e| (AcneMethod::Fixed, e as f64))
             .collect();
-        methods.push(("robust".into(), 0.0));
-        methods.push(("robust_excluding".into(), 0.0));
+        methods.push((AcneMethod::Robust, 0.0));
+        methods.push((AcneMethod::RobustExcluding, 0.0));
         for (method, eps) in methods {
             let (bad, bad_near) = rd.time("c_acne", || {
                 let (mut bad, mut bad_near) = (0usize, 0usize);
@@ -739,12 +769,12 @@ fn part_acne(c: &AcneConfig, seed: u64, rd: &mut RunDir) -> Vec<AcnePoint> {
                 for k in 0..c.pairs {
                     let near = k % 2 == 1;
                     let (p, q) = acne_pair(s, near, &mut rng);
-                    let occluded = if method == "robust_excluding" {
+                    let occluded = if method == AcneMethod::RobustExcluding {
                         accel.occluded_between(p, n_f, id_f, q, n_b, id_b)
                     } else {
                         // No surface excluded: the offset alone must clear
                         // the ray's own surfaces.
-                        let (a, b) = if method == "fixed" {
+                        let (a, b) = if method == AcneMethod::Fixed {
                             (
                                 offset_point_fixed(p, n_f, q - p, eps as f32),
                                 offset_point_fixed(q, n_b, p - q, eps as f32),
@@ -765,13 +795,13 @@ fn part_acne(c: &AcneConfig, seed: u64, rd: &mut RunDir) -> Vec<AcnePoint> {
             });
             let p = AcnePoint {
                 scale: s,
-                method: method.clone(),
+                method,
                 epsilon: eps,
                 fraction: bad as f64 / c.pairs as f64,
                 fraction_near_edge: bad_near as f64 / (c.pairs / 2).max(1) as f64,
             };
             let sc = format!("furnace_x{s:e}");
-            let label = if method == "fixed" {
+            let label = if method == AcneMethod::Fixed {
                 format!("acne_fixed_{eps:e}")
             } else {
                 format!("acne_{method}")
@@ -1023,7 +1053,7 @@ fn plots(dir: &std::path::Path, s: &Summary) -> Result<(), Box<dyn Error>> {
         let pts: Vec<(f64, f64)> = s
             .acne
             .iter()
-            .filter(|p| p.scale == scale && p.method == "fixed")
+            .filter(|p| p.scale == scale && p.method == AcneMethod::Fixed)
             .map(|p| (p.epsilon, p.fraction))
             .collect();
         series.push(Series::new(format!("fixed ε, scale {scale:e}"), pts));
@@ -1031,7 +1061,7 @@ fn plots(dir: &std::path::Path, s: &Summary) -> Result<(), Box<dyn Error>> {
     let (e0, e1) = s
         .acne
         .iter()
-        .filter(|p| p.method == "fixed")
+        .filter(|p| p.method == AcneMethod::Fixed)
         .fold((f64::MAX, f64::MIN), |(a, b), p| {
             (a.min(p.epsilon), b.max(p.epsilon))
         });
@@ -1150,7 +1180,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn Error>> {
         .map(|&s| {
             let f = acne
                 .iter()
-                .filter(|p| p.scale == s && p.method != "fixed")
+                .filter(|p| p.scale == s && p.method != AcneMethod::Fixed)
                 .map(|p| p.fraction)
                 .fold(0.0, f64::max);
             (s, f)
@@ -1160,7 +1190,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn Error>> {
     let largest = cfg.acne.scales.iter().copied().fold(f64::MIN, f64::max);
     let tiny_eps_acne_at_largest_scale = acne
         .iter()
-        .find(|p| p.method == "fixed" && p.scale == largest && p.epsilon == tiny)
+        .find(|p| p.method == AcneMethod::Fixed && p.scale == largest && p.epsilon == tiny)
         .map_or(f64::NAN, |p| p.fraction);
     let brdf_only_point_light = point_light
         .iter()

@@ -3,16 +3,18 @@
 //! input (the message on stderr names what is wrong).
 
 use clap::{Args, Parser, Subcommand};
-use neumann::camera::view_patch_values;
 use neumann::error::{Error, Result};
+use neumann::main_job::{run_main_job, MainJobConfig, MainJobReport};
 use neumann::operator::OperatorConfig;
 use neumann::output::{
     create_dir, write_exr, write_json, write_matrix_market, write_patches_csv, write_png, RunRecord,
 };
 use neumann::patches::Discretisation;
-use neumann::run::{area_norm, parse_key_value, prepare, solve_prepared};
+use neumann::report::write_camera_views;
+use neumann::run::{parse_key_value, prepare, solve_prepared};
 use neumann::scene::{load_scene, Scene};
 use neumann::solve::{SolveConfig, Solver};
+use neumann::trace::{DirectStrategy, Mode, TraceConfig};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -44,40 +46,24 @@ pub enum Command {
 #[derive(Args, Debug, Clone)]
 pub struct TraceArgs {
     /// continuous (ordinary tracer) or discrete (hit points moved to uniform points of their patch).
-    #[arg(long, default_value = "continuous")]
-    mode: String,
+    #[arg(long, default_value_t = TraceConfig::default().mode)]
+    mode: Mode,
     /// Russian roulette starts after this many bounces.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = TraceConfig::default().rr_depth)]
     rr_depth: usize,
     /// Hard cap on the bounces of a path (Mitsuba's max_depth − 1); paths
     /// beyond --max-bounces and up to this cap go to rest.exr.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = TraceConfig::default().max_depth)]
     max_depth: usize,
     /// Direct light: mis, light, cosine or uniform-hemisphere.
-    #[arg(long, default_value = "mis")]
-    strategy: String,
+    #[arg(long, default_value_t = TraceConfig::default().strategy)]
+    strategy: DirectStrategy,
     /// Light samples per vertex (per light with --all-lights).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = TraceConfig::default().light_samples)]
     light_samples: usize,
     /// Sample every light at each vertex instead of one chosen ∝ power.
     #[arg(long)]
     all_lights: bool,
-}
-
-impl TraceArgs {
-    fn strategy(&self) -> Result<neumann::trace::DirectStrategy> {
-        use neumann::trace::DirectStrategy::*;
-        match self.strategy.as_str() {
-            "mis" => Ok(Mis),
-            "light" => Ok(Light),
-            "cosine" => Ok(Cosine),
-            "uniform-hemisphere" => Ok(UniformHemisphere),
-            s => Err(Error::config(
-                "--strategy",
-                format!("unknown strategy `{s}`; choose mis, light, cosine or uniform-hemisphere"),
-            )),
-        }
-    }
 }
 
 /// `neumann render`.
@@ -91,7 +77,7 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 64)]
     spp: usize,
     /// Bounces binned separately, k = 0..=K; longer paths go to rest.exr.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = TraceConfig::default().max_bounces)]
     max_bounces: usize,
     /// Output folder.
     #[arg(long)]
@@ -239,16 +225,16 @@ pub struct SolveArgs {
     #[command(flatten)]
     common: Common,
     /// Bounce terms kept, k = 0..=K.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = SolveConfig::default().bounces)]
     bounces: usize,
     /// neumann, jacobi, gauss-seidel, southwell or lu.
-    #[arg(long, default_value = "neumann")]
-    solver: String,
+    #[arg(long, default_value_t = SolveConfig::default().solver)]
+    solver: Solver,
     /// Relative residual at which iteration stops.
-    #[arg(long, default_value_t = 1e-10)]
+    #[arg(long, default_value_t = SolveConfig::default().tol)]
     tol: f64,
     /// Iteration budget.
-    #[arg(long, default_value_t = 100_000)]
+    #[arg(long, default_value_t = SolveConfig::default().max_iterations)]
     max_iterations: usize,
     /// Write the camera view of each bounce and the total (EXR) here.
     #[arg(long)]
@@ -279,7 +265,7 @@ pub fn run(cli: Cli) -> Result<i32> {
 
 fn cmd_solve(a: SolveArgs) -> Result<i32> {
     let scene = a.common.load()?;
-    let solver: Solver = a.solver.parse()?;
+    let solver = a.solver;
     if !(a.tol > 0.0 && a.tol.is_finite()) {
         return Err(Error::config(
             "--tol",
@@ -299,6 +285,7 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         bounces: a.bounces,
         tol: a.tol,
         max_iterations: a.max_iterations,
+        ..Default::default()
     };
     let (report, json) = solve_prepared(&scene, &prep, &cfg, &op_cfg)?;
     println!(
@@ -319,36 +306,15 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
     if let Some(dir) = &a.out {
         create_dir(dir)?;
         write_json(&dir.join("solve.json"), &json)?;
-        write_camera_views(&scene, &prep.patches, &report.bounces, &report.total, dir)?;
+        if !write_camera_views(&scene, &prep.patches, &report.bounces, &report.total, dir)? {
+            eprintln!("note: {} has no [camera]; no images written", scene.source);
+        }
         write_json(
             &dir.join("run.json"),
             &RunRecord::current(json.timings_s.clone()),
         )?;
     }
     Ok(if report.converged { 0 } else { 1 })
-}
-
-/// bounce_k.exr for every kept term and total.exr, when the scene has a camera.
-fn write_camera_views(
-    scene: &Scene,
-    patches: &neumann::patches::PatchSet,
-    bounces: &[Vec<[f64; 3]>],
-    total: &[[f64; 3]],
-    dir: &Path,
-) -> Result<()> {
-    let Some(cam) = &scene.camera else {
-        eprintln!("note: {} has no [camera]; no images written", scene.source);
-        return Ok(());
-    };
-    for (k, b) in bounces.iter().enumerate() {
-        write_exr(
-            &dir.join(format!("bounce_{k}.exr")),
-            &view_patch_values(scene, cam, patches, b, 2),
-        )?;
-    }
-    let img = view_patch_values(scene, cam, patches, total, 2);
-    write_exr(&dir.join("total.exr"), &img)?;
-    write_png(&dir.join("preview.png"), &img, 1.0)
 }
 
 fn cmd_operator(a: OperatorArgs) -> Result<i32> {
@@ -362,7 +328,7 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
         !a.common.quiet,
     )?;
     create_dir(&a.out)?;
-    write_matrix_market(&a.out.join("T.mtx"), &prep.op.t)?;
+    write_matrix_market(&a.out.join("T.mtx"), &prep.op)?;
     write_patches_csv(&a.out.join("patches.csv"), &scene, &prep.patches)?;
     let mut timings = BTreeMap::new();
     timings.insert("patches".to_string(), prep.t_patches);
@@ -371,7 +337,7 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
         &a.out.join("run.json"),
         &serde_json::json!({ "run": RunRecord::current(timings), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len() }),
     )?;
-    let rows = prep.op.t.row_sums();
+    let rows = prep.op.row_sums();
     println!(
         "{}: {} patches, T in {:.2} s, row sums in [{:.6}, {:.6}], written to {}",
         scene.source,
@@ -404,64 +370,22 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
     Ok(0)
 }
 
-/// The main job: the Cornell box solved bounce by bounce — the per-bounce
-/// table (share of the energy, cumulative error of Σ Kⁱ Le against LU), the
-/// bounce decomposition from the operator and the path tracer side by side,
-/// the convergence of Σ Kⁱ Le, the discrete cross-check — written to `dir`
-/// with the self-contained page `dir/report.html`.
+/// The main job ([`neumann::main_job`]): the Cornell box solved bounce by
+/// bounce, its tables printed and its files written to `dir` (report.html).
 pub fn main_job(dir: &Path) -> Result<i32> {
-    use neumann::plot::{line_chart, Axes, Series};
-    use neumann::report::{
-        bounce_decomposition, write_contact_sheet, write_report_html, DecompositionConfig, Section,
-    };
-    let t_start = std::time::Instant::now();
-    let scene = load_scene("cornell", &[], false)?;
+    // Fail on an unwritable folder before a minute of work.
     create_dir(dir)?;
-    // 1. Operator and path tracer, bounce by bounce.
-    let dcfg = DecompositionConfig::main_job();
-    let d = bounce_decomposition(&scene, &dcfg, true)?;
-    let prep = &d.prep;
-    let k_max = dcfg.max_bounce;
-    let cfg = SolveConfig {
-        solver: Solver::Neumann,
-        bounces: k_max,
-        ..Default::default()
-    };
-    let op_cfg = OperatorConfig::default();
-    let (report, json) = solve_prepared(&scene, prep, &cfg, &op_cfg)?;
-    let lu = neumann::solve::solve_with_direct(
-        &prep.op,
-        &prep.le,
-        &prep.direct,
-        &prep.spectral_radius,
-        &SolveConfig {
-            solver: Solver::Lu,
-            bounces: 0,
-            ..cfg
-        },
-    )?;
-    // 2. The table: share of energy (power Φ = Σ Aᵢ π Lᵢ over channels) and
-    // the cumulative error ‖Sₙ − L_LU‖/‖L_LU‖ (area-weighted L2).
-    let area = &prep.op.area;
-    let diff_norm = |a: &[[f64; 3]], b: &[[f64; 3]]| {
-        area_norm(
-            area,
-            &a.iter()
-                .zip(b)
-                .map(|(x, y)| [x[0] - y[0], x[1] - y[1], x[2] - y[2]])
-                .collect::<Vec<_>>(),
-        )
-    };
-    let power = |x: &[[f64; 3]]| {
-        x.iter()
-            .zip(area)
-            .map(|(v, a)| a * (v[0] + v[1] + v[2]))
-            .sum::<f64>()
-    };
-    let (p_total, lu_norm) = (power(&lu.total), area_norm(area, &lu.total));
-    let mut partial = vec![[0.0; 3]; prep.patches.len()];
-    let mut rows = Vec::new();
-    let mut table = Vec::new();
+    let r = run_main_job(&MainJobConfig::default(), true)?;
+    print_main_job(&r);
+    r.write(dir)?;
+    println!("wrote {}/ (report.html)", dir.display());
+    Ok(r.crosscheck.exit_code())
+}
+
+/// The main job's tables on stdout: per bounce the energy share and the
+/// cumulative error, Neumann against LU, the cross-check.
+fn print_main_job(r: &MainJobReport) {
+    let prep = &r.decomposition.prep;
     println!(
         "Cornell box, {} patches, ρ(K) = {:.6} (T in {:.2} s)",
         prep.patches.len(),
@@ -472,167 +396,29 @@ pub fn main_job(dir: &Path) -> Result<i32> {
         "{:>6} {:>14} {:>22}",
         "bounce", "energy share", "‖Σ_{k≤n} Lk − L‖/‖L‖"
     );
-    let mut errors = Vec::new();
-    for (k, term) in report.bounces.iter().enumerate() {
-        for (s, t) in partial.iter_mut().zip(term) {
-            for c in 0..3 {
-                s[c] += t[c];
-            }
-        }
-        let share = power(term) / p_total;
-        let err = diff_norm(&partial, &lu.total) / lu_norm;
-        errors.push(err);
-        println!("{k:>6} {:>13.4}% {err:>22.3e}", 100.0 * share);
-        rows.push(serde_json::json!({"bounce": k, "energy_share": share, "cumulative_error": err, "path_tracer_share": d.pt_share.get(k)}));
-        table.push(vec![
-            k.to_string(),
-            format!("{:.4}%", 100.0 * share),
-            format!("{:.4}%", 100.0 * d.pt_share.get(k).copied().unwrap_or(0.0)),
-            format!("{err:.3e}"),
-        ]);
+    for row in &r.table {
+        println!(
+            "{:>6} {:>13.4}% {:>22.3e}",
+            row.bounce,
+            100.0 * row.energy_share,
+            row.cumulative_error
+        );
     }
-    let agree = diff_norm(&report.total, &lu.total) / lu_norm;
     println!(
-        "Neumann to convergence ({} terms) vs LU: {agree:.2e} relative",
-        report.iterations + 1
+        "Neumann to convergence ({} terms) vs LU: {:.2e} relative",
+        r.decomposition.solve.iterations + 1,
+        r.neumann_vs_lu
     );
-    write_json(&dir.join("solve.json"), &json)?;
-    write_json(&dir.join("bounce_table.json"), &rows)?;
-    write_camera_views(
-        &scene,
-        &prep.patches,
-        &report.bounces[..=8.min(k_max)],
-        &report.total,
-        dir,
-    )?;
-    // 3. Figures: the contact sheet and the convergence of Σ Kⁱ Le.
-    let sheet_rows: Vec<usize> = (0..=8).chain(std::iter::once(k_max)).collect();
-    write_contact_sheet(&dir.join("contact_sheet.png"), &d, &sheet_rows)?;
-    let rho = prep.spectral_radius.max();
-    line_chart(
-        &dir.join("convergence"),
-        &Axes {
-            title: format!(
-                "Cornell box: convergence of Σ Kⁱ Le ({} patches)",
-                prep.patches.len()
-            ),
-            x_label: "terms n".into(),
-            y_label: "‖Sₙ − L‖ / ‖L‖".into(),
-            log_x: false,
-            log_y: true,
-        },
-        &[
-            Series::new(
-                "‖Sₙ − L_LU‖/‖L_LU‖ (area-weighted L2)",
-                errors
-                    .iter()
-                    .enumerate()
-                    .map(|(n, &e)| (n as f64, e))
-                    .collect(),
-            ),
-            Series::reference(
-                format!("ρ(K)ⁿ⁺¹ · c, ρ(K) = {rho:.4}"),
-                (0..errors.len())
-                    .map(|n| (n as f64, errors[0] * rho.powi(n as i32)))
-                    .collect(),
-            ),
-        ],
-    )?;
-    // 4. The discrete cross-check (the operator with accurate visibility).
-    let t_cc = std::time::Instant::now();
-    let mut cc_cfg = OperatorConfig::default();
-    cc_cfg.visibility.rays = 4096;
-    let cc_prep = prepare(
-        &scene,
-        Discretisation::Count(200),
-        &cc_cfg,
-        Solver::Neumann,
-        true,
-    )?;
-    let cc_terms =
-        neumann::solve::bounce_terms_with_direct(&cc_prep.op, &cc_prep.le, &cc_prep.direct, 5);
-    let tcfg = neumann::trace::TraceConfig {
-        mode: neumann::trace::Mode::Discrete,
-        max_bounces: 5,
-        seed: 1,
-        ..Default::default()
-    };
-    let samples = 32000;
-    let mc = neumann::trace::probe::probe_patches(
-        &neumann::trace::Tracer::new(&scene, &cc_prep.patches, tcfg),
-        samples,
-        true,
-    );
-    let checked: Vec<usize> = (0..=5).collect();
-    let cc = neumann::verify::cross_check(
-        &cc_terms,
-        &mc,
-        neumann::trace::Mode::Discrete,
-        &neumann::verify::VerdictConfig::default(),
-        &checked,
-    );
-    let t_cc = t_cc.elapsed().as_secs_f64();
     println!(
-        "discrete cross-check, {} patches × {samples} paths:",
-        cc_prep.patches.len()
+        "discrete cross-check, {} patches × {} paths:",
+        r.crosscheck_patches, r.config.crosscheck.samples
     );
-    print_crosscheck_table(&cc);
-    println!("verdict: {}", cc.outcome.label().to_uppercase());
-    write_json(&dir.join("crosscheck.json"), &cc)?;
-    // 5. The report page.
-    let mut timings = BTreeMap::new();
-    timings.insert("form_factors".to_string(), prep.t_form_factors);
-    timings.insert("solve".to_string(), report.seconds);
-    timings.insert("lu".to_string(), lu.seconds);
-    timings.insert("render".to_string(), d.seconds[2]);
-    timings.insert("crosscheck".to_string(), t_cc);
-    timings.insert("total".to_string(), t_start.elapsed().as_secs_f64());
-    let verdict = if cc.pass {
-        "<span class=\"pass\">PASS</span>"
-    } else {
-        "<span class=\"fail\">FAIL</span>"
-    };
-    let cc_rows = cc
-        .bounces
-        .iter()
-        .map(|b| {
-            vec![
-                b.k.to_string(),
-                format!("{:.2}", b.chi2),
-                b.dof.to_string(),
-                fmt_p(b.p_value),
-                format!("{:.3}", b.max_abs_z),
-                format!("{:.3}%", 100.0 * b.frac_z_above_3),
-                b.untestable.to_string(),
-                b.outcome.label().into(),
-            ]
-        })
-        .collect();
-    let timing_rows = timings
-        .iter()
-        .map(|(k, v)| vec![k.clone(), format!("{v:.2} s")])
-        .collect();
-    let sections = vec![
-        Section::Text("What this is".into(), format!("The Cornell box (Mitsuba 3's <code>cornell_box()</code>) cut into {} patches; K = R∘T built explicitly (ρ(K) = {rho:.4}); the Neumann series Σ Kᵏ Le summed term by term and each term rendered from the operator and from the path tracer ({} spp, {:.2} M paths/s) side by side. Neumann to convergence agrees with LU to {agree:.1e}.", prep.patches.len(), dcfg.spp, d.paths_per_s / 1e6)),
-        Section::Image("Bounce decomposition (each row exposed so the operator's mean is mid-grey)".into(), dir.join("contact_sheet.png")),
-        Section::Table("Energy per bounce".into(), vec!["k".into(), "share (operator)".into(), "share (path tracer)".into(), "‖Σ_{k≤n} Lₖ − L‖/‖L‖".into()], table),
-        Section::Image("Convergence of Σ Kⁱ Le".into(), dir.join("convergence.png")),
-        Section::Table(format!("Discrete cross-check: {} patches × {samples} paths, α = 0.01 — verdict {}", cc_prep.patches.len(), if cc.pass { "PASS" } else { "FAIL" }), vec!["k".into(), "χ²".into(), "dof".into(), "p".into(), "max |z|".into(), "|z| > 3".into(), "untestable".into(), "verdict".into()], cc_rows),
-        Section::Text("Verdict".into(), format!("The path tracer's discrete chain estimates (Kᵏ Le)ᵢ exactly; the comparison per patch, channel and bounce {verdict}.")),
-        Section::Table("Timings".into(), vec!["stage".into(), "wall time".into()], timing_rows),
-    ];
-    write_report_html(
-        &dir.join("report.html"),
-        "neumann — the Cornell box, bounce by bounce",
-        &sections,
-    )?;
-    write_json(&dir.join("run.json"), &RunRecord::current(timings))?;
-    println!("wrote {}/ (report.html)", dir.display());
-    Ok(cc.exit_code())
+    print_crosscheck_table(&r.crosscheck);
+    println!("verdict: {}", r.crosscheck.outcome.label().to_uppercase());
 }
 
 fn cmd_render(a: RenderArgs) -> Result<i32> {
-    use neumann::trace::{render::render, TraceConfig, Tracer};
+    use neumann::trace::{render::render, Tracer};
     let scene = a.common.load()?;
     let Some(cam) = scene.camera.clone() else {
         return Err(Error::config(
@@ -649,11 +435,11 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
     let grids = neumann::patches::plan_patches(&scene, a.common.discretisation(1000)?)?;
     let patches = neumann::patches::build_patches(&scene, &grids);
     let cfg = TraceConfig {
-        mode: a.trace.mode.parse()?,
+        mode: a.trace.mode,
         max_bounces: a.max_bounces,
         rr_depth: a.trace.rr_depth,
         max_depth: a.trace.max_depth.max(1),
-        strategy: a.trace.strategy()?,
+        strategy: a.trace.strategy,
         light_samples: a.trace.light_samples.max(1),
         all_lights: a.trace.all_lights,
         seed: a.common.seed,

@@ -10,6 +10,7 @@
 //!
 //! Pipeline (data flows one way): [`scene`] → [`patches`] → [`operator`] →
 //! [`solve`] → [`output`]; [`accel`] and [`camera`] serve image output.
+//! [`main_job`] is the `neumann` binary's default job as a library function.
 //!
 //! ## Glossary
 //! - `le`: emitted radiance Le per patch and channel; `rho`: albedo ρ;
@@ -39,9 +40,11 @@ pub mod accel;
 pub mod camera;
 pub mod error;
 pub mod experiment;
+pub mod main_job;
 pub mod operator;
 pub mod output;
 pub mod patches;
+pub mod platform;
 pub mod plot;
 pub mod report;
 pub mod run;

@@ -1,7 +1,7 @@
 //! The bounce decomposition and the main job's report.
 //!
-//! [`bounce_decomposition`] computes each term Lₖ = Kᵏ Le and each partial
-//! sum Sₙ = Σ_{k≤n} Lₖ twice — from the operator (camera view of the patch
+//! [`bounce_decomposition`] solves the system once and computes each term
+//! Lₖ = Kᵏ Le and each partial sum Sₙ = Σ_{k≤n} Lₖ twice — from the operator (camera view of the patch
 //! values) and from the path tracer (continuous mode, per-bounce bins) — and
 //! each bounce's share of the energy. [`write_report_html`] writes the one
 //! self-contained page of `cargo run --release`: images embedded as data
@@ -13,7 +13,7 @@ use crate::operator::OperatorConfig;
 use crate::patches::Discretisation;
 use crate::run::{area_norm, prepare, Prepared};
 use crate::scene::Scene;
-use crate::solve::{bounce_terms_with_direct, solve_with_direct, SolveConfig, Solver};
+use crate::solve::{bounce_terms_with_direct, solve_with_direct, SolveConfig, SolveReport, Solver};
 use crate::trace::render::render;
 use crate::trace::{TraceConfig, Tracer};
 use std::path::Path;
@@ -56,6 +56,32 @@ impl DecompositionConfig {
         }
     }
 
+    /// The operator's settings: the defaults with this seed.
+    pub fn operator_config(&self) -> OperatorConfig {
+        OperatorConfig {
+            seed: self.seed,
+            ..Default::default()
+        }
+    }
+
+    /// The solve: Neumann to the default tolerance, terms k = 0..=max_bounce kept.
+    pub fn solve_config(&self) -> SolveConfig {
+        SolveConfig {
+            solver: Solver::Neumann,
+            bounces: self.max_bounce,
+            ..Default::default()
+        }
+    }
+
+    /// The path tracer: continuous, bounces binned up to max_bounce, this seed.
+    pub fn trace_config(&self) -> TraceConfig {
+        TraceConfig {
+            max_bounces: self.max_bounce,
+            seed: self.seed,
+            ..Default::default()
+        }
+    }
+
     /// Figures for the paper (a few minutes).
     pub fn full() -> Self {
         DecompositionConfig {
@@ -72,6 +98,9 @@ impl DecompositionConfig {
 pub struct Decomposition {
     /// The operator.
     pub prep: Prepared,
+    /// The one solve of L = Le + K L ([`DecompositionConfig::solve_config`]);
+    /// its `bounces` hold every term Lₖ, k = 0..=max_bounce.
+    pub solve: SolveReport,
     /// Operator images of Lₖ.
     pub op_terms: Vec<Image>,
     /// Path-tracer images of Lₖ (continuous mode).
@@ -110,10 +139,7 @@ pub fn bounce_decomposition(
     cam.resolution = cam
         .resolution
         .map(|r| ((r as f64 * s).round() as u32).max(1));
-    let op_cfg = OperatorConfig {
-        seed: cfg.seed,
-        ..Default::default()
-    };
+    let op_cfg = cfg.operator_config();
     let prep = prepare(
         scene,
         Discretisation::Count(cfg.patches),
@@ -122,20 +148,21 @@ pub fn bounce_decomposition(
         progress,
     )?;
     let t_solve = std::time::Instant::now();
-    let solve_cfg = SolveConfig {
-        bounces: cfg.max_bounce,
-        ..Default::default()
-    };
-    let report = solve_with_direct(
+    let mut report = solve_with_direct(
         &prep.op,
         &prep.le,
         &prep.direct,
         &prep.spectral_radius,
-        &solve_cfg,
+        &cfg.solve_config(),
     )?;
-    let terms = bounce_terms_with_direct(&prep.op, &prep.le, &prep.direct, cfg.max_bounce);
+    // Neumann keeps the terms it summed; one that converged within fewer
+    // than max_bounce terms leaves the rest to be computed (they are tiny).
+    if report.bounces.len() != cfg.max_bounce + 1 {
+        report.bounces = bounce_terms_with_direct(&prep.op, &prep.le, &prep.direct, cfg.max_bounce);
+    }
+    let terms = &report.bounces;
     let t_solve = t_solve.elapsed().as_secs_f64();
-    let area = &prep.op.area;
+    let area = prep.op.areas();
     let power = |x: &[[f64; 3]]| {
         x.iter()
             .zip(area)
@@ -147,7 +174,7 @@ pub fn bounce_decomposition(
     let l_norm = area_norm(area, &report.total);
     let mut partial = vec![[0.0; 3]; prep.patches.len()];
     let mut partial_sum_error = Vec::new();
-    for t in &terms {
+    for t in terms {
         for (s, x) in partial.iter_mut().zip(t) {
             for c in 0..3 {
                 s[c] += x[c];
@@ -164,12 +191,7 @@ pub fn bounce_decomposition(
         .iter()
         .map(|t| view_patch_values(scene, &cam, &prep.patches, t, 2))
         .collect();
-    let tcfg = TraceConfig {
-        max_bounces: cfg.max_bounce,
-        seed: cfg.seed,
-        ..Default::default()
-    };
-    let tracer = Tracer::new(scene, &prep.patches, tcfg);
+    let tracer = Tracer::new(scene, &prep.patches, cfg.trace_config());
     let r = render(&tracer, &cam, cfg.spp, progress);
     let total_mean: f64 = r.total.mean().iter().sum();
     let pt_terms: Vec<Image> = r.bounce[..=cfg.max_bounce].to_vec();
@@ -182,12 +204,38 @@ pub fn bounce_decomposition(
         seconds: [prep.t_form_factors, t_solve, r.seconds],
         paths_per_s: r.paths as f64 / r.seconds,
         prep,
+        solve: report,
         op_terms,
         pt_terms,
         op_share,
         pt_share,
         partial_sum_error,
     })
+}
+
+/// The camera view of per-patch values: `bounce_k.exr` for every given term,
+/// `total.exr` and `preview.png` (exposure 1) in `dir`. Returns false, and
+/// writes nothing, when the scene has no camera.
+pub fn write_camera_views(
+    scene: &Scene,
+    patches: &crate::patches::PatchSet,
+    bounces: &[Vec<[f64; 3]>],
+    total: &[[f64; 3]],
+    dir: &Path,
+) -> Result<bool> {
+    let Some(cam) = &scene.camera else {
+        return Ok(false);
+    };
+    for (k, b) in bounces.iter().enumerate() {
+        crate::output::write_exr(
+            &dir.join(format!("bounce_{k}.exr")),
+            &view_patch_values(scene, cam, patches, b, 2),
+        )?;
+    }
+    let img = view_patch_values(scene, cam, patches, total, 2);
+    crate::output::write_exr(&dir.join("total.exr"), &img)?;
+    crate::output::write_png(&dir.join("preview.png"), &img, 1.0)?;
+    Ok(true)
 }
 
 /// Sum of images (partial sums).

@@ -7,8 +7,9 @@ use crate::operator::{
     assemble_transport, AssemblyStats, Operator, OperatorConfig, SpectralRadius,
 };
 use crate::patches::{build_patches, plan_patches, planned_count, Discretisation, PatchSet};
+use crate::platform::available_memory;
 use crate::scene::Scene;
-use crate::solve::{available_memory, check_memory, SolveConfig, SolveReport, Solver};
+use crate::solve::{check_memory, SolveConfig, SolveReport, Solver};
 use std::time::Instant;
 
 /// Scene, patches and operator, ready to solve.
@@ -58,10 +59,14 @@ pub fn prepare(
     }
     let t_form_factors = t1.elapsed().as_secs_f64();
     let op = Operator::new(t, &patches);
-    let spectral_radius = op.spectral_radius(1e-6, 2000);
+    let spectral_radius = op.spectral_radius(cfg.spectral_tol, cfg.spectral_max_iterations);
     let le = patches.patches.iter().map(|p| p.emission).collect();
-    let direct =
-        crate::operator::point_lights::direct_from_point_lights(scene, &patches, 4096, cfg.seed);
+    let direct = crate::operator::point_lights::direct_from_point_lights(
+        scene,
+        &patches,
+        cfg.point_light_samples,
+        cfg.seed,
+    );
     Ok(Prepared {
         patches,
         op,
@@ -160,23 +165,31 @@ pub fn solve_prepared(
         &prep.spectral_radius,
         cfg,
     )?;
-    let rows = prep.op.t.row_sums();
-    let (lo, hi) = rows
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-            (a.min(x), b.max(x))
-        });
+    let json = solve_json(scene, prep, &report, cfg, op_cfg);
+    Ok((report, json))
+}
+
+/// The contract's JSON of a solve of `prep` done with `cfg`; `op_cfg` is the
+/// configuration `prep` was built with (recorded, not re-applied).
+pub fn solve_json(
+    scene: &Scene,
+    prep: &Prepared,
+    report: &SolveReport,
+    cfg: &SolveConfig,
+    op_cfg: &OperatorConfig,
+) -> SolveJson {
+    let (lo, hi) = prep.op.row_sum_range();
     let mut timings = std::collections::BTreeMap::new();
     timings.insert("patches".into(), prep.t_patches);
     timings.insert("form_factors".into(), prep.t_form_factors);
     timings.insert("solve".into(), report.seconds);
-    let json = SolveJson {
+    SolveJson {
         patches: patches_json(scene, &prep.patches),
         bounces: report.bounces.clone(),
         total: report.total.clone(),
         spectral_radius: prep.spectral_radius.max(),
-        row_sum_min: if rows.is_empty() { 0.0 } else { lo },
-        row_sum_max: if rows.is_empty() { 0.0 } else { hi },
+        row_sum_min: lo,
+        row_sum_max: hi,
         timings_s: timings,
         solver: cfg.solver,
         iterations: report.iterations,
@@ -186,8 +199,7 @@ pub fn solve_prepared(
         assembly: prep.stats,
         operator_config: *op_cfg,
         solve_config: *cfg,
-    };
-    Ok((report, json))
+    }
 }
 
 /// Area-weighted L2 norm over patches and channels.

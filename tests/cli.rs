@@ -525,39 +525,34 @@ fn main_job_writes_the_cornell_bounce_decomposition() {
     let r = neumann_in(dir.path(), &[], &[]);
     r.expect_no_panic().expect_code(0);
 
-    // The per-bounce table: `k  share%  cumulative error`, k = 0..=16.
-    let header = r
-        .stdout
-        .lines()
-        .position(|l| l.contains("bounce") && l.contains("energy share"))
-        .unwrap_or_else(|| panic!("no per-bounce table in\n{}", r.stdout));
-    let rows: Vec<(usize, f64, f64)> = r
-        .stdout
-        .lines()
-        .skip(header + 1)
-        .map_while(|l| {
-            let p: Vec<&str> = l.split_whitespace().collect();
-            if p.len() != 3 {
-                return None;
-            }
-            Some((
-                p[0].parse().ok()?,
-                p[1].strip_suffix('%')?.parse().ok()?,
-                p[2].parse().ok()?,
-            ))
+    let out = dir.path().join("out");
+
+    // The per-bounce table as the job wrote it, k = 0..=16.
+    let table = read_json(&out.join("bounce_table.json"));
+    let rows: Vec<(usize, f64, f64)> = table
+        .as_array()
+        .expect("bounce_table.json is an array")
+        .iter()
+        .map(|r| {
+            (
+                field(r, "bounce").as_u64().expect("bounce") as usize,
+                field(r, "energy_share").as_f64().expect("energy_share"),
+                field(r, "cumulative_error")
+                    .as_f64()
+                    .expect("cumulative_error"),
+            )
         })
         .collect();
     assert_eq!(
         rows.iter().map(|r| r.0).collect::<Vec<_>>(),
         (0..=16).collect::<Vec<_>>(),
-        "table rows for bounces 0..=16 in\n{}",
-        r.stdout
+        "table rows for bounces 0..=16"
     );
-    // Shares are positive and, being Φ(S₁₆)/Φ(L), add up to at most 100%
-    // (printed to 4 decimals: 17 roundings of 5e-5 %).
+    // Shares are positive and, being Φ(S₁₆)/Φ(L), add up to less than 1
+    // (S₁₆ falls short of L by about 1e-4 relative, far above rounding).
     let shares: f64 = rows.iter().map(|r| r.1).sum();
-    assert!(rows.iter().all(|r| r.1 > 0.0), "{}", r.stdout);
-    assert!(shares <= 100.0 + 17.0 * 5e-5, "shares add to {shares}%");
+    assert!(rows.iter().all(|r| r.1 > 0.0), "{rows:?}");
+    assert!(shares < 1.0, "shares add to {shares}");
     // Sₙ increases towards L componentwise, so ‖Sₙ − L‖ decreases strictly.
     for w in rows.windows(2) {
         assert!(w[1].2 < w[0].2, "cumulative error does not decrease: {w:?}");
@@ -569,35 +564,64 @@ fn main_job_writes_the_cornell_bounce_decomposition() {
         "after 16 bounces the error is {}",
         rows[16].2
     );
+    // The printed table shows the same rows.
+    assert!(
+        r.stdout.contains("energy share") && r.stdout.contains("vs LU"),
+        "{}",
+        r.stdout
+    );
+
+    // run.json: the run record with the configuration actually used and
+    // the headline numbers.
+    let run = read_json(&out.join("run.json"));
+    assert!(field(&run, "command_line").is_array());
+    assert!(field(&run, "timings_s")["total"].as_f64().is_some());
     // Neumann to convergence against LU: the residual 1e-10 over (1 − ρ(K))
     // gives ≈ 3e-10 (measured 1.7e-10 on 2026-12-12); 1e-8 is the bound.
-    let agree = r
-        .stdout
-        .lines()
-        .find(|l| l.contains("vs LU"))
-        .and_then(|l| {
-            l.split(':')
-                .nth(1)?
-                .split_whitespace()
-                .next()?
-                .parse::<f64>()
-                .ok()
-        })
-        .unwrap_or_else(|| panic!("no Neumann-vs-LU line in\n{}", r.stdout));
+    let agree = field(&run, "summary")["neumann_vs_lu"]
+        .as_f64()
+        .expect("summary.neumann_vs_lu");
     assert!(agree < 1e-8, "Neumann vs LU: {agree:e}");
+    let config = field(&run, "config");
+    let seed = config["decomposition"]["seed"].as_u64().expect("seed");
+    assert_eq!(field(&run, "operator_config")["seed"].as_u64(), Some(seed));
+    assert_eq!(field(&run, "trace_config")["seed"].as_u64(), Some(seed));
+    assert_eq!(
+        config["crosscheck"]["operator"]["visibility"]["rays"].as_u64(),
+        Some(4096)
+    );
+    assert_eq!(config["crosscheck"]["samples"].as_u64(), Some(32000));
+    for key in [
+        "point_light_samples",
+        "spectral_tol",
+        "spectral_max_iterations",
+    ] {
+        assert!(field(&run, "operator_config")[key].is_number(), "{key}");
+    }
+    for key in ["closed_tol", "lu_residual_floor"] {
+        assert!(field(&run, "solve_config")[key].is_number(), "{key}");
+    }
 
-    // out/: the JSON of the contract, the table, the images.
-    let out = dir.path().join("out");
+    // out/: the JSON of the contract (recording the operator that was
+    // built: the decomposition's seed), the images.
     let j = read_json(&out.join("solve.json"));
+    assert_eq!(field(&j, "operator_config")["seed"].as_u64(), Some(seed));
     let n = field(&j, "patches").as_array().expect("patches").len();
     assert!((900..=1100).contains(&n), "about 1000 patches, got {n}");
     assert_eq!(field(&j, "bounces").as_array().unwrap().len(), 17);
-    let table = read_json(&out.join("bounce_table.json"));
-    assert_eq!(table.as_array().map(Vec::len), Some(17));
-    for name in (0..=8)
-        .map(|k| format!("bounce_{k}.exr"))
-        .chain(["total.exr".to_string(), "run.json".to_string()])
-    {
+    for name in (0..=8).map(|k| format!("bounce_{k}.exr")).chain(
+        [
+            "total.exr",
+            "preview.png",
+            "run.json",
+            "contact_sheet.png",
+            "convergence.svg",
+            "convergence.png",
+            "crosscheck.json",
+            "report.html",
+        ]
+        .map(String::from),
+    ) {
         let len = std::fs::metadata(out.join(&name))
             .unwrap_or_else(|e| panic!("out/{name}: {e}"))
             .len();

@@ -86,7 +86,7 @@ fn refusal_unit_albedo_closed_furnace_is_singular_in_the_library() {
     assert!(
         failures.is_empty(),
         "albedo 1 in a closed furnace (24 patches, rows within {:.1e} of 1, ρ(K) bracket [{:.9}, {:.9}]) was not refused as singular:\n{}",
-        op.t.row_sums().iter().map(|r| (r - 1.0).abs()).fold(0.0, f64::max),
+        op.row_sums().iter().map(|r| (r - 1.0).abs()).fold(0.0, f64::max),
         sr.lower[0],
         sr.upper[0],
         failures.join("\n")

@@ -30,7 +30,7 @@ fn run(op: &Operator, le: &[[f64; 3]], solver: Solver, max_iterations: usize) ->
 fn check_agreement(op: &Operator, le: &[[f64; 3]], what: &str) -> Vec<SolveReport> {
     let tol = SolveConfig::default().tol;
     let lu = run(op, le, Solver::Lu, 100_000);
-    let lu_norm = area_norm(&op.area, &lu.total);
+    let lu_norm = area_norm(op.areas(), &lu.total);
     let mut reports = Vec::new();
     for (solver, label) in Solver::ALL {
         let r = run(op, le, solver, 100_000);
@@ -56,7 +56,7 @@ fn check_agreement(op: &Operator, le: &[[f64; 3]], what: &str) -> Vec<SolveRepor
             .zip(&lu.total)
             .map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]])
             .collect();
-        let rel_area = area_norm(&op.area, &diff) / lu_norm;
+        let rel_area = area_norm(op.areas(), &diff) / lu_norm;
         assert!(
             rel_area <= AGREE_TOL,
             "{what}: {label} vs LU, area-weighted L2: {rel_area:e} > {AGREE_TOL:e}"

@@ -14,10 +14,13 @@ use neumann::patches::Discretisation;
 /// ρ(K) of one channel from the symmetric similar matrix.
 fn reference_spectral_radius(op: &Operator, c: usize) -> f64 {
     let n = op.len();
-    let d: Vec<f64> = (0..n).map(|i| (op.rho[i][c] / op.area[i]).sqrt()).collect();
+    let d: Vec<f64> = (0..n)
+        .map(|i| (op.albedo(i)[c] / op.areas()[i]).sqrt())
+        .collect();
     let s = nalgebra::DMatrix::from_fn(n, n, |i, j| {
         // Gᵢⱼ = AᵢFᵢⱼ, symmetrised (the two sides agree to 4u anyway).
-        let g = 0.5 * (op.area[i] * op.t.get(i, j) + op.area[j] * op.t.get(j, i));
+        let a = op.areas();
+        let g = 0.5 * (a[i] * op.form_factor(i, j) + a[j] * op.form_factor(j, i));
         d[i] * g * d[j]
     });
     s.symmetric_eigenvalues()
@@ -123,7 +126,11 @@ fn spectral_radius_cornell_is_bracketed_per_channel() {
     }
     // ρ(K) ≤ ‖K‖∞ = maxᵢ ρᵢ Σⱼ Fᵢⱼ (any matrix norm bounds ρ).
     let norm_inf = (0..op.len())
-        .map(|i| op.rho[i][0].max(op.rho[i][1]).max(op.rho[i][2]) * op.t.row(i).iter().sum::<f64>())
+        .zip(op.row_sums())
+        .map(|(i, s)| {
+            let r = op.albedo(i);
+            r[0].max(r[1]).max(r[2]) * s
+        })
         .fold(0.0, f64::max);
     assert!(
         sr.max() <= norm_inf,

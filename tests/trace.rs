@@ -327,7 +327,7 @@ mod power {
     fn crosscheck_catches_form_factors_scaled_by_1_02() {
         let (s, prep, _) = cornell();
         let mut op = prep.op.clone();
-        op.t.scale(1.02);
+        op.scale_transport(1.02);
         let terms = bounce_terms(&op, &prep.le, 5);
         let cfg = TraceConfig {
             mode: Mode::Discrete,

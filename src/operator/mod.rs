@@ -7,6 +7,12 @@
 //! when a method needs the matrix (LU, export). The spectral radius ρ(K)
 //! that governs DESIGN (5) comes from power iteration with Collatz–Wielandt
 //! bounds, which bracket it rigorously for a non-negative K.
+//!
+//! The storage is private: solvers, verification and output reach T and R
+//! only through the operations below (apply K, a Gauss–Seidel sweep, a
+//! Southwell shot, a dense view, the non-zero entries, the memory estimate),
+//! so another backend (sparse, hierarchical, directional) is a change in this
+//! module and a file beside [`transport`], not in its callers.
 
 pub mod form_factor;
 pub mod point_lights;
@@ -22,11 +28,34 @@ use nalgebra::DMatrix;
 #[derive(Clone, Debug)]
 pub struct Operator {
     /// Transport T, the form factors.
-    pub t: TransportMatrix,
+    t: TransportMatrix,
     /// Reflection R: albedo ρᵢ per patch and channel.
-    pub rho: Vec<[f64; 3]>,
+    rho: Vec<[f64; 3]>,
     /// Patch areas Aᵢ (for reciprocity, shooting and area-weighted norms).
-    pub area: Vec<f64>,
+    area: Vec<f64>,
+}
+
+/// What an operator of N patches takes in memory, known before it is built
+/// (the refusal of a patch count that cannot fit comes before assembly).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MemoryNeed {
+    /// N.
+    pub patches: usize,
+    /// Bytes: the storage of T plus the dense views a method holds at once.
+    pub bytes: u128,
+    /// Dense N×N f64 matrices counted in `bytes`.
+    matrices: u128,
+}
+
+impl MemoryNeed {
+    /// What the bytes are, for a message: "2 dense 982×982 f64 matrices".
+    pub fn describe(&self) -> String {
+        let (n, m) = (self.patches, self.matrices);
+        format!(
+            "{m} dense {n}×{n} f64 matri{}",
+            if m == 1 { "x" } else { "ces" }
+        )
+    }
 }
 
 /// ρ(K) per channel with a rigorous bracket.
@@ -69,9 +98,147 @@ impl Operator {
         }
     }
 
+    /// K from T and per-patch albedos and areas (tests build small
+    /// operators by hand with it).
+    ///
+    /// # Panics
+    /// If `rho` or `area` does not have one entry per row of `t`.
+    pub fn from_parts(t: TransportMatrix, rho: Vec<[f64; 3]>, area: Vec<f64>) -> Self {
+        assert_eq!(rho.len(), t.len(), "one albedo per patch");
+        assert_eq!(area.len(), t.len(), "one area per patch");
+        Operator { t, rho, area }
+    }
+
+    /// Memory of an N-patch operator plus `dense_views` single-channel dense
+    /// N×N views a method materialises at once (LU factorises one channel of
+    /// I − K at a time: one view). Today's storage is the dense T, 8·N² bytes.
+    pub fn memory_needed(n: usize, dense_views: u128) -> MemoryNeed {
+        let matrices = 1 + dense_views;
+        MemoryNeed {
+            patches: n,
+            bytes: transport::dense_bytes(n) * matrices,
+            matrices,
+        }
+    }
+
+    /// The largest N whose [`Operator::memory_needed`] fits in `budget` bytes.
+    pub fn max_patches_within(budget: u128, dense_views: u128) -> u128 {
+        let matrices = 1 + dense_views;
+        ((budget / (8 * matrices)) as f64).sqrt().floor() as u128
+    }
+
     /// N.
     pub fn len(&self) -> usize {
         self.t.len()
+    }
+
+    /// Albedo ρᵢ of patch i, per channel.
+    pub fn albedo(&self, i: usize) -> [f64; 3] {
+        self.rho[i]
+    }
+
+    /// Patch areas Aᵢ (the measure of area-weighted norms and of power).
+    pub fn areas(&self) -> &[f64] {
+        &self.area
+    }
+
+    /// The form factor Fᵢⱼ = Tᵢⱼ.
+    pub fn form_factor(&self, i: usize, j: usize) -> f64 {
+        self.t.get(i, j)
+    }
+
+    /// Row sums of T, Σⱼ Fᵢⱼ: the fraction of light leaving i that lands
+    /// anywhere (1 in a closed scene).
+    pub fn row_sums(&self) -> Vec<f64> {
+        self.t.row_sums()
+    }
+
+    /// The smallest and largest row sum of T ((0, 0) for an empty operator).
+    pub fn row_sum_range(&self) -> (f64, f64) {
+        let rows = self.row_sums();
+        if rows.is_empty() {
+            return (0.0, 0.0);
+        }
+        rows.iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            })
+    }
+
+    /// Multiplies every form factor by `factor` (tests plant over-counting
+    /// faults with it).
+    pub fn scale_transport(&mut self, factor: f64) {
+        self.t.scale(factor);
+    }
+
+    /// True when every row of T sums to 1 within `tol` and every albedo is
+    /// exactly 1: light is never absorbed and I − K is singular.
+    pub fn is_closed_unit_albedo(&self, tol: f64) -> bool {
+        self.rho.iter().all(|r| r.iter().all(|&a| a == 1.0))
+            && self.row_sums().iter().all(|s| (s - 1.0).abs() <= tol)
+    }
+
+    /// One Gauss–Seidel sweep in place, patches in index order:
+    /// xᵢ ← Leᵢ + ρᵢ Σⱼ Fᵢⱼ xⱼ, each row reading the values already updated.
+    pub fn gauss_seidel_sweep(&self, le: &[[f64; 3]], x: &mut [[f64; 3]]) {
+        for i in 0..self.len() {
+            let row = self.t.row(i);
+            let mut s = [0.0; 3];
+            for (f, xj) in row.iter().zip(x.iter()) {
+                s[0] += f * xj[0];
+                s[1] += f * xj[1];
+                s[2] += f * xj[2];
+            }
+            for c in 0..3 {
+                x[i][c] = le[i][c] + self.rho[i][c] * s[c];
+            }
+        }
+    }
+
+    /// A Southwell shot (progressive refinement): patch i shoots the unshot
+    /// radiance `unshot`, adding ρⱼ Fⱼᵢ Uᵢ to both xⱼ and uⱼ. Fⱼᵢ comes from
+    /// reciprocity, Fⱼᵢ = Aᵢ Fᵢⱼ / Aⱼ, so the shot reads row i contiguously.
+    pub fn shoot(&self, i: usize, unshot: [f64; 3], x: &mut [[f64; 3]], u: &mut [[f64; 3]]) {
+        let a_i = self.area[i];
+        for (j, &f) in self.t.row(i).iter().enumerate() {
+            if f != 0.0 {
+                let fji = a_i * f / self.area[j];
+                for c in 0..3 {
+                    let d = self.rho[j][c] * fji * unshot[c];
+                    x[j][c] += d;
+                    u[j][c] += d;
+                }
+            }
+        }
+    }
+
+    /// The non-zero form factors (i, j, Fᵢⱼ) in row-major order (export).
+    pub fn transport_nonzeros(&self) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
+        (0..self.len()).flat_map(move |i| {
+            self.t
+                .row(i)
+                .iter()
+                .enumerate()
+                .filter(|(_, &f)| f != 0.0)
+                .map(move |(j, &f)| (i, j, f))
+        })
+    }
+
+    /// Writes T as Matrix Market `coordinate real general` (1-based indices,
+    /// non-zero entries only, 17 significant digits) to `out`.
+    pub fn write_matrix_market<W: std::io::Write>(&self, out: &mut W) -> std::io::Result<()> {
+        let n = self.len();
+        let nnz = self.transport_nonzeros().count();
+        writeln!(out, "%%MatrixMarket matrix coordinate real general")?;
+        writeln!(
+            out,
+            "% neumann form factors F_ij (row i receives from column j)"
+        )?;
+        writeln!(out, "{n} {n} {nnz}")?;
+        for (i, j, f) in self.transport_nonzeros() {
+            writeln!(out, "{} {} {:.17e}", i + 1, j + 1, f)?;
+        }
+        Ok(())
     }
 
     /// True for an empty operator.
@@ -93,6 +260,16 @@ impl Operator {
     pub fn k_matrix(&self, channel: usize) -> DMatrix<f64> {
         let n = self.len();
         DMatrix::from_fn(n, n, |i, j| self.rho[i][channel] * self.t.get(i, j))
+    }
+
+    /// The dense matrix of I − K for one channel (LU, conditioning).
+    pub fn i_minus_k_matrix(&self, channel: usize) -> DMatrix<f64> {
+        let mut m = self.k_matrix(channel);
+        m.neg_mut();
+        for i in 0..self.len() {
+            m[(i, i)] += 1.0;
+        }
+        m
     }
 
     /// ρ(K) by power iteration (on K + I) from the all-ones vector, stopping when the
@@ -179,11 +356,7 @@ mod tests {
         // T = [[0, 1], [1, 0]] (two patches seeing only each other), ρ = 0.5, 0.8:
         // K = [[0, .5], [.8, 0]], eigenvalues ±√0.4.
         let t = TransportMatrix::from_row_major(2, vec![0.0, 1.0, 1.0, 0.0]);
-        let op = Operator {
-            t,
-            rho: vec![[0.5; 3], [0.8; 3]],
-            area: vec![1.0, 1.0],
-        };
+        let op = Operator::from_parts(t, vec![[0.5; 3], [0.8; 3]], vec![1.0, 1.0]);
         let s = op.spectral_radius(1e-12, 10_000);
         for c in 0..3 {
             assert!(s.lower[c] <= 0.4f64.sqrt() + 1e-12 && s.upper[c] >= 0.4f64.sqrt() - 1e-12);

@@ -19,15 +19,59 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-/// Everything that decides how T is built, recorded with each run.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+/// Everything that decides how the operator is built and analysed (T, the
+/// point lights' first-bounce source, ρ(K)), recorded with each run.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct OperatorConfig {
     /// Quadrature of the unoccluded factor.
     pub form_factors: FormFactorConfig,
     /// Shadow segments for occluded pairs.
     pub visibility: VisibilityConfig,
-    /// Seed of the visibility sampling.
+    /// Seed of the visibility sampling (and of the point lights' samples).
     pub seed: u64,
+    /// Points per partly lit patch for the direct light E₁ of point lights
+    /// ([`super::point_lights::direct_from_point_lights`]; fully lit or fully
+    /// shadowed patches are exact). The error of a partly lit patch's E₁
+    /// falls like 1/√samples; a square number stratifies best; typical
+    /// 1024–16384, default 4096. No effect without point lights.
+    #[serde(default = "default_point_light_samples")]
+    pub point_light_samples: usize,
+    /// Relative width of the Collatz–Wielandt bracket at which the power
+    /// iteration for ρ(K) stops ([`super::Operator::spectral_radius`]).
+    /// It decides the divergence refusal near ρ(K) = 1 and the reported
+    /// ρ(K); typical 1e-9–1e-4, default 1e-6.
+    #[serde(default = "default_spectral_tol")]
+    pub spectral_tol: f64,
+    /// Power-iteration budget for ρ(K) (each one application of K); the
+    /// bracket narrows like (ρ₂/ρ₁)ⁿ, so 2000 suffices unless K is nearly
+    /// periodic; typical 100–100 000, default 2000.
+    #[serde(default = "default_spectral_max_iterations")]
+    pub spectral_max_iterations: usize,
+}
+
+fn default_point_light_samples() -> usize {
+    4096
+}
+
+fn default_spectral_tol() -> f64 {
+    1e-6
+}
+
+fn default_spectral_max_iterations() -> usize {
+    2000
+}
+
+impl Default for OperatorConfig {
+    fn default() -> Self {
+        OperatorConfig {
+            form_factors: FormFactorConfig::default(),
+            visibility: VisibilityConfig::default(),
+            seed: 0,
+            point_light_samples: default_point_light_samples(),
+            spectral_tol: default_spectral_tol(),
+            spectral_max_iterations: default_spectral_max_iterations(),
+        }
+    }
 }
 
 /// Dense N×N matrix of form factors, Fᵢⱼ at `data[i·N + j]`.

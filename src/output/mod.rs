@@ -4,10 +4,9 @@
 
 use crate::camera::Image;
 use crate::error::{Error, Result};
-use crate::operator::TransportMatrix;
+use crate::operator::Operator;
 use crate::patches::PatchSet;
 use crate::scene::Scene;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 fn tmp_name(path: &Path) -> PathBuf {
@@ -111,29 +110,12 @@ pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Resul
     write_atomic(path, &bytes)
 }
 
-/// Writes T as Matrix Market `coordinate real general` (1-based indices,
-/// non-zero entries only), atomically.
-pub fn write_matrix_market(path: &Path, t: &TransportMatrix) -> Result<()> {
-    let n = t.len();
-    let nnz = (0..n)
-        .map(|i| t.row(i).iter().filter(|&&f| f != 0.0).count())
-        .sum::<usize>();
-    let mut out = Vec::with_capacity(nnz * 32 + 128);
-    let io = |e: std::io::Error| Error::io(path, e);
-    writeln!(out, "%%MatrixMarket matrix coordinate real general").map_err(io)?;
-    writeln!(
-        out,
-        "% neumann form factors F_ij (row i receives from column j)"
-    )
-    .map_err(io)?;
-    writeln!(out, "{n} {n} {nnz}").map_err(io)?;
-    for i in 0..n {
-        for (j, &f) in t.row(i).iter().enumerate() {
-            if f != 0.0 {
-                writeln!(out, "{} {} {:.17e}", i + 1, j + 1, f).map_err(io)?;
-            }
-        }
-    }
+/// Writes the operator's T as Matrix Market ([`Operator::write_matrix_market`]),
+/// atomically.
+pub fn write_matrix_market(path: &Path, op: &Operator) -> Result<()> {
+    let mut out = Vec::new();
+    op.write_matrix_market(&mut out)
+        .map_err(|e| Error::io(path, e))?;
     write_atomic(path, &out)
 }
 

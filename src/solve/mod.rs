@@ -54,6 +54,12 @@ impl Solver {
     }
 }
 
+impl std::fmt::Display for Solver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
 impl std::str::FromStr for Solver {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
@@ -82,6 +88,27 @@ pub struct SolveConfig {
     pub tol: f64,
     /// Iteration budget (sweeps for Gauss–Seidel, N shots for Southwell).
     pub max_iterations: usize,
+    /// A scene counts as closed (rows of T sum to 1, so albedo 1 everywhere
+    /// makes I − K singular and is refused) when every row sum is within this
+    /// of 1. The quadrature's row sums of a closed scene are accurate to about
+    /// 1e-3 (FormFactorConfig), hence the default; smaller makes the refusal
+    /// miss closed scenes, larger refuses nearly closed ones (typical 1e-4–1e-2).
+    #[serde(default = "default_closed_tol")]
+    pub closed_tol: f64,
+    /// LU reports `converged` when its residual is at most max(`tol`, this):
+    /// a direct solve's residual is limited by rounding, about cond(I − K)·ε,
+    /// not by an iteration tolerance, and 1e-8 covers cond ≈ 10⁷ (ρ(K) up to
+    /// about 1 − 1e-7). No effect on the solution; typical 1e-10–1e-6.
+    #[serde(default = "default_lu_residual_floor")]
+    pub lu_residual_floor: f64,
+}
+
+fn default_closed_tol() -> f64 {
+    1e-3
+}
+
+fn default_lu_residual_floor() -> f64 {
+    1e-8
 }
 
 impl Default for SolveConfig {
@@ -91,6 +118,8 @@ impl Default for SolveConfig {
             bounces: 8,
             tol: 1e-10,
             max_iterations: 100_000,
+            closed_tol: default_closed_tol(),
+            lu_residual_floor: default_lu_residual_floor(),
         }
     }
 }
@@ -155,10 +184,9 @@ pub fn check_convergent(sr: &SpectralRadius, closed_unit_albedo: bool) -> Result
 }
 
 /// True when every patch's row sums to 1 (within `tol`) and every albedo is
-/// 1: the singular case.
+/// 1: the singular case ([`Operator::is_closed_unit_albedo`]).
 pub fn is_closed_unit_albedo(op: &Operator, tol: f64) -> bool {
-    op.rho.iter().all(|r| r.iter().all(|&a| a == 1.0))
-        && op.t.row_sums().iter().all(|s| (s - 1.0).abs() <= tol)
+    op.is_closed_unit_albedo(tol)
 }
 
 /// Lₖ = Kᵏ Le for k = 0..=k_max (DESIGN (4)).
@@ -228,7 +256,7 @@ pub fn solve(
 ) -> Result<SolveReport> {
     // Row sums of a closed scene are 1 only to the quadrature's accuracy
     // (FormFactorConfig: within 1e-3), so "closed" is judged at that level.
-    check_convergent(sr, is_closed_unit_albedo(op, 1e-3))?;
+    check_convergent(sr, op.is_closed_unit_albedo(cfg.closed_tol))?;
     let start = Instant::now();
     let n = op.len();
     let le_norm = norm2(le).max(1e-300);
@@ -306,18 +334,7 @@ pub fn solve(
             let mut it = 0;
             let mut converged = false;
             while it < cfg.max_iterations {
-                for i in 0..n {
-                    let row = op.t.row(i);
-                    let mut s = [0.0; 3];
-                    for (f, xj) in row.iter().zip(&x) {
-                        s[0] += f * xj[0];
-                        s[1] += f * xj[1];
-                        s[2] += f * xj[2];
-                    }
-                    for c in 0..3 {
-                        x[i][c] = le[i][c] + op.rho[i][c] * s[c];
-                    }
-                }
+                op.gauss_seidel_sweep(le, &mut x);
                 it += 1;
                 let r = relative_residual(op, le, &x);
                 history.push(r);
@@ -332,11 +349,7 @@ pub fn solve(
         Solver::Lu => {
             let mut x = vec![[0.0; 3]; n];
             for c in 0..3 {
-                let mut m = op.k_matrix(c);
-                m.neg_mut();
-                for i in 0..n {
-                    m[(i, i)] += 1.0;
-                }
+                let m = op.i_minus_k_matrix(c);
                 let b = nalgebra::DVector::from_iterator(n, le.iter().map(|v| v[c]));
                 let sol = m.lu().solve(&b).ok_or_else(|| {
                     Error::refused("LU: I − K is singular to working precision (a closed scene with albedo 1 in this channel?)")
@@ -347,7 +360,7 @@ pub fn solve(
             }
             let r = relative_residual(op, le, &x);
             history.push(r);
-            (x, 1, r <= cfg.tol.max(1e-8))
+            (x, 1, r <= cfg.tol.max(cfg.lu_residual_floor))
         }
     };
     if total.iter().any(|v| v.iter().any(|x| !x.is_finite())) {
@@ -390,8 +403,8 @@ fn southwell(
         for _ in 0..n.max(1) {
             // Shoot the patch with the most unshot power Aᵢ·|Uᵢ|.
             let (mut best, mut best_v) = (usize::MAX, 0.0);
-            for (i, ui) in u.iter().enumerate() {
-                let v = op.area[i] * (ui[0].abs() + ui[1].abs() + ui[2].abs());
+            for (i, (ui, a)) in u.iter().zip(op.areas()).enumerate() {
+                let v = a * (ui[0].abs() + ui[1].abs() + ui[2].abs());
                 if v > best_v {
                     best_v = v;
                     best = i;
@@ -402,18 +415,7 @@ fn southwell(
             }
             let ub = u[best];
             u[best] = [0.0; 3];
-            // Fⱼᵢ = Aᵢ Fᵢⱼ / Aⱼ (reciprocity) reads row `best` contiguously.
-            let a_best = op.area[best];
-            for (j, &f) in op.t.row(best).iter().enumerate() {
-                if f != 0.0 {
-                    let fji = a_best * f / op.area[j];
-                    for c in 0..3 {
-                        let d = op.rho[j][c] * fji * ub[c];
-                        x[j][c] += d;
-                        u[j][c] += d;
-                    }
-                }
-            }
+            op.shoot(best, ub, &mut x, &mut u);
         }
         it += 1;
         let mut ku = vec![[0.0; 3]; n];
@@ -428,49 +430,30 @@ fn southwell(
     (x, it, converged)
 }
 
-/// Dense matrices a solver needs at once (T, plus one channel of I − K for LU).
-pub fn matrices_needed(solver: Solver) -> u128 {
-    match solver {
-        Solver::Lu => 2,
-        _ => 1,
+impl Solver {
+    /// Dense single-channel N×N views of K the solver materialises at once,
+    /// beyond the operator's own storage: LU factorises one channel of
+    /// I − K at a time; the iterative solvers only apply K.
+    pub fn dense_views(self) -> u128 {
+        match self {
+            Solver::Lu => 1,
+            _ => 0,
+        }
     }
 }
 
-/// Memory available for matrices: `NEUMANN_MEMORY_LIMIT` (bytes) if set,
-/// else MemAvailable from /proc/meminfo, else 8 GiB.
-pub fn available_memory() -> u128 {
-    if let Some(v) = std::env::var("NEUMANN_MEMORY_LIMIT")
-        .ok()
-        .and_then(|s| s.trim().parse::<u128>().ok())
-    {
-        return v;
-    }
-    std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("MemAvailable:"))
-                .and_then(|l| {
-                    l.split_whitespace()
-                        .nth(1)
-                        .and_then(|k| k.parse::<u128>().ok())
-                })
-        })
-        .map_or(8 << 30, |kib| kib * 1024)
-}
-
-/// Refuses, before anything is allocated, a patch count whose dense
-/// matrices would not fit in `available` bytes (with 10% head-room).
+/// Refuses, before anything is allocated, a patch count whose operator and
+/// the solver's dense views ([`Operator::memory_needed`]) would not fit in
+/// `available` bytes (with 10% head-room).
 pub fn check_memory(n: usize, solver: Solver, available: u128) -> Result<()> {
-    let per = crate::operator::transport::dense_bytes(n) * matrices_needed(solver);
+    let need = Operator::memory_needed(n, solver.dense_views());
     let budget = available / 10 * 9;
-    if per > budget {
-        let m = matrices_needed(solver);
-        let n_max = ((budget / (8 * m)) as f64).sqrt().floor() as u128;
+    if need.bytes > budget {
+        let n_max = Operator::max_patches_within(budget, solver.dense_views());
         return Err(Error::refused(format!(
-            "{n} patches need {:.1} GiB for {m} dense {n}×{n} f64 matri{} ({} solver), but only {:.1} GiB is available; at most {n_max} patches fit — use --patches {n_max} or fewer (or a larger --patch-size)",
-            per as f64 / (1u128 << 30) as f64,
-            if m == 1 { "x" } else { "ces" },
+            "{n} patches need {:.1} GiB for {} ({} solver), but only {:.1} GiB is available; at most {n_max} patches fit — use --patches {n_max} or fewer (or a larger --patch-size)",
+            need.bytes as f64 / (1u128 << 30) as f64,
+            need.describe(),
             solver.label(),
             available as f64 / (1u128 << 30) as f64,
         )));

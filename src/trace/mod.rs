@@ -40,6 +40,22 @@ pub enum Mode {
     Discrete,
 }
 
+impl Mode {
+    /// Its command-line label (as serialised).
+    pub fn label(self) -> &'static str {
+        match self {
+            Mode::Continuous => "continuous",
+            Mode::Discrete => "discrete",
+        }
+    }
+}
+
+impl std::fmt::Display for Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
 impl std::str::FromStr for Mode {
     type Err = crate::Error;
     fn from_str(s: &str) -> crate::Result<Self> {
@@ -66,6 +82,48 @@ pub enum DirectStrategy {
     Light,
     /// Light and BRDF sampling combined with the power heuristic.
     Mis,
+}
+
+impl DirectStrategy {
+    /// All strategies with their command-line labels (as serialised).
+    pub const ALL: [(DirectStrategy, &'static str); 4] = [
+        (DirectStrategy::Mis, "mis"),
+        (DirectStrategy::Light, "light"),
+        (DirectStrategy::Cosine, "cosine"),
+        (DirectStrategy::UniformHemisphere, "uniform-hemisphere"),
+    ];
+
+    /// Its command-line label.
+    pub fn label(self) -> &'static str {
+        DirectStrategy::ALL
+            .iter()
+            .find(|(s, _)| *s == self)
+            .map_or("?", |p| p.1)
+    }
+}
+
+impl std::fmt::Display for DirectStrategy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
+impl std::str::FromStr for DirectStrategy {
+    type Err = crate::Error;
+    fn from_str(s: &str) -> crate::Result<Self> {
+        DirectStrategy::ALL
+            .iter()
+            .find(|(_, l)| *l == s)
+            .map(|p| p.0)
+            .ok_or_else(|| {
+                crate::Error::config(
+                    "--strategy",
+                    format!(
+                        "unknown strategy `{s}`; choose mis, light, cosine or uniform-hemisphere"
+                    ),
+                )
+            })
+    }
 }
 
 /// Deliberate faults, for tests that prove the cross-check catches them.

@@ -251,8 +251,8 @@ pub fn residual_from_entries(op: &Operator, le: &[[f64; 3]], x: &[[f64; 3]]) -> 
     let (mut r2, mut le2) = (0.0, 0.0);
     for i in 0..n {
         for c in 0..3 {
-            let tx: f64 = (0..n).map(|j| op.t.get(i, j) * x[j][c]).sum();
-            let r = le[i][c] + op.rho[i][c] * tx - x[i][c];
+            let tx: f64 = (0..n).map(|j| op.form_factor(i, j) * x[j][c]).sum();
+            let r = le[i][c] + op.albedo(i)[c] * tx - x[i][c];
             r2 += r * r;
             le2 += le[i][c] * le[i][c];
         }
