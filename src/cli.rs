@@ -7,7 +7,8 @@ use neumann::error::{Error, Result};
 use neumann::main_job::{run_main_job, MainJobConfig, MainJobReport};
 use neumann::operator::OperatorConfig;
 use neumann::output::{
-    create_dir, write_exr, write_json, write_matrix_market, write_patches_csv, write_png, RunRecord,
+    create_dir, write_exr, write_json, write_matrix_market, write_patches_csv, write_png,
+    RunRecord, RunWithSettings,
 };
 use neumann::patches::Discretisation;
 use neumann::report::write_camera_views;
@@ -311,7 +312,10 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         }
         write_json(
             &dir.join("run.json"),
-            &RunRecord::current(json.timings_s.clone()),
+            &RunWithSettings {
+                run: RunRecord::current(json.timings_s.clone()),
+                settings: serde_json::json!({ "operator_config": op_cfg, "solve_config": cfg }),
+            },
         )?;
     }
     Ok(if report.converged { 0 } else { 1 })

@@ -13,7 +13,7 @@
 
 use crate::error::Result;
 use crate::operator::OperatorConfig;
-use crate::output::{create_dir, write_json, RunRecord};
+use crate::output::{create_dir, write_json, RunRecord, RunWithSettings};
 use crate::patches::Discretisation;
 use crate::plot::{line_chart, Axes, Series};
 use crate::report::{
@@ -127,12 +127,11 @@ pub struct MainJobReport {
     started: Instant,
 }
 
-/// run.json of the main job: the run record, the resolved configuration
-/// (each stage's operator, solve and tracer settings) and the headline numbers.
+/// The settings in run.json of the main job, beside the run record: the
+/// resolved configuration (each stage's operator, solve and tracer settings)
+/// and the headline numbers.
 #[derive(serde::Serialize)]
 struct MainJobRecord<'a> {
-    #[serde(flatten)]
-    run: RunRecord,
     config: &'a MainJobConfig,
     operator_config: OperatorConfig,
     solve_config: SolveConfig,
@@ -323,8 +322,7 @@ impl MainJobReport {
             &self.sections(dir, &timings),
         )?;
         let dcfg = &self.config.decomposition;
-        let record = MainJobRecord {
-            run: RunRecord::current(timings),
+        let settings = MainJobRecord {
             config: &self.config,
             operator_config: dcfg.operator_config(),
             solve_config: dcfg.solve_config(),
@@ -337,6 +335,10 @@ impl MainJobReport {
                 crosscheck_patches: self.crosscheck_patches,
                 crosscheck_pass: cc.pass,
             },
+        };
+        let record = RunWithSettings {
+            run: RunRecord::current(timings),
+            settings,
         };
         write_json(&dir.join("run.json"), &record)
     }

@@ -312,6 +312,12 @@ fn cli_solve_out_writes_one_exr_per_bounce_and_the_total() {
     assert!(!res.join("bounce_9.exr").exists());
     let j = read_json(&res.join("solve.json"));
     assert_eq!(field(&j, "bounces").as_array().unwrap().len(), 9);
+    // run.json states the settings (the default seed 1, the solve's tolerances).
+    let run = read_json(&res.join("run.json"));
+    assert!(field(&run, "command_line").is_array());
+    assert_eq!(field(&run, "operator_config")["seed"].as_u64(), Some(1));
+    assert_eq!(field(&run, "solve_config")["bounces"].as_u64(), Some(8));
+    assert!(field(&run, "solve_config")["closed_tol"].is_number());
 
     // The images: the default camera's 256×256, linear in the patch values,
     // so total ≥ Σ_{k≤8} bounce_k pixel by pixel (the remainder ≥ 0).

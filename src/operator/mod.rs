@@ -351,6 +351,85 @@ impl Operator {
 mod tests {
     use super::*;
 
+    /// Three patches of areas 1, 2, 4 with reciprocal factors (AᵢFᵢⱼ = AⱼFⱼᵢ
+    /// from a symmetric G) and different albedos per channel.
+    fn three_patches() -> Operator {
+        let area = vec![1.0, 2.0, 4.0];
+        let g = [[0.0, 0.3, 0.4], [0.3, 0.0, 0.8], [0.4, 0.8, 0.0]];
+        let data = (0..9).map(|k| g[k / 3][k % 3] / area[k / 3]).collect();
+        let t = TransportMatrix::from_row_major(3, data);
+        let rho = vec![[0.5, 0.6, 0.7], [0.8, 0.1, 0.2], [0.3, 0.9, 0.4]];
+        Operator::from_parts(t, rho, area)
+    }
+
+    #[test]
+    fn shoot_adds_the_column_of_k() {
+        // Shooting unit radiance from i adds ρⱼ Fⱼᵢ = (K eᵢ)ⱼ to x and u;
+        // the shot reads row i and reciprocity, so equality is to rounding.
+        let op = three_patches();
+        for i in 0..3 {
+            let mut e = vec![[0.0; 3]; 3];
+            e[i] = [1.0; 3];
+            let mut ke = vec![[0.0; 3]; 3];
+            op.apply_k(&e, &mut ke);
+            let (mut x, mut u) = (vec![[0.0; 3]; 3], vec![[0.0; 3]; 3]);
+            op.shoot(i, [1.0; 3], &mut x, &mut u);
+            for j in 0..3 {
+                for c in 0..3 {
+                    // Float bound: one product and one division, 4 ulps.
+                    assert!(
+                        (x[j][c] - ke[j][c]).abs() <= 4.0 * f64::EPSILON,
+                        "{i} {j} {c}"
+                    );
+                    assert_eq!(x[j][c], u[j][c]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn gauss_seidel_sweep_uses_the_updated_values() {
+        // Row 0 sees the old x, row 1 the new x₀: x₀ = Le₀ + ρ₀ F₀₁ x₁,
+        // x₁ = Le₁ + ρ₁ F₁₀ x₀(new).
+        let t = TransportMatrix::from_row_major(2, vec![0.0, 1.0, 1.0, 0.0]);
+        let op = Operator::from_parts(t, vec![[0.5; 3], [0.25; 3]], vec![1.0, 1.0]);
+        let le = vec![[1.0; 3], [0.0; 3]];
+        let mut x = vec![[0.0; 3], [2.0; 3]];
+        op.gauss_seidel_sweep(&le, &mut x);
+        assert_eq!(x[0], [2.0; 3]);
+        assert_eq!(x[1], [0.5; 3]);
+    }
+
+    #[test]
+    fn memory_estimate_and_largest_count_agree() {
+        // 8·m·N² bytes for m = 1 + views matrices; max_patches_within is the
+        // largest N whose estimate fits.
+        for views in [0u128, 1] {
+            let budget = 90_000_000u128;
+            let n = Operator::max_patches_within(budget, views) as usize;
+            assert!(Operator::memory_needed(n, views).bytes <= budget);
+            assert!(Operator::memory_needed(n + 1, views).bytes > budget);
+        }
+        assert_eq!(
+            Operator::memory_needed(982, 1).describe(),
+            "2 dense 982×982 f64 matrices"
+        );
+    }
+
+    #[test]
+    fn matrix_market_lists_the_nonzero_factors() {
+        let t = TransportMatrix::from_row_major(2, vec![0.0, 0.25, 0.5, 0.0]);
+        let op = Operator::from_parts(t, vec![[1.0; 3]; 2], vec![1.0, 1.0]);
+        let mut out = Vec::new();
+        op.write_matrix_market(&mut out).expect("write to a Vec");
+        let text = String::from_utf8(out).expect("UTF-8");
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], "%%MatrixMarket matrix coordinate real general");
+        assert_eq!(lines[2], "2 2 2");
+        assert_eq!(lines[3], format!("1 2 {:.17e}", 0.25));
+        assert_eq!(lines[4], format!("2 1 {:.17e}", 0.5));
+    }
+
     #[test]
     fn spectral_radius_of_a_known_matrix() {
         // T = [[0, 1], [1, 0]] (two patches seeing only each other), ρ = 0.5, 0.8:

@@ -168,6 +168,19 @@ pub struct RunRecord {
     pub timings_s: std::collections::BTreeMap<String, f64>,
 }
 
+/// A run record with the settings that produced the results beside it
+/// (CONTRACT.md: every run record states its settings): the record's fields
+/// first, then the settings' fields, in one JSON object.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RunWithSettings<S: serde::Serialize> {
+    /// The process.
+    #[serde(flatten)]
+    pub run: RunRecord,
+    /// The settings, a struct or map serialised as named fields.
+    #[serde(flatten)]
+    pub settings: S,
+}
+
 impl RunRecord {
     /// A record of the current process.
     pub fn current(timings_s: std::collections::BTreeMap<String, f64>) -> Self {
