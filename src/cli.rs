@@ -341,14 +341,14 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
         &a.out.join("run.json"),
         &serde_json::json!({ "run": RunRecord::current(timings), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len() }),
     )?;
-    let rows = prep.op.row_sums();
+    let (row_min, row_max) = prep.op.row_sum_range();
     println!(
         "{}: {} patches, T in {:.2} s, row sums in [{:.6}, {:.6}], written to {}",
         scene.source,
         prep.patches.len(),
         prep.t_form_factors,
-        rows.iter().copied().fold(f64::INFINITY, f64::min),
-        rows.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        row_min,
+        row_max,
         a.out.display()
     );
     if let Some(path) = &a.common.json {
@@ -364,8 +364,8 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
             path,
             &OpJson {
                 patches: prep.patches.len(),
-                row_sum_min: rows.iter().copied().fold(f64::INFINITY, f64::min),
-                row_sum_max: rows.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                row_sum_min: row_min,
+                row_sum_max: row_max,
                 spectral_radius: prep.spectral_radius.max(),
                 assembly: prep.stats,
             },

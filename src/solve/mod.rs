@@ -10,6 +10,13 @@
 //!   Aᵢ Uᵢ, using Fⱼᵢ = Aᵢ Fᵢⱼ / Aⱼ so a shot reads row i;
 //! - LU (nalgebra) of I − K per channel: the reference.
 //!
+//! The solvers reach K only through [`Operator`]'s operations (apply K, a
+//! Gauss–Seidel sweep, a Southwell shot, a dense view of I − K, the memory
+//! estimate), never its storage, so another operator backend needs no change
+//! here. The settings that decide a result (tolerances, the closed-scene
+//! test, LU's residual floor) are fields of [`SolveConfig`], recorded in
+//! every solve's JSON.
+//!
 //! A series that cannot converge is refused before iterating, from the
 //! Collatz–Wielandt bracket of ρ(K): ρ(K) ≥ 1 diverges, and a closed scene
 //! of albedo 1 (ρ(K) = 1) makes I − K singular. Non-convergence within the
@@ -174,6 +181,9 @@ pub fn check_convergent(sr: &SpectralRadius, closed_unit_albedo: bool) -> Result
         )));
     }
     let lower = sr.max_lower();
+    // The bracket is rigorous up to the rounding of N-term sums (typically
+    // √N·ε relative, 2e-14 at N = 10⁴; 1e-12 leaves a margin): a lower bound
+    // that close to 1 cannot be told from ρ(K) = 1, which diverges as well.
     if lower >= 1.0 - 1e-12 {
         return Err(Error::refused(format!(
             "the Neumann series Σ Kⁱ Le diverges: ρ(K) ≥ {lower:.6} (Collatz–Wielandt lower bound; estimate {:.6}) — each bounce carries at least as much light as the one before. Albedos above 1 or form factors that over-count cause this; lower the albedo",
