@@ -131,6 +131,80 @@ mod tests {
         assert_eq!(got, vec![0xa15c02b7, 0x7b47f409, 0xba1d3330]);
     }
 
+    /// Today's streams, recorded from the generator as it stood before
+    /// rand_pcg replaced it (commit 89621c0): every result of the tool
+    /// depends on these bits, so a change of generator or of a helper must
+    /// leave them exactly as they are.
+    #[test]
+    fn streams_match_the_recorded_reference_values() {
+        type Case = (u64, u64, u64, [u32; 4], [u64; 2], u32, u32);
+        let cases: [Case; 5] = [
+            (
+                0,
+                0,
+                0,
+                [0xb45cb52e, 0x536e54ed, 0x7035fdd4, 0x4062605d],
+                [4604439720422441897, 4606009377263780070],
+                0x3dfb92e0,
+                536,
+            ),
+            (
+                1,
+                0,
+                0x5eed,
+                [0x635a4f9c, 0xa8916846, 0x0b41d86a, 0xd2710449],
+                [4599758320432141096, 4604572697686863089],
+                0x3f0a0f2c,
+                450,
+            ),
+            (
+                1,
+                12345,
+                7,
+                [0xfcf8ea59, 0xd65a8e64, 0xa818b3ac, 0xb13f1cdb],
+                [4598504091209304518, 4595672429775884728],
+                0x3d852ce0,
+                39,
+            ),
+            (
+                42,
+                3,
+                0x9017,
+                [0x02f8b6db, 0x69dc9f14, 0x2b2c8890, 0x8b23545a],
+                [4606072552199412475, 4606696249893956174],
+                0x3f37d1db,
+                686,
+            ),
+            (
+                0xdeadbeef,
+                u64::MAX,
+                1,
+                [0x42347b57, 0xa007de7a, 0xa3a69fb1, 0x2180f3c1],
+                [4592671128258650272, 4606490418332998391],
+                0x3f510ed4,
+                142,
+            ),
+        ];
+        for (seed, a, b, u32s, f64s, f32bits, below) in cases {
+            let mut r = Pcg32::for_item(seed, a, b);
+            let got: Vec<u32> = (0..4).map(|_| r.next_u32()).collect();
+            assert_eq!(got, u32s, "for_item({seed}, {a}, {b}) next_u32");
+            let got: Vec<u64> = (0..2).map(|_| r.next_f64().to_bits()).collect();
+            assert_eq!(got, f64s, "for_item({seed}, {a}, {b}) next_f64");
+            assert_eq!(r.next_f32().to_bits(), f32bits, "next_f32");
+            assert_eq!(r.below(1000), below, "below");
+        }
+        // A long run over many streams: 64 items × 1000 outputs, folded.
+        let mut h = 0u64;
+        for s in 0..64u64 {
+            let mut r = Pcg32::for_item(7, s, s * 3);
+            for _ in 0..1000 {
+                h = h.rotate_left(5) ^ r.next_u32() as u64;
+            }
+        }
+        assert_eq!(h, 0x4ce92d716acf256a);
+    }
+
     #[test]
     fn cosine_hemisphere_chi2_against_its_pdf() {
         // Bin cos θ into 10 equal bins; expected fraction of bin [a,b) is
