@@ -1,7 +1,7 @@
 //! Stage 2: discretisation of surfaces into patches.
 //!
 //! Input: a [`Scene`] and a [`Discretisation`]; output: a [`PatchSet`], the
-//! patches i = 1..N of DESIGN.md with area Aᵢ, centroid, normal nᵢ, albedo ρᵢ
+//! patches i = 1..N of docs/equations.md with area Aᵢ, centroid, normal nᵢ, albedo ρᵢ
 //! and emission Leᵢ. Quads become u×v grids of parallelograms; triangles are
 //! split at edge midpoints `level` times (4^level patches). The grid of each
 //! surface is kept, so a point on a surface maps to its patch in O(1)
@@ -57,13 +57,7 @@ impl Patch {
     /// triangle's uniform-by-area warp (√s folding), so uniform (s, t) gives a
     /// uniform point on the patch.
     pub fn point_at(&self, s: f64, t: f64) -> DVec3 {
-        let c = &self.corners;
-        if self.n_corners == 4 {
-            c[0] + s * (c[1] - c[0]) + t * (c[3] - c[0])
-        } else {
-            let r = s.sqrt();
-            c[0] + r * (1.0 - t) * (c[1] - c[0]) + r * t * (c[2] - c[0])
-        }
+        crate::sampling::sample_uniform_polygon(self.vertices(), s, t)
     }
 
     /// Length of the longest edge.

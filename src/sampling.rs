@@ -1,22 +1,24 @@
 //! Seeded random streams and the warps the tracers and form factors use.
 //!
-//! One named generator, PCG32 (O'Neill 2014, XSH-RR output, 64-bit LCG
-//! state), defined here and nowhere else (STYLE B7): its stream is fixed by
-//! this file, not by a crate version. Every stream is derived from the run's
-//! master seed plus the item's own indices ([`Pcg32::for_item`]), so results
-//! do not depend on the thread count or on scheduling.
+//! The generator is `rand_pcg`'s [`Pcg32`] (pcg_setseq_64_xsh_rr_32, O'Neill
+//! 2014: 64-bit LCG state, XSH-RR output), whose stream the rand project
+//! keeps value-stable across versions; [`RandomStream`] adds the few things
+//! the tool needs on top of it — a stream per item and the float and
+//! integer conversions — and those are ours because every result depends on
+//! their exact bits (rand's own `f64` conversion takes different bits).
+//! Every stream is derived from the run's master seed plus the item's own
+//! indices ([`RandomStream::for_item`]), so results do not depend on the
+//! thread count or on scheduling.
+//!
+//! Warps: one per distribution — uniform on a parallelogram or triangle
+//! ([`sample_uniform_polygon`]), cosine-weighted and uniform on the
+//! hemisphere — each with its density.
 
 use glam::DVec3;
+use rand_pcg::rand_core::Rng;
 use std::f64::consts::PI;
 
-/// PCG32 random number generator (pcg_setseq_64_xsh_rr_32).
-#[derive(Clone, Debug)]
-pub struct Pcg32 {
-    state: u64,
-    inc: u64,
-}
-
-const PCG_MULT: u64 = 6364136223846793005;
+pub use rand_pcg::Pcg32;
 
 /// SplitMix64 finaliser: a bijective 64-bit mix, used to hash indices into
 /// stream selectors.
@@ -26,53 +28,83 @@ pub fn mix64(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-impl Pcg32 {
-    /// Generator with an initial state and a stream selector.
-    pub fn new(seed: u64, stream: u64) -> Self {
-        let mut r = Pcg32 {
-            state: 0,
-            inc: (stream << 1) | 1,
-        };
-        r.next_u32();
-        r.state = r.state.wrapping_add(seed);
-        r.next_u32();
-        r
-    }
-
+/// The tool's use of a random stream: one stream per item, and uniform
+/// floats and integers from its 32-bit outputs. Implemented for [`Pcg32`],
+/// whose `new(state, stream)` is the PCG reference's `pcg32_srandom_r`
+/// (increment 2·stream + 1, state advanced once past `state + increment`).
+pub trait RandomStream: Sized {
     /// The stream for one item (a pixel, a patch, a patch pair, a sample
     /// batch): seed and indices are hashed, so neighbouring items get
     /// unrelated streams.
-    pub fn for_item(seed: u64, a: u64, b: u64) -> Self {
+    fn for_item(seed: u64, a: u64, b: u64) -> Self;
+
+    /// Uniform in [0, 1) with 53 random bits (the first output gives the
+    /// high 32 bits, the second the low 21).
+    fn next_f64(&mut self) -> f64;
+
+    /// Uniform in [0, 1) as f32 (24 bits).
+    fn next_f32(&mut self) -> f32;
+
+    /// Uniform integer in 0..n (Lemire's multiply-shift without the
+    /// rejection step: a bias below n/2³², exact enough for shuffles).
+    fn below(&mut self, n: u32) -> u32;
+}
+
+impl RandomStream for Pcg32 {
+    fn for_item(seed: u64, a: u64, b: u64) -> Self {
         let h = mix64(seed ^ mix64(a.wrapping_add(0x9e3779b97f4a7c15) ^ mix64(b)));
         Pcg32::new(h, mix64(h ^ 0xda942042e4dd58b5))
     }
 
-    /// Next 32 random bits.
-    pub fn next_u32(&mut self) -> u32 {
-        let old = self.state;
-        self.state = old.wrapping_mul(PCG_MULT).wrapping_add(self.inc);
-        let xorshifted = (((old >> 18) ^ old) >> 27) as u32;
-        let rot = (old >> 59) as u32;
-        xorshifted.rotate_right(rot)
-    }
-
-    /// Uniform in [0, 1) with 53 random bits.
-    pub fn next_f64(&mut self) -> f64 {
+    fn next_f64(&mut self) -> f64 {
         let hi = (self.next_u32() as u64) << 21;
         let lo = (self.next_u32() >> 11) as u64;
         ((hi | lo) as f64) * (1.0 / (1u64 << 53) as f64)
     }
 
-    /// Uniform in [0, 1) as f32 (24 bits).
-    pub fn next_f32(&mut self) -> f32 {
+    fn next_f32(&mut self) -> f32 {
         (self.next_u32() >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
     }
 
-    /// Uniform integer in 0..n (Lemire's method without the rejection loop
-    /// bias correction for n far below 2³²; exact enough for shuffles).
-    pub fn below(&mut self, n: u32) -> u32 {
+    fn below(&mut self, n: u32) -> u32 {
         ((self.next_u32() as u64 * n as u64) >> 32) as u32
     }
+}
+
+/// Uniform-by-area warp of the unit square onto a triangle's barycentric
+/// parameters (s, t), s, t ≥ 0, s + t ≤ 1 (√u₁ folding): the point
+/// a + s(b − a) + t(c − a) is uniform on the triangle abc, density 1/A.
+pub fn sample_triangle_barycentric(u1: f64, u2: f64) -> (f64, f64) {
+    let r = u1.sqrt();
+    (r * (1.0 - u2), r * u2)
+}
+
+/// Uniform point on a planar patch spanned from `origin` by the edges `e1`
+/// and `e2`: the parallelogram origin + u₁e1 + u₂e2, or, when `triangle`,
+/// the triangle with [`sample_triangle_barycentric`]'s (s, t). Returns the
+/// point and its parameters (s, t) on the shape; density 1/A per unit area.
+pub fn sample_uniform_planar(
+    origin: DVec3,
+    e1: DVec3,
+    e2: DVec3,
+    triangle: bool,
+    u1: f64,
+    u2: f64,
+) -> (DVec3, f64, f64) {
+    let (s, t) = if triangle {
+        sample_triangle_barycentric(u1, u2)
+    } else {
+        (u1, u2)
+    };
+    (origin + e1 * s + e2 * t, s, t)
+}
+
+/// Uniform point on a parallelogram (4 corners in order) or a triangle (3)
+/// from (u₁, u₂) ∈ [0,1)²; density 1/A per unit area.
+pub fn sample_uniform_polygon(corners: &[DVec3], u1: f64, u2: f64) -> DVec3 {
+    let c = corners;
+    let far = if c.len() == 4 { c[3] } else { c[2] };
+    sample_uniform_planar(c[0], c[1] - c[0], far - c[0], c.len() == 3, u1, u2).0
 }
 
 /// An orthonormal basis (t, b, n) around the unit vector n (Duff et al. 2017).
@@ -122,6 +154,7 @@ pub fn pdf_uniform_hemisphere(cos_theta: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand_pcg::rand_core::Rng;
 
     #[test]
     fn pcg32_matches_the_reference_stream() {
@@ -205,44 +238,133 @@ mod tests {
         assert_eq!(h, 0x4ce92d716acf256a);
     }
 
-    #[test]
-    fn cosine_hemisphere_chi2_against_its_pdf() {
-        // Bin cos θ into 10 equal bins; expected fraction of bin [a,b) is
-        // b² − a² (CDF of cos θ under pdf cosθ/π is cos²θ). 100k samples,
-        // χ² with 9 dof: the 0.1% critical value is 27.9.
-        let n = DVec3::new(0.3, -0.5, 0.8).normalize();
-        let mut rng = Pcg32::new(7, 1);
-        let mut bins = [0usize; 10];
-        let total = 100_000;
-        for _ in 0..total {
-            let d = sample_cosine_hemisphere(n, rng.next_f64(), rng.next_f64());
-            assert!((d.length() - 1.0).abs() < 1e-12);
-            let c = d.dot(n);
-            bins[((c * 10.0) as usize).min(9)] += 1;
-        }
-        let chi2: f64 = (0..10)
-            .map(|k| {
-                let (a, b) = (k as f64 / 10.0, (k + 1) as f64 / 10.0);
-                let e = total as f64 * (b * b - a * a);
-                (bins[k] as f64 - e).powi(2) / e
-            })
+    /// χ² of observed counts against expected ones, and its upper-tail
+    /// p-value (`dof` = cells − 1: the counts are multinomial with a fixed
+    /// total).
+    fn chi2_p(observed: &[usize], expected: &[f64]) -> (f64, f64) {
+        let chi2: f64 = observed
+            .iter()
+            .zip(expected)
+            .map(|(&o, &e)| (o as f64 - e).powi(2) / e)
             .sum();
-        assert!(chi2 < 27.9, "chi2 = {chi2}, bins {bins:?}");
+        let dof = (observed.len() - 1) as f64;
+        (chi2, crate::stats::dist::chi2_upper(dof, chi2))
+    }
+
+    /// Significance of the sample-versus-pdf χ² tests below. Each runs on a
+    /// fixed stream, so it is deterministic; a correct warp would fail at
+    /// this level for 1 seed in 10 000, and a wrong density (a missing √, a
+    /// swapped parameter, a φ confined to half the circle) gives p < 1e-100
+    /// at these sample counts.
+    const CHI2_ALPHA: f64 = 1e-4;
+
+    /// Bins directions on the hemisphere around `n` into `nu` bands of
+    /// cos θ and `nphi` sectors of φ, with φ measured in a frame of our own
+    /// (not the sampler's `basis`), and compares the counts with the
+    /// probability of each cell under `pdf(cos θ)` per unit solid angle,
+    /// integrated by the midpoint rule over dω = d(cos θ) dφ.
+    fn hemisphere_chi2(
+        n: DVec3,
+        sample: fn(DVec3, f64, f64) -> DVec3,
+        pdf: fn(f64) -> f64,
+        seed: u64,
+    ) -> (f64, f64) {
+        let (nu, nphi, total) = (10, 8, 200_000);
+        let t = n.cross(DVec3::new(0.6, 0.0, 0.8)).normalize();
+        let b = n.cross(t);
+        let mut rng = Pcg32::for_item(seed, 0, 0);
+        let mut counts = vec![0usize; nu * nphi];
+        for _ in 0..total {
+            let d = sample(n, rng.next_f64(), rng.next_f64());
+            assert!((d.length() - 1.0).abs() < 1e-12);
+            let cos = d.dot(n);
+            assert!(cos >= 0.0, "direction below the surface");
+            let phi = d.dot(b).atan2(d.dot(t)).rem_euclid(2.0 * PI);
+            let iu = ((cos * nu as f64) as usize).min(nu - 1);
+            let ip = ((phi / (2.0 * PI) * nphi as f64) as usize).min(nphi - 1);
+            counts[iu * nphi + ip] += 1;
+        }
+        let sub = 64;
+        let expected: Vec<f64> = (0..nu * nphi)
+            .map(|cell| {
+                let iu = cell / nphi;
+                let du = 1.0 / (nu * sub) as f64;
+                let mass: f64 = (0..sub)
+                    .map(|k| pdf((iu * sub + k) as f64 * du + 0.5 * du) * du)
+                    .sum();
+                total as f64 * mass * (2.0 * PI / nphi as f64)
+            })
+            .collect();
+        let mass: f64 = expected.iter().sum::<f64>() / total as f64;
+        // The pdf integrates to 1 over the hemisphere (midpoint rule: exact
+        // for the cosine's linear pdf, to rounding for the uniform one).
+        assert!((mass - 1.0).abs() < 1e-12, "pdf integrates to {mass}");
+        chi2_p(&counts, &expected)
     }
 
     #[test]
-    fn uniform_hemisphere_chi2_against_its_pdf() {
-        // cos θ is uniform on [0,1) under pdf 1/(2π): 10 bins of 10%.
-        let n = DVec3::Z;
-        let mut rng = Pcg32::new(9, 3);
-        let mut bins = [0usize; 10];
-        let total = 100_000;
-        for _ in 0..total {
-            let d = sample_uniform_hemisphere(n, rng.next_f64(), rng.next_f64());
-            bins[((d.z * 10.0) as usize).min(9)] += 1;
+    fn cosine_hemisphere_chi2_over_theta_and_phi_against_its_pdf() {
+        let n = DVec3::new(0.3, -0.5, 0.8).normalize();
+        let (chi2, p) = hemisphere_chi2(n, sample_cosine_hemisphere, pdf_cosine_hemisphere, 7);
+        assert!(p > CHI2_ALPHA, "χ² = {chi2} (79 dof), p = {p}");
+    }
+
+    #[test]
+    fn uniform_hemisphere_chi2_over_theta_and_phi_against_its_pdf() {
+        let n = DVec3::new(-0.2, 0.9, 0.1).normalize();
+        let (chi2, p) = hemisphere_chi2(n, sample_uniform_hemisphere, pdf_uniform_hemisphere, 9);
+        assert!(p > CHI2_ALPHA, "χ² = {chi2} (79 dof), p = {p}");
+    }
+
+    /// Points from [`sample_uniform_planar`] on a skewed triangle and a
+    /// parallelogram, binned in the shape's own parameters into cells of
+    /// equal area (for the triangle, the m² sub-triangles of an m-fold
+    /// grid), against cell area × the density 1/A.
+    #[test]
+    fn planar_warps_chi2_against_the_uniform_area_density() {
+        let (o, e1, e2) = (
+            DVec3::new(0.2, -1.0, 0.5),
+            DVec3::new(2.0, 0.3, 0.0),
+            DVec3::new(0.7, 1.1, 0.4),
+        );
+        let area_para = e1.cross(e2).length();
+        let m = 6;
+        let total = 120_000;
+        for triangle in [true, false] {
+            let mut rng = Pcg32::for_item(11, triangle as u64, 0);
+            // m² cells either way: the triangle's m(m+1)/2 "up" and
+            // m(m−1)/2 "down" sub-triangles, or the parallelogram's grid.
+            let cells = m * m;
+            let mut counts = vec![0usize; cells];
+            for _ in 0..total {
+                let (p, s, t) =
+                    sample_uniform_planar(o, e1, e2, triangle, rng.next_f64(), rng.next_f64());
+                // The point is where its parameters say (float bound).
+                assert!((p - (o + e1 * s + e2 * t)).length() < 1e-12);
+                assert!(s >= 0.0 && t >= 0.0 && (!triangle || s + t <= 1.0 + 1e-15));
+                let (i, j) = (
+                    ((s * m as f64) as usize).min(m - 1),
+                    ((t * m as f64) as usize).min(m - 1),
+                );
+                let cell = if triangle {
+                    // Row j holds 2(m − j) − 1 sub-triangles: "up" ones at
+                    // even offsets, "down" ones (fs + ft ≥ 1) between them.
+                    let (fs, ft) = (s * m as f64 - i as f64, t * m as f64 - j as f64);
+                    let i = i.min(m - 1 - j);
+                    let down = fs + ft >= 1.0 && i + j < m - 1;
+                    (0..j).map(|r| 2 * (m - r) - 1).sum::<usize>() + 2 * i + down as usize
+                } else {
+                    j * m + i
+                };
+                counts[cell] += 1;
+            }
+            // Every cell is 1/m² of the shape; its probability is its area
+            // times the density 1/A.
+            let area = if triangle { 0.5 * area_para } else { area_para };
+            let cell_area = area / cells as f64;
+            let expected = vec![total as f64 * cell_area * (1.0 / area); cells];
+            let (chi2, p) = chi2_p(&counts, &expected);
+            assert!(p > CHI2_ALPHA, "triangle {triangle}: χ² = {chi2}, p = {p}");
         }
-        let e = total as f64 / 10.0;
-        let chi2: f64 = bins.iter().map(|&b| (b as f64 - e).powi(2) / e).sum();
-        assert!(chi2 < 27.9, "chi2 = {chi2}");
     }
 }

@@ -11,7 +11,7 @@
 
 use super::visibility::{classify, occluders_of, ShaftClass};
 use crate::patches::PatchSet;
-use crate::sampling::Pcg32;
+use crate::sampling::{Pcg32, RandomStream};
 use crate::scene::Scene;
 use glam::DVec3;
 use std::f64::consts::PI;

@@ -13,7 +13,7 @@ use super::visibility::{
     candidates, classify, occluder, occluders_of, visible_fraction, ShaftClass, VisibilityConfig,
 };
 use crate::patches::PatchSet;
-use crate::sampling::Pcg32;
+use crate::sampling::{Pcg32, RandomStream};
 use crate::scene::Scene;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;

@@ -15,7 +15,7 @@
 //! the candidate polygons: no ray offsets are involved.
 
 use super::form_factor::Polygon;
-use crate::sampling::Pcg32;
+use crate::sampling::{sample_uniform_polygon, Pcg32, RandomStream};
 use crate::scene::Scene;
 use glam::DVec3;
 
@@ -180,12 +180,12 @@ pub fn visible_fraction(
     for k in 0..total {
         let (ia, ja) = (k % m, k / m);
         let (ib, jb) = (perm[k] % m, perm[k] / m);
-        let x = point_in(
+        let x = sample_uniform_polygon(
             a.0,
             (ia as f64 + rng.next_f64()) / m as f64,
             (ja as f64 + rng.next_f64()) / m as f64,
         );
-        let y = point_in(
+        let y = sample_uniform_polygon(
             b.0,
             (ib as f64 + rng.next_f64()) / m as f64,
             (jb as f64 + rng.next_f64()) / m as f64,
@@ -274,16 +274,6 @@ pub fn classify(o: &Occluder, a: &[DVec3], b: &[DVec3]) -> ShaftClass {
 /// The occluder with this index.
 pub fn occluder(occ: &[Occluder], s: u32) -> &Occluder {
     &occ[s as usize]
-}
-
-/// Uniform point on a parallelogram (4 corners) or triangle (3) from (s, t).
-fn point_in(c: &[DVec3], s: f64, t: f64) -> DVec3 {
-    if c.len() == 4 {
-        c[0] + (c[1] - c[0]) * s + (c[3] - c[0]) * t
-    } else {
-        let r = s.sqrt();
-        c[0] + (c[1] - c[0]) * (r * (1.0 - t)) + (c[2] - c[0]) * (r * t)
-    }
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@
 //! its "pdf" is the discrete choice probability, and BRDF sampling can never
 //! find it (so it takes no MIS weight).
 
-use crate::sampling::Pcg32;
+use crate::sampling::{sample_uniform_planar, Pcg32, RandomStream};
 use crate::scene::{Scene, Shape, SurfaceId};
 use glam::DVec3;
 
@@ -141,14 +141,10 @@ impl LightSampler {
         let (id, shape, area, n) = self.surfaces[idx];
         let (u1, u2) = (rng.next_f64(), rng.next_f64());
         let (p, s, t) = match shape {
-            Shape::Quad { origin, u, v } => (origin + u * u1 + v * u2, u1, u2),
+            Shape::Quad { origin, u, v } => sample_uniform_planar(origin, u, v, false, u1, u2),
             Shape::Triangle {
                 vertices: [a, b, c],
-            } => {
-                let r = u1.sqrt();
-                let (s, t) = (r * (1.0 - u2), r * u2);
-                (a + (b - a) * s + (c - a) * t, s, t)
-            }
+            } => sample_uniform_planar(a, b - a, c - a, true, u1, u2),
         };
         Some(LightSample {
             p,
@@ -184,5 +180,131 @@ impl LightSampler {
         let cos_y = (-n_y.dot(d) / r2.sqrt()).max(1e-300);
         let pdf_area = if all_lights { 1.0 } else { p } / self.area_of[s];
         pdf_area * r2 / cos_y
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Material, MaterialId, PointLight, Surface};
+    use std::f64::consts::PI;
+
+    /// Two area lights of different power (a quad and a triangle), a dark
+    /// quad and a point light.
+    fn lit_scene() -> Scene {
+        let material = |name: &str, emission: [f64; 3]| Material {
+            name: name.into(),
+            albedo: [0.5; 3],
+            emission,
+        };
+        let surface = |name: &str, shape: Shape, m: u32| Surface {
+            name: name.into(),
+            shape,
+            material: MaterialId(m),
+        };
+        Scene {
+            source: "test:lights".into(),
+            materials: vec![
+                material("dark", [0.0; 3]),
+                material("warm", [1.0, 0.5, 0.25]),
+                material("hot", [3.0, 0.0, 1.0]),
+            ],
+            surfaces: vec![
+                surface(
+                    "panel",
+                    Shape::Quad {
+                        origin: DVec3::new(-1.0, 1.0, -0.5),
+                        u: DVec3::new(2.0, 0.0, 0.0),
+                        v: DVec3::new(0.0, 0.0, 1.0),
+                    },
+                    1,
+                ),
+                surface(
+                    "floor",
+                    Shape::Quad {
+                        origin: DVec3::new(-1.0, -1.0, -1.0),
+                        u: DVec3::Z * 2.0,
+                        v: DVec3::X * 2.0,
+                    },
+                    0,
+                ),
+                surface(
+                    "shard",
+                    Shape::Triangle {
+                        vertices: [
+                            DVec3::new(0.0, 0.0, 1.0),
+                            DVec3::new(0.5, 0.2, 1.0),
+                            DVec3::new(0.1, 0.6, 1.1),
+                        ],
+                    },
+                    2,
+                ),
+            ],
+            camera: None,
+            point_lights: vec![PointLight {
+                position: DVec3::ZERO,
+                intensity: [0.1, 0.2, 0.05],
+            }],
+        }
+    }
+
+    /// Light choice and the point on the light, sample against pdf: the
+    /// counts over cells of equal area on each light (a 4×4 grid of the
+    /// quad's parameters; for the triangle, 4 bands of equal area in
+    /// (s + t)² cut by the median into halves) and the point light's count,
+    /// against N × pdf_area × cell area — with pdf_area, the density the
+    /// sampler reports, checked against P(s)/A_s from the powers
+    /// Φ = π A Σ Le and 4π Σ I.
+    #[test]
+    fn light_sampler_chi2_against_its_pdf() {
+        let scene = lit_scene();
+        let ls = LightSampler::new(&scene);
+        assert_eq!(ls.len(), 3);
+        let area_panel = 2.0;
+        let area_shard = scene.surfaces[2].shape.area();
+        let phi = [
+            PI * area_panel * 1.75,
+            PI * area_shard * 4.0,
+            4.0 * PI * 0.35,
+        ];
+        let total_phi: f64 = phi.iter().sum();
+        let prob: Vec<f64> = phi.iter().map(|p| p / total_phi).collect();
+        let mut rng = Pcg32::for_item(5, 0, 0);
+        let n = 200_000;
+        // Cells: 16 on the panel, 8 on the shard, 1 for the point light.
+        let mut counts = vec![0usize; 25];
+        for _ in 0..n {
+            let s = ls.sample(usize::MAX, &mut rng).expect("lights");
+            let cell = if s.delta {
+                assert!((s.pdf_area - prob[2]).abs() < 1e-15);
+                24
+            } else if s.surface == SurfaceId(0) {
+                // Float bound: a probability divided by an area.
+                assert!((s.pdf_area - prob[0] / area_panel).abs() < 1e-14);
+                let (i, j) = ((s.s * 4.0) as usize, (s.t * 4.0) as usize);
+                j.min(3) * 4 + i.min(3)
+            } else {
+                assert_eq!(s.surface, SurfaceId(2), "a dark surface was sampled");
+                assert!((s.pdf_area - prob[1] / area_shard).abs() < 1e-12);
+                let r = s.s + s.t;
+                let band = ((r * r * 4.0) as usize).min(3);
+                let half = (s.t >= s.s) as usize;
+                16 + band * 2 + half
+            };
+            counts[cell] += 1;
+        }
+        let mut expected = vec![n as f64 * prob[0] / area_panel * (area_panel / 16.0); 16];
+        expected.extend([n as f64 * prob[1] / area_shard * (area_shard / 8.0); 8]);
+        expected.push(n as f64 * prob[2]);
+        let chi2: f64 = counts
+            .iter()
+            .zip(&expected)
+            .map(|(&o, &e)| (o as f64 - e).powi(2) / e)
+            .sum();
+        let p = crate::stats::dist::chi2_upper(24.0, chi2);
+        // α = 1e-4 on a fixed stream (deterministic): a correct sampler
+        // fails for 1 seed in 10 000; a light chosen ∝ area instead of
+        // power, or a triangle point without the √ warp, gives p < 1e-50.
+        assert!(p > 1e-4, "χ² = {chi2} (24 dof), p = {p}, counts {counts:?}");
     }
 }

@@ -24,7 +24,7 @@ pub mod render;
 use crate::accel::{offset_point, Accel};
 use crate::patches::{PatchId, PatchSet};
 use crate::sampling::{
-    pdf_cosine_hemisphere, sample_cosine_hemisphere, sample_uniform_hemisphere, Pcg32,
+    pdf_cosine_hemisphere, sample_cosine_hemisphere, sample_uniform_hemisphere, Pcg32, RandomStream,
 };
 use crate::scene::{Scene, SurfaceId};
 use glam::DVec3;

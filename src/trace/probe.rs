@@ -9,7 +9,7 @@
 
 use super::{PathStats, Tracer};
 use crate::patches::PatchId;
-use crate::sampling::Pcg32;
+use crate::sampling::{Pcg32, RandomStream};
 use crate::stats::moments::{MomentSummary, Moments3};
 use rayon::prelude::*;
 

@@ -7,7 +7,7 @@
 
 use super::{Mode, PathStats, Tracer};
 use crate::camera::{Image, RayGen};
-use crate::sampling::Pcg32;
+use crate::sampling::{Pcg32, RandomStream};
 use crate::scene::{Camera, SurfaceId};
 use rayon::prelude::*;
 
