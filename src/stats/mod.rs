@@ -5,5 +5,7 @@
 //! One home per idea: a z-score, a p-value, a Welford update or a slope fit
 //! is computed here and nowhere else.
 
+pub mod accum;
 pub mod dist;
+pub mod fit;
 pub mod moments;
