@@ -5,8 +5,11 @@
 //! (T the form factors, R the albedos), the Neumann series L = Σ Kᵏ Le is
 //! summed bounce by bounce, and each bounce can be checked against a Monte
 //! Carlo path tracer. The mathematics and its equation numbers are in
-//! `DESIGN.md` (cited in comments as `DESIGN (n)`); README.md has the
-//! equations and the measured figures.
+//! `docs/equations.md`: a comment citing `DESIGN (n)` means its equation
+//! (n), and `DESIGN "Section"` its section of that name. The interfaces
+//! other programs rely on (scene files, commands, JSON) are in
+//! `docs/contract.md`, cited as `CONTRACT.md "Section"`; README.md has the
+//! measured figures.
 //!
 //! Pipeline (data flows one way): [`scene`] → [`patches`] → [`operator`] →
 //! [`solve`] → [`output`]; [`accel`] and [`camera`] serve image output.
@@ -46,6 +49,7 @@ pub mod output;
 pub mod patches;
 pub mod platform;
 pub mod plot;
+pub mod progress;
 pub mod report;
 pub mod run;
 pub mod sampling;

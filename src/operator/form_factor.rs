@@ -432,6 +432,34 @@ pub fn polygon_distance(a: &Polygon, b: &Polygon) -> f64 {
     d
 }
 
+/// Closed form, Howell's catalogue C-11: the form factor between two
+/// parallel, directly opposed X×Y rectangles at distance 1 (sides in units of
+/// the distance). The reference the `plates` scene and the tests use.
+pub fn f_parallel_rectangles(x: f64, y: f64) -> f64 {
+    let (x2, y2) = (x * x, y * y);
+    2.0 / (PI * x * y)
+        * (((1.0 + x2) * (1.0 + y2) / (1.0 + x2 + y2)).sqrt().ln()
+            + x * (1.0 + y2).sqrt() * (x / (1.0 + y2).sqrt()).atan()
+            + y * (1.0 + x2).sqrt() * (y / (1.0 + x2).sqrt()).atan()
+            - x * x.atan()
+            - y * y.atan())
+}
+
+/// Closed form, Howell's catalogue C-14: the form factor from a rectangle of
+/// width W (perpendicular to the common edge) to a perpendicular rectangle of
+/// height H sharing an edge of length 1 (W, H in units of the common edge).
+/// The reference of the `corner` scene (W = H = 1: 0.2000437760754).
+pub fn f_perpendicular_rectangles(w: f64, h: f64) -> f64 {
+    let (w2, h2) = (w * w, h * h);
+    let a = (1.0 + w2) * (1.0 + h2) / (1.0 + w2 + h2);
+    let b = (w2 * (1.0 + w2 + h2) / ((1.0 + w2) * (w2 + h2))).powf(w2);
+    let c = (h2 * (1.0 + h2 + w2) / ((1.0 + h2) * (h2 + w2))).powf(h2);
+    1.0 / (PI * w)
+        * (w * (1.0 / w).atan() + h * (1.0 / h).atan()
+            - (h2 + w2).sqrt() * (1.0 / (h2 + w2).sqrt()).atan()
+            + 0.25 * (a * b * c).ln())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -443,12 +471,17 @@ mod tests {
         )
     }
 
-    /// Parallel unit squares at distance 1, closed form (Howell's catalogue
-    /// C-11 with X = Y = 1): F = 0.1998248.
+    /// Parallel unit squares at distance 1 (C-11 with X = Y = 1): 0.1998248.
     const F_PARALLEL: f64 = 0.19982489569838746;
-    /// Perpendicular unit squares sharing an edge (C-14, W = H = 1):
-    /// F = 0.2000438.
+    /// Perpendicular unit squares sharing an edge (C-14, W = H = 1): 0.2000438.
     const F_PERPENDICULAR: f64 = 0.20004377607540316;
+
+    #[test]
+    fn closed_forms_give_the_catalogue_values() {
+        // Float-precision bound: a handful of transcendental calls.
+        assert!((f_parallel_rectangles(1.0, 1.0) / F_PARALLEL - 1.0).abs() < 1e-14);
+        assert!((f_perpendicular_rectangles(1.0, 1.0) / F_PERPENDICULAR - 1.0).abs() < 1e-14);
+    }
 
     #[test]
     fn gauss_legendre_integrates_polynomials_exactly() {

@@ -15,7 +15,6 @@ use super::visibility::{
 use crate::patches::PatchSet;
 use crate::sampling::{Pcg32, RandomStream};
 use crate::scene::Scene;
-use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -342,18 +341,7 @@ pub fn assemble_transport(
     (TransportMatrix { n, data }, stats)
 }
 
-/// A progress bar on stderr, hidden when `show` is false or stderr is not a terminal.
-pub fn progress_bar(show: bool, len: u64, what: &str) -> ProgressBar {
-    use std::io::IsTerminal;
-    if !show || !std::io::stderr().is_terminal() {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(len);
-    bar.set_style(
-        ProgressStyle::with_template("{msg:>14} [{bar:40}] {pos}/{len} ({eta})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    bar.set_message(what.to_string());
-    bar
-}
+// The probe still names the bar by its old path (src/trace/probe.rs is being
+// rewritten elsewhere); the bar itself lives in crate::progress.
+#[doc(hidden)]
+pub use crate::progress::progress_bar;

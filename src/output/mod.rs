@@ -54,9 +54,11 @@ pub fn write_exr(path: &Path, img: &Image) -> Result<()> {
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
-/// Linear → sRGB transfer, clamped to [0, 1].
-fn srgb(x: f32) -> u8 {
-    let x = x.clamp(0.0, 1.0);
+/// Linear → 8-bit sRGB with an exposure scale: x·exposure clamped to
+/// [0, 1], the sRGB transfer curve (IEC 61966-2-1), rounded. The one colour
+/// conversion of the crate (PNG previews and contact sheets).
+pub fn to_srgb8(x: f32, exposure: f32) -> u8 {
+    let x = (x * exposure).clamp(0.0, 1.0);
     let y = if x <= 0.0031308 {
         12.92 * x
     } else {
@@ -67,30 +69,12 @@ fn srgb(x: f32) -> u8 {
 
 /// Writes a tone-mapped 8-bit sRGB PNG preview (exposure scale, then clamp).
 pub fn write_png(path: &Path, img: &Image, exposure: f32) -> Result<()> {
-    let mut bytes = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut bytes, img.width, img.height);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let enc_err = |e: png::EncodingError| Error::Encode {
-            path: path.into(),
-            message: e.to_string(),
-        };
-        let mut writer = enc.write_header().map_err(enc_err)?;
-        let data: Vec<u8> = img
-            .data
-            .iter()
-            .flat_map(|p| {
-                [
-                    srgb(p[0] * exposure),
-                    srgb(p[1] * exposure),
-                    srgb(p[2] * exposure),
-                ]
-            })
-            .collect();
-        writer.write_image_data(&data).map_err(enc_err)?;
-    }
-    write_atomic(path, &bytes)
+    let rgb: Vec<u8> = img
+        .data
+        .iter()
+        .flat_map(|p| p.map(|x| to_srgb8(x, exposure)))
+        .collect();
+    write_png_rgb8(path, img.width, img.height, &rgb)
 }
 
 /// Writes an 8-bit RGB PNG from raw bytes (row-major, 3 per pixel), atomically.
@@ -119,7 +103,7 @@ pub fn write_matrix_market(path: &Path, op: &Operator) -> Result<()> {
     write_atomic(path, &out)
 }
 
-/// Writes patches.csv (CONTRACT.md): id, surface, area, centroid, normal,
+/// Writes patches.csv (docs/contract.md "Commands"): id, surface, area, centroid, normal,
 /// albedo rgb, emission rgb.
 pub fn write_patches_csv(path: &Path, scene: &Scene, patches: &PatchSet) -> Result<()> {
     let mut out = String::from("id,surface,area,cx,cy,cz,nx,ny,nz,albedo_r,albedo_g,albedo_b,emission_r,emission_g,emission_b\n");

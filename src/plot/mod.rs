@@ -3,7 +3,8 @@
 //! local: text is drawn with ab_glyph from the embedded DejaVu Sans
 //! (assets/DejaVuSans.ttf, Bitstream Vera licence), so figures render on a
 //! machine without fontconfig or any installed font. Each function draws one
-//! figure from data it is given; nothing is recomputed here.
+//! figure from data it is given; nothing is recomputed here. Figures are
+//! drawn in memory and written through `output` (temporary name, rename).
 
 use crate::camera::Image;
 use crate::error::{Error, Result};
@@ -103,19 +104,25 @@ pub fn line_chart(stem: &Path, axes: &Axes, series: &[Series]) -> Result<()> {
     fonts()?;
     let svg = stem.with_extension("svg");
     let png = stem.with_extension("png");
+    let (w, h) = (900u32, 560u32);
+    // Both drawn in memory, then written to a temporary name and renamed
+    // (DESIGN "Conventions"), so an interrupted run leaves no half figure.
+    let mut text = String::new();
     draw_chart(
-        SVGBackend::new(&svg, (900, 560)).into_drawing_area(),
+        SVGBackend::with_string(&mut text, (w, h)).into_drawing_area(),
         axes,
         series,
     )
     .map_err(|e| plot_err(&svg, e))?;
+    crate::output::write_atomic(&svg, text.as_bytes())?;
+    let mut rgb = vec![0u8; (w * h * 3) as usize];
     draw_chart(
-        BitMapBackend::new(&png, (900, 560)).into_drawing_area(),
+        BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area(),
         axes,
         series,
     )
     .map_err(|e| plot_err(&png, e))?;
-    Ok(())
+    crate::output::write_png_rgb8(&png, w, h, &rgb)
 }
 
 fn draw_chart<DB: DrawingBackend>(
@@ -227,17 +234,6 @@ fn tick_label(v: f64, log: bool) -> String {
     }
 }
 
-/// Linear → 8-bit sRGB with an exposure scale.
-pub fn to_srgb8(x: f32, exposure: f32) -> u8 {
-    let x = (x * exposure).clamp(0.0, 1.0);
-    let y = if x <= 0.0031308 {
-        12.92 * x
-    } else {
-        1.055 * x.powf(1.0 / 2.4) - 0.055
-    };
-    (y * 255.0 + 0.5) as u8
-}
-
 /// A labelled grid of images (rows × columns, all the same size), written
 /// as one PNG: the contact sheet of the bounce decomposition. `rows[r]` is
 /// (row label, images); `col_labels` head the columns.
@@ -272,7 +268,7 @@ pub fn contact_sheet(
                     let p = img.data[(y * img.width + x) as usize];
                     let o = (((oy + y) * w + ox + x) * 3) as usize;
                     for ch in 0..3 {
-                        buf[o + ch] = to_srgb8(p[ch], exposure);
+                        buf[o + ch] = crate::output::to_srgb8(p[ch], exposure);
                     }
                 }
             }

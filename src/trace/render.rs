@@ -9,6 +9,7 @@ use super::{Mode, PathStats, Tracer};
 use crate::camera::{Image, RayGen};
 use crate::sampling::{Pcg32, RandomStream};
 use crate::scene::{Camera, SurfaceId};
+use crate::stats::accum::{stderr_of_mean, PowerSums, Welford};
 use rayon::prelude::*;
 
 /// The images of one render.
@@ -82,10 +83,10 @@ fn render_impl(
     let gen = RayGen::new(cam);
     let root = (spp as f64).sqrt().round() as usize;
     let stratified = root * root == spp;
-    let bar = crate::operator::transport::progress_bar(progress, h as u64, "render");
+    let bar = crate::progress::progress_bar(progress, h as u64, "render");
     let n_op = op.map_or(0, |o| o.len().min(nb - 1));
-    // Per row: per pixel, per bin mean and M2 (Welford), plus total, plus
-    // the paired z-scores against the operator.
+    // Per row: per pixel, per bin mean and standard error, the same of the
+    // total, rays, and the paired z-scores against the operator.
     type Row = (
         Vec<[f32; 3]>,
         Vec<[f32; 3]>,
@@ -106,13 +107,13 @@ fn render_impl(
             // z per pixel and bounce (channel 0..3 flattened), NaN when untestable.
             let mut zs = vec![f64::NAN; w * n_op * 3];
             for x in 0..w {
-                let mut dmean = vec![[0.0f64; 3]; n_op];
-                let mut dm2 = vec![[0.0f64; 3]; n_op];
+                // Paired differences (Welford), their contributing samples,
+                // and the sums and squares of every bin and of the total.
+                let mut diff = vec![[Welford::new(); 3]; n_op];
                 let mut events = vec![0u32; n_op];
                 let mut rng = Pcg32::for_item(tracer.cfg.seed, (y * w + x) as u64, 0x5eed);
-                let mut mean = vec![[0.0f64; 3]; nb];
-                let mut m2 = vec![[0.0f64; 3]; nb];
-                let (mut tm, mut tm2) = ([0.0f64; 3], [0.0f64; 3]);
+                let mut sums = vec![[PowerSums::default(); 3]; nb];
+                let mut tot_sums = [PowerSums::default(); 3];
                 for s in 0..spp {
                     let (jx, jy) = if stratified {
                         (
@@ -151,22 +152,18 @@ fn render_impl(
                             tracer.trace_from(v, &mut rng, &mut bins, &mut stats);
                         }
                     }
-                    // Sums and sums of squares (turned into means and M2
-                    // after the loop; f64 keeps the cancellation harmless at
+                    // Sums and sums of squares of the bins and the total
+                    // (PowerSums: f64 keeps the cancellation harmless at
                     // these magnitudes), Welford for the paired differences.
-                    let inv = 1.0 / (s + 1) as f64;
                     let mut t = [0.0f64; 3];
                     for k in 0..nb {
                         for c in 0..3 {
-                            let b = bins[k][c];
-                            mean[k][c] += b;
-                            m2[k][c] += b * b;
-                            t[c] += b;
+                            sums[k][c].push(bins[k][c]);
+                            t[c] += bins[k][c];
                         }
                     }
                     for c in 0..3 {
-                        tm[c] += t[c];
-                        tm2[c] += t[c] * t[c];
+                        tot_sums[c].push(t[c]);
                     }
                     if let Some(op) = op {
                         for k in 0..n_op {
@@ -175,54 +172,34 @@ fn render_impl(
                             }
                             let o = seen.map_or([0.0; 3], |p| op[k][p]);
                             for c in 0..3 {
-                                let v = bins[k][c] - o[c];
-                                let d = v - dmean[k][c];
-                                dmean[k][c] += d * inv;
-                                dm2[k][c] += d * (v - dmean[k][c]);
+                                diff[k][c].push(bins[k][c] - o[c]);
                             }
                         }
                     }
                 }
                 for k in 0..n_op {
                     for c in 0..3 {
-                        let se = if spp > 1 {
-                            (dm2[k][c] / (spp - 1) as f64 / spp as f64).sqrt()
-                        } else {
-                            0.0
-                        };
+                        let se = diff[k][c].stderr();
                         // Too few contributing samples: the mean is far from
                         // normal (see crate::verify::MIN_EVENTS); untested.
                         if se > 0.0 && events[k] >= crate::verify::MIN_EVENTS {
-                            zs[(x * n_op + k) * 3 + c] = dmean[k][c] / se;
+                            zs[(x * n_op + k) * 3 + c] = diff[k][c].mean() / se;
                         }
                     }
                 }
-                // Sums → mean and M2 = Σ(x − mean)² = Σx² − (Σx)²/n.
-                let n = spp.max(1) as f64;
-                let to_moments = |sum: &mut [f64; 3], sq: &mut [f64; 3]| {
-                    for c in 0..3 {
-                        let m = sum[c] / n;
-                        sq[c] = (sq[c] - sum[c] * m).max(0.0);
-                        sum[c] = m;
-                    }
+                // Sums → (mean, standard error) per channel, as f32.
+                let n = spp as u64;
+                let moments = |p: &[PowerSums; 3]| -> ([f32; 3], [f32; 3]) {
+                    let m = p.map(|q| q.moments(n));
+                    (
+                        m.map(|(mean, _)| mean as f32),
+                        m.map(|(_, m2)| stderr_of_mean(m2, n) as f32),
+                    )
                 };
                 for k in 0..nb {
-                    to_moments(&mut mean[k], &mut m2[k]);
+                    (means[x * nb + k], ses[x * nb + k]) = moments(&sums[k]);
                 }
-                to_moments(&mut tm, &mut tm2);
-                let se = |m2: f64| {
-                    if spp > 1 {
-                        (m2 / (spp - 1) as f64 / spp as f64).sqrt() as f32
-                    } else {
-                        0.0
-                    }
-                };
-                for k in 0..nb {
-                    means[x * nb + k] = mean[k].map(|v| v as f32);
-                    ses[x * nb + k] = m2[k].map(se);
-                }
-                tot[x] = tm.map(|v| v as f32);
-                tot_se[x] = tm2.map(se);
+                (tot[x], tot_se[x]) = moments(&tot_sums);
             }
             bar.inc(1);
             (means, ses, tot, tot_se, stats.rays, zs)

@@ -6,7 +6,6 @@ use neumann::operator::form_factor::FormFactorConfig;
 use neumann::operator::{assemble_transport, Operator, OperatorConfig, TransportMatrix};
 use neumann::patches::{discretise, Discretisation, PatchSet};
 use neumann::scene::{load_scene, Scene};
-use std::f64::consts::PI;
 use std::path::Path;
 use std::process::Command;
 use std::sync::OnceLock;
@@ -59,31 +58,7 @@ pub const U: f64 = f64::EPSILON / 2.0;
 /// roundings per side, so |AᵢFᵢⱼ − AⱼFⱼᵢ| ≤ 4u·G/(1 − 2u) (float bound).
 pub const RECIPROCITY_TOL: f64 = 4.0 * U * (1.0 + 1e-9);
 
-/// Howell's catalogue C-11: two parallel, directly opposed X×Y rectangles at
-/// distance 1 (sides in units of the distance).
-pub fn f_parallel_rectangles(x: f64, y: f64) -> f64 {
-    let (x2, y2) = (x * x, y * y);
-    2.0 / (PI * x * y)
-        * (((1.0 + x2) * (1.0 + y2) / (1.0 + x2 + y2)).sqrt().ln()
-            + x * (1.0 + y2).sqrt() * (x / (1.0 + y2).sqrt()).atan()
-            + y * (1.0 + x2).sqrt() * (y / (1.0 + x2).sqrt()).atan()
-            - x * x.atan()
-            - y * y.atan())
-}
-
-/// Howell's catalogue C-14: from a rectangle of width W (perpendicular to the
-/// common edge) to a perpendicular rectangle of height H sharing an edge of
-/// length 1 (W, H in units of the common edge).
-pub fn f_perpendicular_rectangles(w: f64, h: f64) -> f64 {
-    let (w2, h2) = (w * w, h * h);
-    let a = (1.0 + w2) * (1.0 + h2) / (1.0 + w2 + h2);
-    let b = (w2 * (1.0 + w2 + h2) / ((1.0 + w2) * (w2 + h2))).powf(w2);
-    let c = (h2 * (1.0 + h2 + w2) / ((1.0 + h2) * (h2 + w2))).powf(h2);
-    1.0 / (PI * w)
-        * (w * (1.0 / w).atan() + h * (1.0 / h).atan()
-            - (h2 + w2).sqrt() * (1.0 / (h2 + w2).sqrt()).atan()
-            + 0.25 * (a * b * c).ln())
-}
+pub use neumann::operator::form_factor::{f_parallel_rectangles, f_perpendicular_rectangles};
 
 /// F between the `plates` (unit squares at distance 1): C-11 with X = Y = 1.
 pub const F_PLATES: f64 = 0.19982489569838746;
