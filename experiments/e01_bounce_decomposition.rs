@@ -34,19 +34,11 @@ pub struct Summary {
 
 /// Runs the experiment.
 pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>> {
-    let mut cfg = if args.quick {
-        DecompositionConfig::quick()
-    } else {
-        DecompositionConfig::full()
-    };
+    let mut cfg = args.setting(DecompositionConfig::quick, DecompositionConfig::full);
     cfg.seed = args.seed;
     let mut dir = RunDir::create("e01_bounce_decomposition", args, &cfg)?;
-    // `--scene S` decomposes any scene with a camera; the tests pass none.
-    let scene_name = if cfg!(test) {
-        "cornell".to_string()
-    } else {
-        neumann::experiment::scene_arg("cornell")
-    };
+    // `--scene S` decomposes any scene with a camera.
+    let scene_name = args.scene_or("cornell");
     let scene = neumann::scene::load_scene(&scene_name, &[], false)?;
     let d = dir.time("decomposition", || {
         bounce_decomposition(&scene, &cfg, false)

@@ -38,6 +38,7 @@ use neumann::plot::{line_chart, Axes, Series};
 use neumann::run::{area_norm, prepare};
 use neumann::scene::load_scene;
 use neumann::solve::{solve, SolveConfig, Solver};
+use neumann::stats::fit::ls_slope;
 use std::time::Instant;
 
 const NAME: &str = "e02_neumann_convergence";
@@ -176,18 +177,6 @@ pub struct Summary {
     pub plots: Vec<String>,
 }
 
-/// Least-squares slope of y against x.
-fn ls_slope(pts: &[(f64, f64)]) -> f64 {
-    let n = pts.len() as f64;
-    let (mx, my) = pts
-        .iter()
-        .fold((0.0, 0.0), |(a, b), p| (a + p.0 / n, b + p.1 / n));
-    let (sxy, sxx) = pts.iter().fold((0.0, 0.0), |(a, b), p| {
-        (a + (p.0 - mx) * (p.1 - my), b + (p.0 - mx) * (p.0 - mx))
-    });
-    sxy / sxx
-}
-
 /// max |a − b| / max |b| over patches and channels.
 fn max_rel_diff(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
     let scale = b.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -261,11 +250,7 @@ fn row(scene: &str, n_patches: usize, solver: &str, metric: &str, value: f64) ->
 
 /// Runs the experiment (see the module docs).
 pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>> {
-    let cfg = if args.quick {
-        Config::quick()
-    } else {
-        Config::full()
-    };
+    let cfg = args.setting(Config::quick, Config::full);
     let mut rd = RunDir::create(NAME, args, &cfg)?;
     let op_cfg = OperatorConfig {
         seed: args.seed,

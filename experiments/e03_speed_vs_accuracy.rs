@@ -57,9 +57,11 @@ use neumann::output::write_json;
 use neumann::patches::{discretise, Discretisation, PatchId, PatchSet};
 use neumann::plot::{line_chart, Axes, Series};
 use neumann::run::{area_norm, prepare};
-use neumann::sampling::{sample_cosine_hemisphere, Pcg32};
+use neumann::sampling::{sample_cosine_hemisphere, Pcg32, RandomStream};
 use neumann::scene::{load_scene, Scene, SurfaceId};
 use neumann::solve::{solve, SolveConfig, Solver};
+use neumann::stats::accum::Welford;
+use neumann::stats::fit::ls_slope;
 use neumann::trace::probe::probe_patches;
 use neumann::trace::{PathStats, TraceConfig, Tracer};
 use rayon::prelude::*;
@@ -287,7 +289,7 @@ fn probe_total(tracer: &Tracer, spp: usize) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
     (0..tracer.patches.len())
         .into_par_iter()
         .map(|i| {
-            let (mut mean, mut m2) = ([0.0f64; 3], [0.0f64; 3]);
+            let mut total = [Welford::new(); 3];
             let mut bins = vec![[0.0f64; 3]; nb];
             let mut stats = PathStats::default();
             for s in 0..spp {
@@ -295,17 +297,11 @@ fn probe_total(tracer: &Tracer, spp: usize) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
                 bins.iter_mut().for_each(|b| *b = [0.0; 3]);
                 let v = tracer.uniform_point_on_patch(PatchId(i as u32), &mut rng);
                 tracer.trace_from(v, &mut rng, &mut bins, &mut stats);
-                // Welford update of the total.
-                let count = (s + 1) as f64;
-                for c in 0..3 {
-                    let x: f64 = bins.iter().map(|b| b[c]).sum();
-                    let d = x - mean[c];
-                    mean[c] += d / count;
-                    m2[c] += d * (x - mean[c]);
+                for (c, w) in total.iter_mut().enumerate() {
+                    w.push(bins.iter().map(|b| b[c]).sum());
                 }
             }
-            let se = m2.map(|v| (v / (spp.max(2) - 1) as f64 / spp as f64).sqrt());
-            (mean, se)
+            (total.map(|w| w.mean()), total.map(|w| w.stderr()))
         })
         .unzip()
 }
@@ -328,16 +324,34 @@ fn pareto_front(pts: &[Point], err: fn(&Point) -> f64) -> Vec<&Point> {
     front
 }
 
-/// Least-squares slope of y against x.
-fn ls_slope(pts: &[(f64, f64)]) -> f64 {
-    let n = pts.len() as f64;
-    let (mx, my) = pts
-        .iter()
-        .fold((0.0, 0.0), |(a, b), p| (a + p.0 / n, b + p.1 / n));
-    let (sxy, sxx) = pts.iter().fold((0.0, 0.0), |(a, b), p| {
-        (a + (p.0 - mx) * (p.1 - my), b + (p.0 - mx) * (p.0 - mx))
-    });
-    sxy / sxx
+/// A Pareto front as (seconds, error) pairs and "method [setting]" labels,
+/// its points written to results.csv as `{prefix}_seconds` and
+/// `{prefix}_rel_err` (patch = rank on the front).
+fn record_front(
+    rd: &mut RunDir,
+    front: &[&Point],
+    prefix: &str,
+    err: fn(&Point) -> f64,
+) -> (Vec<(f64, f64)>, Vec<String>) {
+    let label = |p: &Point| format!("{} [{}]", p.method, p.setting);
+    for (k, p) in front.iter().enumerate() {
+        for (m, v) in [
+            (format!("{prefix}_seconds"), p.seconds),
+            (format!("{prefix}_rel_err"), err(p)),
+        ] {
+            rd.push(Row {
+                scene: "cornell".into(),
+                n_patches: Some(p.n_patches),
+                solver: label(p),
+                patch: Some(k),
+                metric: m,
+                value: v,
+                ..Row::default()
+            });
+        }
+    }
+    let points = front.iter().map(|p| (p.seconds, err(p))).collect();
+    (points, front.iter().map(|p| label(p)).collect())
 }
 
 /// Builds the operator (given T or the quadrature), solves it with
@@ -373,11 +387,7 @@ fn operator_point(
 
 /// Runs the experiment (see the module docs).
 pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
-    let cfg = if args.quick {
-        Config::quick()
-    } else {
-        Config::full()
-    };
+    let cfg = args.setting(Config::quick, Config::full);
     let mut rd = RunDir::create(NAME, args, &cfg)?;
     let scene = load_scene("cornell", &[], false)?;
     let surface_area: Vec<f64> = scene.surfaces.iter().map(|s| s.shape.area()).collect();
@@ -525,35 +535,35 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
     }
     for (s, r) in reference.iter().enumerate() {
         for (c, ch) in ["r", "g", "b"].iter().enumerate() {
-            rd.push(Row {
-                scene: "cornell".into(),
-                n_patches: Some(check.n_patches),
-                solver: "reference".into(),
-                patch: Some(s),
-                metric: format!("surface_mean_{ch}"),
-                value: r[c],
-                ..Row::default()
-            });
-            rd.push(Row {
-                scene: "cornell".into(),
-                n_patches: Some(check.pt_patches),
-                solver: "path tracer check".into(),
-                spp: Some(cfg.check_spp),
-                patch: Some(s),
-                metric: format!("surface_mean_{ch}"),
-                value: long_means[s][c],
-                ..Row::default()
-            });
-            rd.push(Row {
-                scene: "cornell".into(),
-                n_patches: Some(check.pt_patches),
-                solver: "path tracer check".into(),
-                spp: Some(cfg.check_spp),
-                patch: Some(s),
-                metric: format!("surface_stderr_{ch}"),
-                value: long_se_s[s][c],
-                ..Row::default()
-            });
+            let check_spp = Some(cfg.check_spp);
+            for (solver, n, spp, metric, value) in [
+                ("reference", check.n_patches, None, "surface_mean", r[c]),
+                (
+                    "path tracer check",
+                    check.pt_patches,
+                    check_spp,
+                    "surface_mean",
+                    long_means[s][c],
+                ),
+                (
+                    "path tracer check",
+                    check.pt_patches,
+                    check_spp,
+                    "surface_stderr",
+                    long_se_s[s][c],
+                ),
+            ] {
+                rd.push(Row {
+                    scene: "cornell".into(),
+                    n_patches: Some(n),
+                    solver: solver.into(),
+                    spp,
+                    patch: Some(s),
+                    metric: format!("{metric}_{ch}"),
+                    value,
+                    ..Row::default()
+                });
+            }
         }
     }
 
@@ -720,48 +730,9 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
     // The Pareto front of (a)–(d).
     let front = pareto_front(&points, |p| p.error);
     let front_t = pareto_front(&points, |p| p.error_vs_tracer);
-    let pareto_vs_tracer: Vec<(f64, f64)> = front_t
-        .iter()
-        .map(|p| (p.seconds, p.error_vs_tracer))
-        .collect();
-    let pareto_vs_tracer_labels: Vec<String> = front_t
-        .iter()
-        .map(|p| format!("{} [{}]", p.method, p.setting))
-        .collect();
-    for (k, p) in front_t.iter().enumerate() {
-        for (m, v) in [
-            ("pareto_vs_tracer_seconds", p.seconds),
-            ("pareto_vs_tracer_rel_err", p.error_vs_tracer),
-        ] {
-            rd.push(Row {
-                scene: "cornell".into(),
-                n_patches: Some(p.n_patches),
-                solver: format!("{} [{}]", p.method, p.setting),
-                patch: Some(k),
-                metric: m.into(),
-                value: v,
-                ..Row::default()
-            });
-        }
-    }
-    let pareto: Vec<(f64, f64)> = front.iter().map(|p| (p.seconds, p.error)).collect();
-    let pareto_labels: Vec<String> = front
-        .iter()
-        .map(|p| format!("{} [{}]", p.method, p.setting))
-        .collect();
-    for (k, p) in front.iter().enumerate() {
-        for (m, v) in [("pareto_seconds", p.seconds), ("pareto_rel_err", p.error)] {
-            rd.push(Row {
-                scene: "cornell".into(),
-                n_patches: Some(p.n_patches),
-                solver: format!("{} [{}]", p.method, p.setting),
-                patch: Some(k),
-                metric: m.into(),
-                value: v,
-                ..Row::default()
-            });
-        }
-    }
+    let (pareto_vs_tracer, pareto_vs_tracer_labels) =
+        record_front(&mut rd, &front_t, "pareto_vs_tracer", |p| p.error_vs_tracer);
+    let (pareto, pareto_labels) = record_front(&mut rd, &front, "pareto", |p| p.error);
 
     // Figures.
     let mut series: Vec<Series> = Vec::new();
@@ -896,4 +867,37 @@ fn main() {
             println!("  {t:>10.4} {e:>10.3e}  {l}");
         }
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(seconds: f64, error: f64) -> Point {
+        Point {
+            method: "m".into(),
+            setting: String::new(),
+            n_patches: 1,
+            seconds,
+            error,
+            error_vs_tracer: error,
+        }
+    }
+
+    #[test]
+    fn pareto_front_keeps_the_undominated_points_by_time() {
+        let pts = [
+            point(1.0, 0.5),
+            point(2.0, 0.6), // slower and worse than (1.0, 0.5)
+            point(3.0, 0.1),
+            point(0.5, 0.9),
+            point(3.5, 0.1), // slower, not better
+            point(4.0, f64::NAN),
+        ];
+        let front: Vec<(f64, f64)> = pareto_front(&pts, |p| p.error)
+            .iter()
+            .map(|p| (p.seconds, p.error))
+            .collect();
+        assert_eq!(front, vec![(0.5, 0.9), (1.0, 0.5), (3.0, 0.1)]);
+    }
 }

@@ -30,6 +30,7 @@ use neumann::plot::{line_chart, Axes, Series};
 use neumann::run::prepare;
 use neumann::scene::builtin;
 use neumann::solve::{bounce_terms_with_direct, Solver};
+use neumann::stats::fit::log_log_slope;
 use neumann::trace::probe::probe_patches;
 use neumann::trace::{Mode, TraceConfig, Tracer};
 use neumann::verify::cross_check;
@@ -117,26 +118,6 @@ pub struct Summary {
     pub bounces01_pass_everywhere: bool,
 }
 
-/// Least-squares slope of ln y against ln x over the points with y > 0.
-fn log_log_slope(points: &[(f64, f64)]) -> f64 {
-    let pts: Vec<(f64, f64)> = points
-        .iter()
-        .filter(|p| p.0 > 0.0 && p.1 > 0.0)
-        .map(|p| (p.0.ln(), p.1.ln()))
-        .collect();
-    let n = pts.len() as f64;
-    if pts.len() < 2 {
-        return f64::NAN;
-    }
-    let (mx, my) = (
-        pts.iter().map(|p| p.0).sum::<f64>() / n,
-        pts.iter().map(|p| p.1).sum::<f64>() / n,
-    );
-    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
-    sxy / sxx
-}
-
 fn row(n: usize, k: Option<usize>, spp: usize, metric: &str, value: f64) -> Row {
     Row {
         scene: "cornell".into(),
@@ -152,11 +133,7 @@ fn row(n: usize, k: Option<usize>, spp: usize, metric: &str, value: f64) -> Row 
 
 /// Runs every level and writes the results folder.
 pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn Error>> {
-    let cfg = if args.quick {
-        Config::quick()
-    } else {
-        Config::full()
-    };
+    let cfg = args.setting(Config::quick, Config::full);
     let mut rd = RunDir::create(NAME, args, &cfg)?;
     let scene = builtin::cornell();
     let mut op_cfg = OperatorConfig {

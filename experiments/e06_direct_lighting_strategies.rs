@@ -490,11 +490,7 @@ fn write_study(
 
 /// Runs the experiment into `args.out`.
 pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>> {
-    let cfg = if args.quick {
-        Config::quick()
-    } else {
-        Config::full()
-    };
+    let cfg = args.setting(Config::quick, Config::full);
     let mut dir = RunDir::create(NAME, args, &cfg)?;
     let out = dir.dir.clone();
 

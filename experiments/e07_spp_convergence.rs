@@ -41,6 +41,7 @@ use neumann::output::{write_exr, write_json, write_png};
 use neumann::patches::{discretise, Discretisation};
 use neumann::plot::{contact_sheet, line_chart, Axes, Series};
 use neumann::scene::load_scene;
+use neumann::stats::fit::log_log_slope;
 use neumann::trace::render::render;
 use neumann::trace::{TraceConfig, Tracer};
 
@@ -144,22 +145,9 @@ fn rmse(a: &Image, b: &Image, keep: &[bool]) -> f64 {
     (s / n.max(1) as f64).sqrt()
 }
 
-/// Least-squares slope of ln y against ln x (points with y ≤ 0 dropped).
-fn loglog_slope(x: &[usize], y: &[f64]) -> f64 {
-    let pts: Vec<(f64, f64)> = x
-        .iter()
-        .zip(y)
-        .filter(|(_, &y)| y > 0.0)
-        .map(|(&x, &y)| ((x as f64).ln(), y.ln()))
-        .collect();
-    let n = pts.len() as f64;
-    let (mx, my) = (
-        pts.iter().map(|p| p.0).sum::<f64>() / n,
-        pts.iter().map(|p| p.1).sum::<f64>() / n,
-    );
-    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
-    sxy / sxx
+/// (spp, y) pairs for a log-log fit.
+fn spp_points(spp: &[usize], y: &[f64]) -> Vec<(f64, f64)> {
+    spp.iter().zip(y).map(|(&n, &v)| (n as f64, v)).collect()
 }
 
 /// √max(0, raw² − noise²): the error with the reference's variance removed.
@@ -169,11 +157,7 @@ fn subtract_noise(raw: f64, noise: f64) -> f64 {
 
 /// Runs the experiment into `args.out`.
 pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>> {
-    let mut cfg = if args.quick {
-        Config::quick()
-    } else {
-        Config::full()
-    };
+    let mut cfg = args.setting(Config::quick, Config::full);
     cfg.trace.seed = args.seed;
     let mut dir = RunDir::create(NAME, args, &cfg)?;
     let out = dir.dir.clone();
@@ -292,9 +276,9 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
             images.push((spp, r.total));
         }
     }
-    summary.slope = loglog_slope(&cfg.spp, &summary.rmse);
-    summary.slope_raw = loglog_slope(&cfg.spp, &summary.rmse_raw);
-    summary.slope_all = loglog_slope(&cfg.spp, &summary.rmse_all);
+    summary.slope = log_log_slope(&spp_points(&cfg.spp, &summary.rmse));
+    summary.slope_raw = log_log_slope(&spp_points(&cfg.spp, &summary.rmse_raw));
+    summary.slope_all = log_log_slope(&spp_points(&cfg.spp, &summary.rmse_all));
     dir.push(row("path_tracer", None, "slope", summary.slope));
     dir.push(row("path_tracer", None, "slope_raw", summary.slope_raw));
     dir.push(row("path_tracer", None, "slope_all", summary.slope_all));

@@ -19,16 +19,57 @@ pub struct ExperimentArgs {
     pub out: PathBuf,
     /// `--seed N`: master seed (default 1).
     pub seed: u64,
+    /// `--scene S`: a scene file or built-in name, for the experiments that
+    /// take any scene (`None`: the experiment's own default).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scene: Option<String>,
 }
 
-/// Parses `--quick`, `--out DIR`, `--seed N` from the process arguments.
+impl ExperimentArgs {
+    /// The `--quick` setting writing to `out`, seed 1, no scene: what the
+    /// tests run.
+    pub fn quick(out: impl Into<PathBuf>) -> Self {
+        ExperimentArgs {
+            quick: true,
+            out: out.into(),
+            seed: 1,
+            scene: None,
+        }
+    }
+
+    /// The configuration of this run: `quick()` with `--quick`, else `full()`.
+    pub fn setting<C>(&self, quick: impl FnOnce() -> C, full: impl FnOnce() -> C) -> C {
+        if self.quick {
+            quick()
+        } else {
+            full()
+        }
+    }
+
+    /// The scene asked for with `--scene`, or `default`.
+    pub fn scene_or(&self, default: &str) -> String {
+        self.scene.clone().unwrap_or_else(|| default.to_string())
+    }
+}
+
+/// Parses `--quick`, `--out DIR`, `--seed N` and `--scene S` from the
+/// process arguments: the one place an experiment's flags are read.
 pub fn parse_args(name: &str) -> Result<ExperimentArgs> {
+    parse_args_from(name, std::env::args().skip(1))
+}
+
+/// [`parse_args`] over given arguments (without the program name).
+pub fn parse_args_from(
+    name: &str,
+    args: impl IntoIterator<Item = String>,
+) -> Result<ExperimentArgs> {
     let mut a = ExperimentArgs {
         quick: false,
         out: PathBuf::from("results").join(name),
         seed: 1,
+        scene: None,
     };
-    let mut it = std::env::args().skip(1);
+    let mut it = args.into_iter();
     while let Some(arg) = it.next() {
         match arg.as_str() {
             "--quick" => a.quick = true,
@@ -44,10 +85,10 @@ pub fn parse_args(name: &str) -> Result<ExperimentArgs> {
                     .and_then(|s| s.parse().ok())
                     .ok_or_else(|| Error::config("--seed", "needs a non-negative integer"))?
             }
-            // Read by scene_arg (experiments that take any scene).
             "--scene" => {
-                it.next()
-                    .ok_or_else(|| Error::config("--scene", "needs a scene file or built-in name"))?;
+                a.scene = Some(it.next().ok_or_else(|| {
+                    Error::config("--scene", "needs a scene file or built-in name")
+                })?)
             }
             other => {
                 return Err(Error::config(
@@ -84,14 +125,6 @@ pub fn main_with<S>(
             std::process::exit(1);
         }
     }
-}
-
-/// The `--scene S` flag (a scene file or built-in name), or `default`.
-pub fn scene_arg(default: &str) -> String {
-    let args: Vec<String> = std::env::args().collect();
-    args.windows(2)
-        .find(|w| w[0] == "--scene")
-        .map_or_else(|| default.to_string(), |w| w[1].clone())
 }
 
 /// One observation of `results.csv`.
@@ -192,5 +225,24 @@ impl RunDir {
             &RunRecord::current(self.timings.clone()),
         )?;
         Ok(self.dir)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flags_parse_into_the_args_the_experiments_read() {
+        let words = ["--quick", "--scene", "furnace", "--seed", "7"].map(String::from);
+        let a = parse_args_from("e01", words).unwrap();
+        assert!(a.quick);
+        assert_eq!(a.seed, 7);
+        assert_eq!(a.scene_or("cornell"), "furnace");
+        assert_eq!(a.out, PathBuf::from("results").join("e01"));
+        let none = parse_args_from("e01", Vec::new()).unwrap();
+        assert_eq!(none.scene_or("cornell"), "cornell");
+        assert!(parse_args_from("e01", ["--scene".to_string()]).is_err());
+        assert!(parse_args_from("e01", ["--bogus".to_string()]).is_err());
     }
 }

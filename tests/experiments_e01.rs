@@ -10,11 +10,7 @@ use neumann::experiment::ExperimentArgs;
 #[test]
 fn e01_shares_agree_and_the_series_converges() {
     let tmp = tempfile::tempdir().expect("tempdir");
-    let args = ExperimentArgs {
-        quick: true,
-        out: tmp.path().to_path_buf(),
-        seed: 1,
-    };
+    let args = ExperimentArgs::quick(tmp.path().to_path_buf());
     let s = exp::run(&args).expect("e01 runs");
     // The shares of a convergent series fall geometrically: each term's share
     // is below the previous one's (ρ(K) ≈ 0.66 < 1).

@@ -11,11 +11,7 @@ use neumann::experiment::ExperimentArgs;
 #[test]
 fn e02_neumann_convergence_matches_spectral_radius_and_writes_its_files() {
     let dir = tempfile::tempdir().expect("temporary folder");
-    let args = ExperimentArgs {
-        quick: true,
-        out: dir.path().to_path_buf(),
-        seed: 1,
-    };
+    let args = ExperimentArgs::quick(dir.path().to_path_buf());
     let s = exp::run(&args).expect("e02 quick run");
 
     // The slope of ln‖Sₙ − L‖ against n is ln ρ(K) for every furnace.

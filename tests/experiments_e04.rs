@@ -1,8 +1,8 @@
-//! e04_stability (experiments/e04_stability.rs) in its `--quick` setting:
+//! e04_stability (experiments/e04_stability/) in its `--quick` setting:
 //! the failures it measures are the ones DESIGN promises to show, and the
 //! results folder is complete (STYLE B6 rung 5, B7).
 
-#[path = "../experiments/e04_stability.rs"]
+#[path = "../experiments/e04_stability/main.rs"]
 #[allow(dead_code)]
 mod exp;
 
@@ -12,12 +12,7 @@ use neumann::experiment::ExperimentArgs;
 fn e04_stability_quick_measures_the_failures_and_writes_its_folder() {
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path().join("e04");
-    let s = exp::run(&ExperimentArgs {
-        quick: true,
-        out: out.clone(),
-        seed: 1,
-    })
-    .expect("e04 --quick runs");
+    let s = exp::run(&ExperimentArgs::quick(out.clone())).expect("e04 --quick runs");
 
     // (c) The robust offset (32 f32 ulps of the coordinates' magnitude)
     // bounds the rounding of the origin and of the plane test by
@@ -26,14 +21,35 @@ fn e04_stability_quick_measures_the_failures_and_writes_its_folder() {
     for &(scale, f) in &s.robust_acne_by_scale {
         assert_eq!(f, 0.0, "robust offset shows acne at scale {scale}");
     }
-    // ε = 1e-7 is far below the f32 ulp at coordinates of 1e5 (2^-7 ≈ 0.0078),
-    // so the offset rounds away and origins fall behind their own plane:
-    // acne must appear (measured 4.7% of 20 000 pairs on 2026-12-12; any
-    // count > 0 proves the failure).
-    assert!(
-        s.tiny_eps_acne_at_largest_scale > 0.0,
-        "no acne with ε = 1e-7 at scale 1e5: {}",
-        s.tiny_eps_acne_at_largest_scale
+    // A fixed ε = 1e-7 is below the f32 ulp of the coordinates at every
+    // scale but 1 (2^-7 ≈ 0.0078 at 1e5), so the offset rounds away and
+    // origins fall behind their own plane: acne appears, and its fraction
+    // is a property of f32 rounding at that scale. Measured on the quick
+    // setting's 20 000 pairs (README: 0.11%, 4.45%, 4.7% at scales 1, 1e3,
+    // 1e5). Tolerance: 4 binomial standard deviations √(p(1−p)/n) of the
+    // measurement — what another stream of pairs could move it by — while
+    // a changed offset rule moves it to 0 or by a multiple.
+    let pairs = exp::Config::quick().acne.pairs as f64;
+    let eps = 1e-7f32 as f64;
+    for (scale, measured) in [(1.0, 0.0011), (1e3, 0.0445), (1e5, 0.047)] {
+        let p = s
+            .acne
+            .iter()
+            .find(|p| p.method == exp::AcneMethod::Fixed && p.scale == scale && p.epsilon == eps)
+            .unwrap_or_else(|| panic!("no ε = 1e-7 point at scale {scale}"));
+        let tol = 4.0 * (measured * (1.0 - measured) / pairs).sqrt();
+        assert!(
+            (p.fraction - measured).abs() <= tol,
+            "acne with ε = 1e-7 at scale {scale}: {} (measured {measured} ± {tol:.2e})",
+            p.fraction
+        );
+    }
+    assert_eq!(
+        s.tiny_eps_acne_at_largest_scale,
+        s.acne
+            .iter()
+            .find(|p| p.method == exp::AcneMethod::Fixed && p.scale == 1e5 && p.epsilon == eps)
+            .map_or(f64::NAN, |p| p.fraction)
     );
 
     // (d) A delta light has zero solid angle: BRDF sampling alone never

@@ -14,12 +14,7 @@ use neumann::experiment::ExperimentArgs;
 fn e05_mesh_refinement_quick_passes_bounces_0_1_and_bounce_2_converges() {
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path().join("e05");
-    let s = exp::run(&ExperimentArgs {
-        quick: true,
-        out: out.clone(),
-        seed: 1,
-    })
-    .expect("e05 --quick runs");
+    let s = exp::run(&ExperimentArgs::quick(out.clone())).expect("e05 --quick runs");
 
     // Bounces 0 and 1 are exact in continuous mode (constant emission and
     // albedo per patch): the χ² and Šidák tests at family-wise α = 0.01

@@ -15,11 +15,7 @@ use neumann::experiment::ExperimentArgs;
 #[test]
 fn e06_mis_and_light_sampling_beat_brdf_sampling_at_equal_spp() {
     let tmp = tempfile::tempdir().expect("temporary folder");
-    let args = ExperimentArgs {
-        quick: true,
-        out: tmp.path().join("e06"),
-        seed: 1,
-    };
+    let args = ExperimentArgs::quick(tmp.path().join("e06"));
     let s = exp::run(&args).expect("e06 --quick runs");
     let st = &s.strategies;
     let e = |label: &str| {

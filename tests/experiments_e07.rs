@@ -12,11 +12,7 @@ use neumann::experiment::ExperimentArgs;
 #[test]
 fn e07_rmse_falls_like_inverse_sqrt_spp() {
     let tmp = tempfile::tempdir().expect("temporary folder");
-    let args = ExperimentArgs {
-        quick: true,
-        out: tmp.path().join("e07"),
-        seed: 1,
-    };
+    let args = ExperimentArgs::quick(tmp.path().join("e07"));
     let s = exp::run(&args).expect("e07 --quick runs");
     let min_rmse = s.rmse.iter().copied().fold(f64::INFINITY, f64::min);
 
