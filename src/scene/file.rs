@@ -1,4 +1,4 @@
-//! Scene files (TOML, CONTRACT.md "Scene files"): parsing and checking.
+//! Scene files (TOML, docs/contract.md "Scene files"): parsing and checking.
 //!
 //! The file is parsed into a TOML table and walked by hand so that every
 //! message names the file, the field (`quad[2].origin`) and what would be
