@@ -21,17 +21,18 @@ fn e04_stability_quick_measures_the_failures_and_writes_its_folder() {
     for &(scale, f) in &s.robust_acne_by_scale {
         assert_eq!(f, 0.0, "robust offset shows acne at scale {scale}");
     }
-    // A fixed ε = 1e-7 is below the f32 ulp of the coordinates at every
-    // scale but 1 (2^-7 ≈ 0.0078 at 1e5), so the offset rounds away and
-    // origins fall behind their own plane: acne appears, and its fraction
-    // is a property of f32 rounding at that scale. Measured on the quick
-    // setting's 20 000 pairs (README: 0.11%, 4.45%, 4.7% at scales 1, 1e3,
-    // 1e5). Tolerance: 4 binomial standard deviations √(p(1−p)/n) of the
-    // measurement — what another stream of pairs could move it by — while
-    // a changed offset rule moves it to 0 or by a multiple.
+    // A fixed ε = 1e-7 is at or below the f32 ulp of the coordinates at
+    // every scale (1.2e-7 at 1, 2^-7 ≈ 0.0078 at 1e5), so the offset rounds
+    // away and origins fall behind their own plane: acne appears, and its
+    // fraction is a property of f32 rounding at that scale. Measured on the
+    // quick setting's 20 000 pairs (2026-12-16): 0.0011, 0.0445, 0.0469 at
+    // scales 1, 1e3, 1e5 (README). Tolerance: 4 binomial standard
+    // deviations √(p(1−p)/n) of the measurement — what another stream of
+    // pairs could move it by — while a changed offset rule moves it to 0 or
+    // by a multiple.
     let pairs = exp::Config::quick().acne.pairs as f64;
     let eps = 1e-7f32 as f64;
-    for (scale, measured) in [(1.0, 0.0011), (1e3, 0.0445), (1e5, 0.047)] {
+    for (scale, measured) in [(1.0, 0.0011), (1e3, 0.0445), (1e5, 0.0469)] {
         let p = s
             .acne
             .iter()

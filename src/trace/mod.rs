@@ -288,11 +288,12 @@ impl<'a> Tracer<'a> {
         ))
     }
 
-    /// Estimates the outgoing radiance leaving vertex `v` towards the
-    /// previous vertex, with the emission of `v` counted in bin `k0` when
-    /// `count_emission`. Bins: 0..=max_bounces, then rest (bins.len() = K+2).
-    /// `pdf_prev` is the solid-angle pdf of the direction that found `v`
-    /// (for MIS of its emission) and `prev` the point it was found from.
+    /// Follows one path from `start` and adds its contributions to `bins`:
+    /// the emission of `start` to bin 0, and everything found after k
+    /// scattering events to bin k (0..=max_bounces, then `rest`:
+    /// bins.len() = K + 2). The path draws its random numbers from `rng`
+    /// and counts its rays and vertices in `stats`; `bins` is added to,
+    /// not cleared.
     pub fn trace_from(
         &self,
         start: Vertex,
