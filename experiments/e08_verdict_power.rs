@@ -213,7 +213,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
     };
     let mut points = Vec::new();
     let total = cfg.samples.len() * cfg.seeds * (1 + cfg.eps_pdf.len() + cfg.roulette_q.len());
-    let bar = neumann::operator::transport::progress_bar(!args.quick, total as u64, "e08 probes");
+    let bar = neumann::progress::progress_bar(!args.quick, total as u64, "e08 probes");
     for &samples in &cfg.samples {
         let seeds: Vec<u64> = (0..cfg.seeds)
             .map(|j| calibration_seed(cfg.seed, j as u64))

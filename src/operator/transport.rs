@@ -341,7 +341,8 @@ pub fn assemble_transport(
     (TransportMatrix { n, data }, stats)
 }
 
-// The probe still names the bar by its old path (src/trace/probe.rs is being
-// rewritten elsewhere); the bar itself lives in crate::progress.
+// The probe and the calibration still name the bar by its old path
+// (src/trace/probe.rs and src/verify/ are another engineer's); the bar
+// itself lives in crate::progress.
 #[doc(hidden)]
 pub use crate::progress::progress_bar;
