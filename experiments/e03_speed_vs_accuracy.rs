@@ -62,6 +62,7 @@ use neumann::scene::{load_scene, Scene, SurfaceId};
 use neumann::solve::{solve, SolveConfig, Solver};
 use neumann::stats::accum::Welford;
 use neumann::stats::fit::ls_slope;
+use neumann::stats::norms::rel_area_diff;
 use neumann::trace::probe::probe_patches;
 use neumann::trace::{PathStats, TraceConfig, Tracer};
 use rayon::prelude::*;
@@ -236,16 +237,6 @@ fn surface_means(scene: &Scene, patches: &PatchSet, vals: &[[f64; 3]]) -> Vec<[f
             acc.map(|v| v / area.max(1e-300))
         })
         .collect()
-}
-
-/// Relative error of surface means against the reference's.
-fn rel_err(surface_area: &[f64], x: &[[f64; 3]], r: &[[f64; 3]]) -> f64 {
-    let d: Vec<[f64; 3]> = x
-        .iter()
-        .zip(r)
-        .map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]])
-        .collect();
-    area_norm(surface_area, &d) / area_norm(surface_area, r)
 }
 
 /// T by Monte Carlo: M cosine rays from uniform points of each patch,
@@ -510,7 +501,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
         spectral_radius: ref_prep.spectral_radius.max(),
         pt_spp: cfg.check_spp,
         pt_patches: pt_mesh.len(),
-        rel_diff: rel_err(&surface_area, &long_means, &reference),
+        rel_diff: rel_area_diff(&surface_area, &long_means, &reference),
         rel_stderr: area_norm(&surface_area, &long_se_s) / area_norm(&surface_area, &reference),
         max_abs_z,
         pt_seconds,
@@ -577,8 +568,8 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
             let seed = args.seed.wrapping_add(1000 * (rep as u64 + 1));
             let (s, total) = rd.time("path_tracer", || probe(spp, seed));
             let means = surface_means(&scene, &pt_mesh, &total);
-            let e = rel_err(&surface_area, &means, &reference);
-            let et = rel_err(&surface_area, &means, &long_means);
+            let e = rel_area_diff(&surface_area, &means, &reference);
+            let et = rel_area_diff(&surface_area, &means, &long_means);
             secs += s / cfg.pt_replicates as f64;
             sq += e * e / cfg.pt_replicates as f64;
             sq_t += et * et / cfg.pt_replicates as f64;
@@ -611,8 +602,8 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
             setting: format!("N={np}"),
             n_patches: np,
             seconds: secs,
-            error: rel_err(&surface_area, &means, &reference),
-            error_vs_tracer: rel_err(&surface_area, &means, &long_means),
+            error: rel_area_diff(&surface_area, &means, &reference),
+            error_vs_tracer: rel_area_diff(&surface_area, &means, &long_means),
         };
         op_by_patches.push((np, p.error));
         push(&mut rd, &p);
@@ -645,8 +636,8 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
             setting: setting.clone(),
             n_patches: fixed_n,
             seconds: secs,
-            error: rel_err(&surface_area, &means, &reference),
-            error_vs_tracer: rel_err(&surface_area, &means, &long_means),
+            error: rel_area_diff(&surface_area, &means, &reference),
+            error_vs_tracer: rel_area_diff(&surface_area, &means, &long_means),
         };
         push(&mut rd, &p);
         points.push(p);
@@ -679,8 +670,8 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
             setting: format!("M={m}"),
             n_patches: mesh.len(),
             seconds: t0.elapsed().as_secs_f64(),
-            error: rel_err(&surface_area, &mc_means, &reference),
-            error_vs_tracer: rel_err(&surface_area, &mc_means, &long_means),
+            error: rel_area_diff(&surface_area, &mc_means, &reference),
+            error_vs_tracer: rel_area_diff(&surface_area, &mc_means, &long_means),
         };
         push(&mut rd, &p);
         points.push(p);
@@ -716,8 +707,8 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
                 setting: format!("tol={tol:e}"),
                 n_patches: fixed.patches.len(),
                 seconds: r.seconds,
-                error: rel_err(&surface_area, &means, &reference),
-                error_vs_tracer: rel_err(&surface_area, &means, &long_means),
+                error: rel_area_diff(&surface_area, &means, &reference),
+                error_vs_tracer: rel_area_diff(&surface_area, &means, &long_means),
             };
             push(&mut rd, &p);
             solvers.push(p);

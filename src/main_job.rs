@@ -20,9 +20,10 @@ use crate::report::{
     bounce_decomposition, write_camera_views, write_contact_sheet, write_report_html,
     Decomposition, DecompositionConfig, Section,
 };
-use crate::run::{area_norm, prepare, solve_json, SolveJson};
+use crate::run::{prepare, solve_json, SolveJson};
 use crate::scene::{load_scene, Scene};
 use crate::solve::{bounce_terms_with_direct, solve_with_direct, SolveConfig, SolveReport, Solver};
+use crate::stats::norms::{partial_sum_errors, rel_area_diff};
 use crate::trace::probe::probe_patches;
 use crate::trace::{Mode, TraceConfig, Tracer};
 use crate::verify::{cross_check, CrossCheckReport, VerdictConfig};
@@ -181,38 +182,27 @@ pub fn run_main_job(cfg: &MainJobConfig, progress: bool) -> Result<MainJobReport
     // 2. The table: share of energy (power Φ = Σ Aᵢ Lᵢ over channels) and
     // the cumulative error ‖Sₙ − L_LU‖/‖L_LU‖ (area-weighted L2).
     let area = prep.op.areas();
-    let diff_norm = |a: &[[f64; 3]], b: &[[f64; 3]]| {
-        area_norm(
-            area,
-            &a.iter()
-                .zip(b)
-                .map(|(x, y)| [x[0] - y[0], x[1] - y[1], x[2] - y[2]])
-                .collect::<Vec<_>>(),
-        )
-    };
     let power = |x: &[[f64; 3]]| {
         x.iter()
             .zip(area)
             .map(|(v, a)| a * (v[0] + v[1] + v[2]))
             .sum::<f64>()
     };
-    let (p_total, lu_norm) = (power(&lu.total), area_norm(area, &lu.total));
-    let mut partial = vec![[0.0; 3]; prep.patches.len()];
-    let mut table = Vec::new();
-    for (k, term) in report.bounces.iter().enumerate() {
-        for (s, t) in partial.iter_mut().zip(term) {
-            for c in 0..3 {
-                s[c] += t[c];
-            }
-        }
-        table.push(BounceRow {
+    let p_total = power(&lu.total);
+    let errors = partial_sum_errors(area, &report.bounces, &lu.total);
+    let table: Vec<BounceRow> = report
+        .bounces
+        .iter()
+        .zip(errors)
+        .enumerate()
+        .map(|(k, (term, cumulative_error))| BounceRow {
             bounce: k,
-            cumulative_error: diff_norm(&partial, &lu.total) / lu_norm,
+            cumulative_error,
             energy_share: power(term) / p_total,
             path_tracer_share: d.pt_share.get(k).copied(),
-        });
-    }
-    let neumann_vs_lu = diff_norm(&report.total, &lu.total) / lu_norm;
+        })
+        .collect();
+    let neumann_vs_lu = rel_area_diff(area, &report.total, &lu.total);
     // 3. The discrete cross-check (the operator with accurate visibility).
     let t_cc = Instant::now();
     let cc = &cfg.crosscheck;

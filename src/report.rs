@@ -11,9 +11,10 @@ use crate::camera::{view_patch_values, Image};
 use crate::error::{Error, Result};
 use crate::operator::OperatorConfig;
 use crate::patches::Discretisation;
-use crate::run::{area_norm, prepare, Prepared};
+use crate::run::{prepare, Prepared};
 use crate::scene::Scene;
 use crate::solve::{bounce_terms_with_direct, solve_with_direct, SolveConfig, SolveReport, Solver};
+use crate::stats::norms::partial_sum_errors;
 use crate::trace::render::render;
 use crate::trace::{TraceConfig, Tracer};
 use std::path::Path;
@@ -171,22 +172,7 @@ pub fn bounce_decomposition(
     };
     let p_total = power(&report.total);
     let op_share = terms.iter().map(|t| power(t) / p_total).collect();
-    let l_norm = area_norm(area, &report.total);
-    let mut partial = vec![[0.0; 3]; prep.patches.len()];
-    let mut partial_sum_error = Vec::new();
-    for t in terms {
-        for (s, x) in partial.iter_mut().zip(t) {
-            for c in 0..3 {
-                s[c] += x[c];
-            }
-        }
-        let d: Vec<[f64; 3]> = partial
-            .iter()
-            .zip(&report.total)
-            .map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]])
-            .collect();
-        partial_sum_error.push(area_norm(area, &d) / l_norm);
-    }
+    let partial_sum_error = partial_sum_errors(area, terms, &report.total);
     let op_terms: Vec<Image> = terms
         .iter()
         .map(|t| view_patch_values(scene, &cam, &prep.patches, t, 2))

@@ -202,14 +202,7 @@ pub fn solve_json(
     }
 }
 
-/// Area-weighted L2 norm over patches and channels.
-pub fn area_norm(area: &[f64], x: &[[f64; 3]]) -> f64 {
-    x.iter()
-        .zip(area)
-        .map(|(v, a)| a * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]))
-        .sum::<f64>()
-        .sqrt()
-}
+pub use crate::stats::norms::area_norm;
 
 /// Parses `key=value` (for `--set`).
 pub fn parse_key_value(s: &str) -> Result<(String, String)> {

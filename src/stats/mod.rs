@@ -9,3 +9,4 @@ pub mod accum;
 pub mod dist;
 pub mod fit;
 pub mod moments;
+pub mod norms;
