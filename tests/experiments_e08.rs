@@ -8,11 +8,9 @@ mod e08;
 #[test]
 fn e08_quick_detects_large_faults_where_they_act() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let s = e08::run(&neumann::experiment::ExperimentArgs {
-        quick: true,
-        out: dir.path().join("e08"),
-        seed: 1,
-    })
+    let s = e08::run(&neumann::experiment::ExperimentArgs::quick(
+        dir.path().join("e08"),
+    ))
     .expect("e08 --quick runs");
     let at = |fault: &str, eps: f64| {
         s.points

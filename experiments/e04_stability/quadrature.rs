@@ -97,7 +97,8 @@ pub fn part_quadrature(
             false,
         )?;
         // The corner: two unit squares at a right angle (C-14 with W = H = 1).
-        let corner_rel_error = cprep.op.form_factor(0, 1) / f_perpendicular_rectangles(1.0, 1.0) - 1.0;
+        let corner_rel_error =
+            cprep.op.form_factor(0, 1) / f_perpendicular_rectangles(1.0, 1.0) - 1.0;
         rd.push(row(
             &format!("quadrature_{label}"),
             "corner",
