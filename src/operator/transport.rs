@@ -13,6 +13,7 @@ use super::visibility::{
     candidates, classify, occluder, occluders_of, visible_fraction, ShaftClass, VisibilityConfig,
 };
 use crate::patches::PatchSet;
+use crate::progress::progress_bar;
 use crate::sampling::{Pcg32, RandomStream};
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -340,9 +341,3 @@ pub fn assemble_transport(
     };
     (TransportMatrix { n, data }, stats)
 }
-
-// The probe and the calibration still name the bar by its old path
-// (src/trace/probe.rs and src/verify/ are another engineer's); the bar
-// itself lives in crate::progress.
-#[doc(hidden)]
-pub use crate::progress::progress_bar;

@@ -40,7 +40,7 @@ pub fn probe_patches(tracer: &Tracer, samples: usize, progress: bool) -> ProbeRe
     let start = std::time::Instant::now();
     let n = tracer.patches.len();
     let nb = tracer.cfg.max_bounces + 2;
-    let bar = crate::operator::transport::progress_bar(progress, n as u64, "patch probe");
+    let bar = crate::progress::progress_bar(progress, n as u64, "patch probe");
     // Per patch and bin: the moments of the path's 3-channel contribution.
     let per_patch: Vec<(Vec<MomentSummary>, u64)> = (0..n)
         .into_par_iter()

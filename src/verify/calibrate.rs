@@ -198,7 +198,7 @@ pub fn calibrate(
     progress: bool,
 ) -> Result<CalibrationReport> {
     let start = std::time::Instant::now();
-    let bar = crate::operator::transport::progress_bar(progress, seeds as u64, "calibration");
+    let bar = crate::progress::progress_bar(progress, seeds as u64, "calibration");
     let mut reports = Vec::with_capacity(seeds);
     let mut n_patches = 0;
     for j in 0..seeds {
