@@ -624,6 +624,8 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
     for &r in &cfg.vis_rays {
         let mut c = default_op;
         c.visibility.rays = r;
+        // The sweep charts sampled visibility (exact pairs cast no rays).
+        c.visibility.exact_max_occluders = 0;
         settings.push(("operator (vis rays)".into(), format!("rays={r}"), c));
     }
     for (method, setting, c) in &settings {

@@ -174,6 +174,12 @@ pub struct Common {
     /// whose operator must be more accurate than the tracer it checks].
     #[arg(long)]
     pub visibility_rays: Option<usize>,
+    /// Partly visible pairs with at most this many candidate occluder surfaces get exact
+    /// visibility: no rays, no noise, the same T for every seed [default: 16 up to 500
+    /// patches, every pair of the built-in scenes, and sampling above; given, it holds at
+    /// any patch count; 0 = sample every pair with --visibility-rays; at most 64].
+    #[arg(long)]
+    pub exact_occluders: Option<usize>,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -216,6 +222,18 @@ impl Common {
             ..Default::default()
         };
         cfg.visibility.rays = rays;
+        if let Some(m) = self.exact_occluders {
+            let most = neumann::operator::exact_visibility::MAX_OCCLUDERS;
+            if m > most {
+                return Err(Error::config(
+                    "--exact-occluders",
+                    format!("{m} is more than {most}; use at most {most}, or 0 to sample"),
+                ));
+            }
+            cfg.visibility.exact_max_occluders = m;
+            // Asked for explicitly: at any patch count.
+            cfg.visibility.exact_max_patches = usize::MAX;
+        }
         Ok(cfg)
     }
 }

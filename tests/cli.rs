@@ -492,20 +492,30 @@ fn cli_solve_result_is_independent_of_thread_count() {
 
 #[test]
 fn cli_solve_seed_repeats_exactly_and_reaches_the_visibility_sampling() {
-    // Same seed → same result; another seed → different visibility samples
-    // (the Cornell box has partly occluded pairs), the same analytic parts.
+    // Sampled visibility (--exact-occluders 0): same seed → same result;
+    // another seed → different visibility samples (the Cornell box has
+    // partly occluded pairs). Exact visibility (the default): the seed has
+    // nothing to reach, every seed gives the same T.
     let dir = temp_dir();
     let mut totals = Vec::new();
-    for (seed, name) in [("1", "a.json"), ("1", "b.json"), ("2", "c.json")] {
+    for (seed, exact, name) in [
+        ("1", "0", "a.json"),
+        ("1", "0", "b.json"),
+        ("2", "0", "c.json"),
+        ("1", "16", "d.json"),
+        ("2", "16", "e.json"),
+    ] {
         neumann_in(
             dir.path(),
             &[
                 "solve",
                 "cornell",
                 "--patches",
-                "150",
+                "50",
                 "--seed",
                 seed,
+                "--exact-occluders",
+                exact,
                 "--json",
                 name,
             ],
@@ -522,6 +532,10 @@ fn cli_solve_seed_repeats_exactly_and_reaches_the_visibility_sampling() {
     assert!(
         totals[0] != totals[2],
         "the seed does not reach the visibility sampling"
+    );
+    assert!(
+        totals[3] == totals[4],
+        "exact visibility depends on the seed"
     );
 }
 

@@ -5,6 +5,9 @@
 //!   (operators assembled once), the runner for the `neumann` binary;
 //! - `form_factors`: analytic form factors through the public pipeline
 //!   (plates, corner, refined meshes, non-square rectangles);
+//! - `exact_visibility`: exact T for polygonal occluders: the same for
+//!   every seed, closed forms with a wall through two plates, agreement
+//!   with sampled visibility within the samples' noise;
 //! - `invariants`: `validate()` and reciprocity on every built-in scene ×
 //!   discretisation, closed-scene row sums, and the edge cases (one patch,
 //!   patches that see nothing, ρ = 0, ρ = 0.999);
@@ -36,6 +39,7 @@ mod common;
 
 mod bad_input;
 mod cli;
+mod exact_visibility;
 mod experiments_e01;
 mod experiments_e02;
 mod experiments_e03;

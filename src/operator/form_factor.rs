@@ -133,8 +133,13 @@ impl Polygon {
 /// formula (see module docs). `poly` must lie in the closed hemisphere above
 /// x (clip it first) and face x; then the result is in [0, 1].
 pub fn point_to_polygon(x: DVec3, n_x: DVec3, poly: &Polygon) -> f64 {
+    polygon_contour_factor(x, n_x, poly.vertices())
+}
+
+/// Lambert's contour formula of [`point_to_polygon`] for a convex polygon
+/// with any number of vertices `v` (the same conditions).
+pub fn polygon_contour_factor(x: DVec3, n_x: DVec3, v: &[DVec3]) -> f64 {
     let mut sum = 0.0;
-    let v = poly.vertices();
     for k in 0..v.len() {
         let a = v[k] - x;
         let b = v[(k + 1) % v.len()] - x;
@@ -186,7 +191,7 @@ fn gauss_legendre_nodes(n: usize) -> Vec<(f64, f64)> {
 
 /// A cell of the outer integration domain.
 #[derive(Clone, Copy, Debug)]
-enum Cell {
+pub(crate) enum Cell {
     /// o + s·u + t·v, s, t ∈ [0,1].
     Para { o: DVec3, u: DVec3, v: DVec3 },
     /// Triangle a, b, c.
@@ -194,14 +199,14 @@ enum Cell {
 }
 
 impl Cell {
-    fn polygon(&self) -> Polygon {
+    pub(crate) fn polygon(&self) -> Polygon {
         match *self {
             Cell::Para { o, u, v } => Polygon::new(&[o, o + u, o + u + v, o + v]),
             Cell::Tri { a, b, c } => Polygon::new(&[a, b, c]),
         }
     }
 
-    fn children(&self) -> [Cell; 4] {
+    pub(crate) fn children(&self) -> [Cell; 4] {
         match *self {
             Cell::Para { o, u, v } => {
                 let (u2, v2) = (u * 0.5, v * 0.5);
@@ -242,7 +247,7 @@ impl Cell {
 
     /// Σ w f(x) ≈ ∫_cell f dA with an order×order rule (collapsed square
     /// for triangles: (ξ, η) ↦ a + ξ(b−a) + η(1−ξ)(c−a), Jacobian 2A(1−ξ)).
-    fn integrate(&self, order: usize, f: &mut impl FnMut(DVec3) -> f64) -> f64 {
+    pub(crate) fn integrate(&self, order: usize, f: &mut impl FnMut(DVec3) -> f64) -> f64 {
         let gl = gauss_legendre(order);
         let mut sum = 0.0;
         match *self {
@@ -271,7 +276,7 @@ impl Cell {
 
 /// Cells covering a (possibly clipped) polygon: the polygon itself when it
 /// is a parallelogram or a triangle, else a fan of triangles.
-fn cells_of(p: &Polygon) -> Vec<Cell> {
+pub(crate) fn cells_of(p: &Polygon) -> Vec<Cell> {
     let v = p.vertices();
     if v.len() == 3 {
         return vec![Cell::Tri {
@@ -326,7 +331,7 @@ pub fn area_form_factor(
     total
 }
 
-fn integrate_cell(
+pub(crate) fn integrate_cell(
     cell: Cell,
     inner: &Polygon,
     cfg: &FormFactorConfig,

@@ -14,6 +14,7 @@
 //! so another backend (sparse, hierarchical, directional) is a change in this
 //! module and a file beside [`transport`], not in its callers.
 
+pub mod exact_visibility;
 pub mod form_factor;
 pub mod point_lights;
 pub mod transport;

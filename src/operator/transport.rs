@@ -6,8 +6,11 @@
 //! Gᵢⱼ = Aᵢ Fᵢⱼ = Aⱼ Fⱼᵢ integrated over the smaller patch, so reciprocity
 //! holds to rounding by construction; rows run in parallel (rayon) and the
 //! result is independent of the thread count (each pair's random stream is
-//! derived from the seed and the pair's indices).
+//! derived from the seed and the pair's indices). Pairs with few candidate
+//! occluders skip the sampling ([`super::exact_visibility`]): their G is
+//! deterministic, and so is all of T when every pair is exact.
 
+use super::exact_visibility::{exact_area_form_factor, MAX_OCCLUDERS};
 use super::form_factor::{area_form_factor, FormFactorConfig, Polygon};
 use super::visibility::{
     candidates, classify, occluder, occluders_of, visible_fraction, ShaftClass, VisibilityConfig,
@@ -88,8 +91,13 @@ pub struct AssemblyStats {
     pub pairs: u64,
     /// Pairs with a non-zero unoccluded factor.
     pub pairs_facing: u64,
-    /// Pairs left partly visible by the exact shaft test, hence sampled.
+    /// Pairs left partly visible by the exact shaft test and sampled with
+    /// shadow segments (more candidate occluders than
+    /// `VisibilityConfig::exact_max_occluders`).
     pub pairs_sampled: u64,
+    /// Pairs left partly visible by the exact shaft test and integrated
+    /// with exact visibility (no sampling noise).
+    pub pairs_exact: u64,
     /// Shadow segments cast.
     pub segments: u64,
     /// Wall time of the assembly, seconds.
@@ -248,6 +256,12 @@ pub fn assemble_transport(
         .collect();
     let bar = progress_bar(progress, n as u64, "form factors");
     let (facing, occluded, segments) = (AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0));
+    let exact = AtomicU64::new(0);
+    let exact_max = if n <= cfg.visibility.exact_max_patches {
+        cfg.visibility.exact_max_occluders.min(MAX_OCCLUDERS)
+    } else {
+        0
+    };
     let mut data = vec![0.0f64; n * n];
     // Upper triangle: G_ij = A_i F_ij for j > i.
     data.par_chunks_mut(n.max(1))
@@ -255,7 +269,7 @@ pub fn assemble_transport(
         .for_each(|(i, row)| {
             let pi = &patches.patches[i];
             let mut cands = Vec::new();
-            let (mut n_facing, mut n_occ, mut n_seg) = (0u64, 0u64, 0u64);
+            let (mut n_facing, mut n_occ, mut n_seg, mut n_exact) = (0u64, 0u64, 0u64, 0u64);
             for j in i + 1..n {
                 let pj = &patches.patches[j];
                 // Integrate over the smaller patch (fewer cells for the same accuracy).
@@ -292,6 +306,20 @@ pub fn assemble_transport(
                         });
                         if blocked {
                             vis = 0.0;
+                        } else if !cands.is_empty() && cands.len() <= exact_max {
+                            // Few occluders: exact visibility, G integrated whole.
+                            n_exact += 1;
+                            let os: Vec<_> = cands.iter().map(|&s| occluder(&occ, s)).collect();
+                            row[j] = exact_area_form_factor(
+                                &os,
+                                &polys[o],
+                                po.normal,
+                                &polys[q],
+                                pq.normal,
+                                &cfg.form_factors,
+                                cfg.visibility.exact_tolerance * g,
+                            );
+                            continue;
                         } else if !cands.is_empty() {
                             n_occ += 1;
                             let mut rng = Pcg32::for_item(cfg.seed, i as u64, j as u64);
@@ -314,6 +342,7 @@ pub fn assemble_transport(
             facing.fetch_add(n_facing, Ordering::Relaxed);
             occluded.fetch_add(n_occ, Ordering::Relaxed);
             segments.fetch_add(n_seg, Ordering::Relaxed);
+            exact.fetch_add(n_exact, Ordering::Relaxed);
             bar.inc(1);
         });
     bar.finish_and_clear();
@@ -336,6 +365,7 @@ pub fn assemble_transport(
         pairs: (n as u64 * n.saturating_sub(1) as u64) / 2,
         pairs_facing: facing.into_inner(),
         pairs_sampled: occluded.into_inner(),
+        pairs_exact: exact.into_inner(),
         segments: segments.into_inner(),
         seconds: start.elapsed().as_secs_f64(),
     };

@@ -12,7 +12,9 @@
 //! with a partial occluder are sampled: V is the kernel-weighted visible
 //! fraction over stratified point pairs, V̄ = Σ k V / Σ k with k = cosθₓ cosθᵧ / r², a ratio estimator
 //! that converges to ∫∫ k V / ∫∫ k. Segment tests are exact f64 plane crossings of
-//! the candidate polygons: no ray offsets are involved.
+//! the candidate polygons: no ray offsets are involved. Pairs with few
+//! candidates skip the sampling: [`super::exact_visibility`] integrates them
+//! exactly (`VisibilityConfig::exact_max_occluders`).
 
 use super::form_factor::Polygon;
 use crate::sampling::Pcg32;
@@ -31,6 +33,39 @@ pub struct VisibilityConfig {
     /// 1–16): those pairs alone make the direct light (bounce 1), which no
     /// later bounce averages out.
     pub emitter_boost: usize,
+    /// A partly visible pair with at most this many candidate occluder
+    /// surfaces gets exact visibility ([`super::exact_visibility`]: shadows
+    /// clipped from the receiver at each quadrature point, no rays, no
+    /// noise) instead of `rays` samples (0 = always sample; at most 64;
+    /// typical 8–16). The default, 16, makes every pair of the built-in
+    /// scenes exact (up to `exact_max_patches`), so their T is
+    /// deterministic.
+    #[serde(default = "default_exact_max_occluders")]
+    pub exact_max_occluders: usize,
+    /// Accuracy asked of an exact pair, relative to its unoccluded factor:
+    /// the adaptive quadrature refines until its error estimates sum below
+    /// `exact_tolerance · Gᵢⱼ` (typical 1e-7–1e-5).
+    #[serde(default = "default_exact_tolerance")]
+    pub exact_tolerance: f64,
+    /// Exact visibility only for patch sets of at most this many patches
+    /// (typical 200–1000): an exact pair costs ~1–2 ms of CPU where 64
+    /// shadow segments cost ~0.1 ms, so at 1000 Cornell patches exact T
+    /// takes ~50 s against ~2 s sampled. The default, 500, covers the
+    /// cross-check (182 patches), where T's noise would enter the verdict.
+    #[serde(default = "default_exact_max_patches")]
+    pub exact_max_patches: usize,
+}
+
+fn default_exact_max_patches() -> usize {
+    500
+}
+
+fn default_exact_max_occluders() -> usize {
+    16
+}
+
+fn default_exact_tolerance() -> f64 {
+    1e-5
 }
 
 impl Default for VisibilityConfig {
@@ -38,6 +73,9 @@ impl Default for VisibilityConfig {
         VisibilityConfig {
             rays: 64,
             emitter_boost: 16,
+            exact_max_occluders: default_exact_max_occluders(),
+            exact_tolerance: default_exact_tolerance(),
+            exact_max_patches: default_exact_max_patches(),
         }
     }
 }
@@ -45,9 +83,9 @@ impl Default for VisibilityConfig {
 /// A scene surface as an occluder.
 #[derive(Clone, Debug)]
 pub struct Occluder {
-    poly: Polygon,
-    normal: DVec3,
-    offset: f64,
+    pub(crate) poly: Polygon,
+    pub(crate) normal: DVec3,
+    pub(crate) offset: f64,
     lo: DVec3,
     hi: DVec3,
     /// Edge normals in the plane (for the inside test).
@@ -240,7 +278,7 @@ pub fn classify(o: &Occluder, a: &[DVec3], b: &[DVec3]) -> ShaftClass {
     if !opposite {
         return ShaftClass::Partial;
     }
-    let mut crossings = [DVec3::ZERO; 16];
+    let mut crossings = [DVec3::ZERO; 64]; // up to 8 × 8 corners (clipped polygons)
     let mut n = 0;
     for (x, dx) in a.iter().zip(&da) {
         for (y, dy) in b.iter().zip(&db) {
