@@ -176,8 +176,8 @@ pub struct Common {
     pub visibility_rays: Option<usize>,
     /// Partly visible pairs with at most this many candidate occluder surfaces get exact
     /// visibility: no rays, no noise, the same T for every seed [default: 16 up to 500
-    /// patches, every pair of the built-in scenes, and sampling above; given, it holds at
-    /// any patch count; 0 = sample every pair with --visibility-rays; at most 64].
+    /// patches, every pair of the built-in scenes; 0 = sample every pair with
+    /// --visibility-rays; at most 64; given, it holds at any patch count].
     #[arg(long)]
     pub exact_occluders: Option<usize>,
     /// No progress bars.

@@ -16,9 +16,7 @@ fn cornell_config(seed: u64, exact: bool, rays: usize) -> OperatorConfig {
         ..Default::default()
     };
     cfg.visibility.rays = rays;
-    if !exact {
-        cfg.visibility.exact_max_occluders = 0;
-    }
+    cfg.visibility.exact_max_occluders = if exact { 16 } else { 0 };
     cfg
 }
 
@@ -61,7 +59,9 @@ fn plates_with_wall(a: f64) -> Scene {
 fn a_wall_through_both_plates_splits_the_factor_exactly() {
     for a in [0.5, 0.3] {
         let s = plates_with_wall(a);
-        let asm = assemble(s, Discretisation::Size(1.0), &OperatorConfig::default());
+        let mut cfg = OperatorConfig::default();
+        cfg.visibility.exact_max_occluders = 16;
+        let asm = assemble(s, Discretisation::Size(1.0), &cfg);
         let (lo, hi) = (0, 1);
         assert_eq!(asm.patches.patches[lo].surface.0, 0);
         assert_eq!(asm.patches.patches[hi].surface.0, 1);
@@ -88,7 +88,7 @@ fn exact_cornell_agrees_with_sampled_visibility_within_its_noise() {
     const SEEDS: u64 = 4;
     const RAYS: usize = 4096;
     let s = scene("cornell", &[]);
-    let patches = discretise(&s, Discretisation::Count(100)).unwrap();
+    let patches = discretise(&s, Discretisation::Count(200)).unwrap();
     let le: Vec<[f64; 3]> = patches.patches.iter().map(|p| p.emission).collect();
     let measures = |cfg: &OperatorConfig| {
         let (t, st) = assemble_transport(&s, &patches, cfg, false);

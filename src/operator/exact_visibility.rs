@@ -27,7 +27,15 @@
 //! estimate, and the cell with the largest estimate is split in four until
 //! the estimates sum to the requested absolute tolerance. Cells that every
 //! occluder leaves clear get the ordinary unoccluded quadrature, cells that
-//! one occluder blocks entirely get 0. Everything is f64 and deterministic.
+//! one occluder blocks entirely get 0. Features narrower than the nodes'
+//! spacing would fool the estimate, so before it: the outer patch is cut
+//! along occluders that stand on it (the integrand jumps there) and along
+//! the footprints of occluder edges close to it, and cells closer to a
+//! partial occluder than their size are split (to 1/32 of the patch), as
+//! cells close to Q are in the unoccluded quadrature. Measured on the
+//! Cornell box (182 patches): without the last rule, ceiling patches next
+//! to the light (hung 0.01 below it) lost or gained up to 40% of single
+//! factors. Everything is f64 and deterministic.
 
 use super::form_factor::{
     cells_of, integrate_cell, polygon_contour_factor, polygon_distance, Cell, FormFactorConfig,
@@ -43,6 +51,9 @@ use std::collections::BinaryHeap;
 pub const MAX_OCCLUDERS: usize = 64;
 /// Deepest adaptive split of an outer cell (2⁻²⁰ of the patch size).
 const MAX_DEPTH: u32 = 20;
+/// Depth to which cells close to a partial occluder are split before any
+/// error estimate (1/32 of the patch).
+const OCCLUDER_DEPTH: u32 = 5;
 /// Most cells refined for one pair: a bound on the work, never reached at
 /// the default tolerance on the built-in scenes.
 const MAX_SPLITS: usize = 20_000;
@@ -150,7 +161,8 @@ pub fn exact_area_form_factor(
     done + heap.iter().map(|o| o.value).sum::<f64>()
 }
 
-/// The outer polygon cut by the plane of every occluder that touches it.
+/// The outer polygon cut by the plane of every occluder that touches it,
+/// and along the footprint of occluder edges close to it.
 /// F(x → visible Q) jumps where x crosses an occluder standing on the outer
 /// patch (a box on the floor: x on one side of a box face sees past it, x
 /// on the other side does not), and a jump inside a cell would need cells
@@ -174,18 +186,49 @@ fn smooth_pieces(occ: &[&Occluder], outer: &Polygon, n_outer: DVec3, tol: f64) -
             m: o.normal,
             c: o.offset,
         };
-        let mut next = Vec::with_capacity(pieces.len() * 2);
-        for p in &pieces {
-            split(p, h, tol, &mut inside, &mut outside);
-            for part in [&inside, &outside] {
-                if !part.is_empty() {
-                    next.push(part.clone());
-                }
+        cut(&mut pieces, h, tol, &mut inside, &mut outside);
+    }
+    // An occluder edge close to the outer plane (a light hung just below
+    // the ceiling) makes F change within the edge's distance of its
+    // footprint: a strip narrower than the Gauss–Legendre nodes' spacing
+    // that the error estimate could miss. Cut along each such footprint.
+    let diam = 2.0 * outer.radius();
+    let p0 = outer.v[0];
+    for o in occ {
+        let v = o.poly.vertices();
+        for k in 0..v.len() {
+            let (a, b) = (v[k], v[(k + 1) % v.len()]);
+            let near = n_outer.dot(a - p0).abs().max(n_outer.dot(b - p0).abs());
+            let m = (b - a).cross(n_outer);
+            if near > 0.5 * diam || m.length_squared() <= 1e-24 * (b - a).length_squared() {
+                continue;
             }
+            let m = m.normalize();
+            let h = Half { m, c: m.dot(a) };
+            cut(&mut pieces, h, tol, &mut inside, &mut outside);
         }
-        pieces = next;
     }
     pieces
+}
+
+/// Replaces every piece that the plane of `h` crosses by its two parts.
+fn cut(
+    pieces: &mut Vec<Vec<DVec3>>,
+    h: Half,
+    tol: f64,
+    inside: &mut Vec<DVec3>,
+    outside: &mut Vec<DVec3>,
+) {
+    let mut next = Vec::with_capacity(pieces.len() * 2);
+    for p in pieces.iter() {
+        split(p, h, tol, inside, outside);
+        for part in [&*inside, &*outside] {
+            if !part.is_empty() {
+                next.push(part.clone());
+            }
+        }
+    }
+    *pieces = next;
 }
 
 /// True when occluder `o` touches or crosses the polygon `outer` (normal
@@ -301,6 +344,26 @@ impl Ctx<'_> {
         } else {
             polygon_distance(&poly, &q)
         };
+        // The same for the occluders that stay partial: near one (a light
+        // hung 0.01 below the ceiling, a box standing on the floor) the
+        // visible part of Q changes on the scale of the distance to it, a
+        // strip the nodes of a large cell would miss.
+        // Split down to OCCLUDER_DEPTH (cells of 1/32 of the patch); the
+        // error estimate refines on from there.
+        let mut bits = if depth < OCCLUDER_DEPTH { mask } else { 0 };
+        while bits != 0 {
+            let b = bits.trailing_zeros();
+            bits &= bits - 1;
+            let o = self.occ[b as usize];
+            let gap = (poly.vertex_mean() - o.poly.vertex_mean()).length()
+                - poly.radius()
+                - o.poly.radius();
+            if gap < self.ff.refine_ratio * diam
+                && polygon_distance(&poly, &o.poly) < self.ff.refine_ratio * diam
+            {
+                return Outcome::Split(mask);
+            }
+        }
         let close = dist < self.ff.refine_ratio * diam;
         if close && depth < self.ff.max_depth {
             return Outcome::Split(mask);

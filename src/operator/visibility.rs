@@ -37,9 +37,8 @@ pub struct VisibilityConfig {
     /// surfaces gets exact visibility ([`super::exact_visibility`]: shadows
     /// clipped from the receiver at each quadrature point, no rays, no
     /// noise) instead of `rays` samples (0 = always sample; at most 64;
-    /// typical 8–16). The default, 16, makes every pair of the built-in
-    /// scenes exact (up to `exact_max_patches`), so their T is
-    /// deterministic.
+    /// typical 8–16; 16 makes every pair of the built-in scenes exact, up
+    /// to `exact_max_patches`, so their T is deterministic; the default).
     #[serde(default = "default_exact_max_occluders")]
     pub exact_max_occluders: usize,
     /// Accuracy asked of an exact pair, relative to its unoccluded factor:

@@ -97,6 +97,22 @@ pub fn run_crosscheck(
         ..cfg.operator
     };
     let prep = prepare(scene, discretisation, &op_cfg, Solver::Neumann, progress)?;
+    Ok(crosscheck_prepared(scene, cfg, prep, progress))
+}
+
+/// True when `prep`'s operator is the same for every seed: every partly
+/// visible pair had exact visibility and no point light was sampled.
+pub fn seed_independent(scene: &Scene, prep: &Prepared) -> bool {
+    prep.stats.pairs_sampled == 0 && scene.point_lights.is_empty()
+}
+
+/// [`run_crosscheck`] on an operator already built.
+pub fn crosscheck_prepared(
+    scene: &Scene,
+    cfg: &CrossCheckConfig,
+    prep: Prepared,
+    progress: bool,
+) -> CrossCheckRun {
     let terms = bounce_terms_with_direct(&prep.op, &prep.le, &prep.direct, cfg.bounces);
     let tcfg = TraceConfig {
         mode: cfg.mode,
@@ -107,12 +123,12 @@ pub fn run_crosscheck(
     let tracer = Tracer::new(scene, &prep.patches, tcfg);
     let mc = probe_patches(&tracer, cfg.samples, progress);
     let report = cross_check(&terms, &mc, cfg.mode, &cfg.verdict, &cfg.checked());
-    Ok(CrossCheckRun {
+    CrossCheckRun {
         prep,
         terms,
         mc,
         report,
-    })
+    }
 }
 
 /// The seed of calibration run j: SplitMix64 of (base, j), never one of the
@@ -201,12 +217,20 @@ pub fn calibrate(
     let bar = crate::operator::transport::progress_bar(progress, seeds as u64, "calibration");
     let mut reports = Vec::with_capacity(seeds);
     let mut n_patches = 0;
+    // An exact operator is the same for every seed: built once.
+    let mut shared: Option<Prepared> = None;
     for j in 0..seeds {
         let run_cfg = CrossCheckConfig {
             seed: calibration_seed(cfg.seed, j as u64),
             ..cfg.clone()
         };
-        let run = run_crosscheck(scene, &run_cfg, cfg.discretisation, false)?;
+        let run = match &shared {
+            Some(prep) => crosscheck_prepared(scene, &run_cfg, prep.clone(), false),
+            None => run_crosscheck(scene, &run_cfg, cfg.discretisation, false)?,
+        };
+        if shared.is_none() && seed_independent(scene, &run.prep) {
+            shared = Some(run.prep.clone());
+        }
         n_patches = run.prep.patches.len();
         reports.push((run_cfg.seed, run.report));
         bar.inc(1);
