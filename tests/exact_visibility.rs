@@ -96,7 +96,7 @@ fn exact_cornell_agrees_with_sampled_visibility_within_its_noise() {
         let mut l1 = vec![[0.0; 3]; op.len()];
         op.apply_k(&le, &mut l1);
         let mut v: Vec<f64> = l1.iter().map(|x| x[0]).collect();
-        v.extend(op.t.row_sums());
+        v.extend(op.row_sums());
         (v, st)
     };
     let (exact, st) = measures(&cornell_config(1, true, RAYS));
