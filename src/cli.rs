@@ -90,20 +90,8 @@ pub struct RenderArgs {
 pub struct CrosscheckArgs {
     #[command(flatten)]
     common: Common,
-    /// discrete (exact comparison) or continuous (bounces 0 and 1 exact, k ≥ 2 discretisation error).
-    #[arg(long, default_value = "discrete")]
-    mode: String,
-    /// Paths per patch (the z-test's normal approximation needs many
-    /// contributing paths at high bounces: 4000 is too few for k ≥ 3 in the
-    /// Cornell box, 32000 suffices — measured on 2026-12-12).
-    #[arg(long, default_value_t = 32000)]
-    samples: usize,
-    /// Bounces compared, k = 0..=K.
-    #[arg(long, default_value_t = 5)]
-    bounces: usize,
-    /// Family-wise false-alarm rate of the verdict.
-    #[arg(long, default_value_t = 0.01)]
-    alpha: f64,
+    #[command(flatten)]
+    check: CheckArgs,
     /// Also render the camera view (discrete mode) and check it pixel by pixel
     /// against the operator's camera image.
     #[arg(long)]
@@ -122,6 +110,24 @@ pub struct CrosscheckArgs {
     levels: usize,
 }
 
+/// What one cross-check compares (crosscheck and calibrate).
+#[derive(Args, Debug)]
+pub struct CheckArgs {
+    /// discrete (exact comparison) or continuous (bounces 0 and 1 exact, k ≥ 2 discretisation error).
+    #[arg(long, default_value = "discrete")]
+    mode: String,
+    /// Paths per patch (rare paths need many: docs/verdict.md V2 says how
+    /// many when a comparison is untestable).
+    #[arg(long, default_value_t = 32000)]
+    samples: usize,
+    /// Bounces compared, k = 0..=K.
+    #[arg(long, default_value_t = 5)]
+    bounces: usize,
+    /// Family-wise false-alarm rate of the verdict.
+    #[arg(long, default_value_t = 0.01)]
+    alpha: f64,
+}
+
 /// `neumann calibrate`.
 #[derive(Args, Debug)]
 pub struct CalibrateArgs {
@@ -130,18 +136,8 @@ pub struct CalibrateArgs {
     /// Independent cross-checks (seeds derived from --seed, none a default run's).
     #[arg(long, default_value_t = 40)]
     seeds: usize,
-    /// discrete or continuous.
-    #[arg(long, default_value = "discrete")]
-    mode: String,
-    /// Paths per patch of each cross-check.
-    #[arg(long, default_value_t = 32000)]
-    samples: usize,
-    /// Bounces compared, k = 0..=K.
-    #[arg(long, default_value_t = 5)]
-    bounces: usize,
-    /// The family-wise false-alarm rate the verdict claims.
-    #[arg(long, default_value_t = 0.01)]
-    alpha: f64,
+    #[command(flatten)]
+    check: CheckArgs,
     /// Folder for the QQ plot of the p-values and calibrate.json.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -510,11 +506,14 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
 /// where a flag is absent).
 fn crosscheck_config(
     common: &Common,
-    mode: &str,
-    samples: usize,
-    bounces: usize,
-    alpha: f64,
+    check: &CheckArgs,
 ) -> Result<neumann::verify::calibrate::CrossCheckConfig> {
+    let CheckArgs {
+        ref mode,
+        samples,
+        bounces,
+        alpha,
+    } = *check;
     use neumann::verify::calibrate::CrossCheckConfig;
     let d = CrossCheckConfig::default();
     if samples < 2 {
@@ -591,7 +590,7 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
     use neumann::verify::calibrate::run_crosscheck;
     use neumann::verify::{overall, Outcome};
     let scene = a.common.load()?;
-    let cfg = crosscheck_config(&a.common, &a.mode, a.samples, a.bounces, a.alpha)?;
+    let cfg = crosscheck_config(&a.common, &a.check)?;
     if a.levels == 0 || a.levels > 4 {
         return Err(Error::config(
             "--levels",
@@ -621,15 +620,15 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
         };
         let run = run_crosscheck(&scene, &cfg, disc, !a.common.quiet)?;
         let mut report = run.report;
-        trim_unreached(&mut report, a.bounces);
+        trim_unreached(&mut report, a.check.bounces);
         println!(
             "{} crosscheck, {}: {} patches × {} paths ({:.2} s), α = {}",
-            a.mode,
+            a.check.mode,
             scene.source,
             run.prep.patches.len(),
-            a.samples,
+            a.check.samples,
             run.mc.seconds,
-            a.alpha
+            a.check.alpha
         );
         print_crosscheck_table(&report);
         all_bounces.extend(report.bounces.iter().cloned());
@@ -709,7 +708,7 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
         if need.is_finite() {
             println!("nothing could be tested: about {need:.0} paths per patch (--samples) would make comparisons testable");
         } else {
-            println!("nothing could be tested: no path contributed beyond bounce 0; raise --samples (now {})", a.samples);
+            println!("nothing could be tested: no path contributed beyond bounce 0; raise --samples (now {})", a.check.samples);
         }
     }
     if let Some(p) = &a.common.json {
@@ -760,14 +759,14 @@ fn print_levels(levels: &[serde_json::Value], n_bounces: usize) {
 fn cmd_calibrate(a: CalibrateArgs) -> Result<i32> {
     use neumann::verify::calibrate::{calibrate, write_qq_plot};
     let scene = a.common.load()?;
-    let cfg = crosscheck_config(&a.common, &a.mode, a.samples, a.bounces, a.alpha)?;
+    let cfg = crosscheck_config(&a.common, &a.check)?;
     if a.seeds == 0 {
         return Err(Error::config("--seeds", "must be at least 1"));
     }
     let r = calibrate(&scene, &cfg, a.seeds, !a.common.quiet)?;
     println!(
         "calibrate {}, {} mode: {} patches × {} paths, {} independent seeds ({:.1} s)",
-        r.scene, a.mode, r.n_patches, a.samples, r.seeds, r.seconds
+        r.scene, a.check.mode, r.n_patches, a.check.samples, r.seeds, r.seconds
     );
     println!(
         "{:>3} {:>9} {:>7} {:>10} {:>8} {:>10}",

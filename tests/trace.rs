@@ -117,16 +117,24 @@ fn cornell() -> &'static Fixture {
     })
 }
 
-fn cornell_check(cfg: TraceConfig, terms: &[Vec<[f64; 3]>]) -> CrossCheckReport {
-    let (s, prep, _) = cornell();
-    let mc = probe_patches(&Tracer::new(s, &prep.patches, cfg), 32000, false);
+/// The discrete verdict over bounces 0..=5 at the default settings.
+fn discrete_verdict(
+    terms: &[Vec<[f64; 3]>],
+    mc: &neumann::trace::probe::ProbeResult,
+) -> CrossCheckReport {
     cross_check(
         terms,
-        &mc,
+        mc,
         Mode::Discrete,
         &VerdictConfig::default(),
         &[0, 1, 2, 3, 4, 5],
     )
+}
+
+fn cornell_check(cfg: TraceConfig, terms: &[Vec<[f64; 3]>]) -> CrossCheckReport {
+    let (s, prep, _) = cornell();
+    let mc = probe_patches(&Tracer::new(s, &prep.patches, cfg), 32000, false);
+    discrete_verdict(terms, &mc)
 }
 
 #[test]
@@ -305,13 +313,7 @@ mod power {
                 ..Default::default()
             };
             let mc = probe_patches(&Tracer::new(s, &prep.patches, cfg), 32000, false);
-            cross_check(
-                terms,
-                &mc,
-                Mode::Discrete,
-                &VerdictConfig::default(),
-                &[0, 1, 2, 3, 4, 5],
-            )
+            discrete_verdict(terms, &mc)
         };
         let good = check(None);
         assert!(

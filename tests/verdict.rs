@@ -66,8 +66,10 @@ fn cornell_box_false_alarms_are_calibrated() {
 #[test]
 fn two_rooms_lit_through_a_door_false_alarms_are_calibrated() {
     // Coloured walls, a small light in room A only, room B lit through the
-    // door: partly visible pairs, back faces, rare paths at k ≥ 3.
-    assert_calibrated(&two_rooms(), &short_config(80, 4000), 30);
+    // door: partly visible pairs, back faces, rare paths at k ≥ 2. With
+    // 4000 paths per patch the paths through the door are too rare for the
+    // skewness rule to see (6 of 30 failed, README); 16000 suffice.
+    assert_calibrated(&two_rooms(), &short_config(40, 16000), 30);
 }
 
 #[test]
