@@ -20,15 +20,15 @@ fn two_rooms() -> String {
     format!("{}/scenes/two_rooms.toml", env!("CARGO_MANIFEST_DIR"))
 }
 
-/// A short calibration: coarse mesh, few paths, many seeds.
+/// A short calibration: coarse mesh, few paths, many seeds; the operator at
+/// the cross-check's own visibility setting (4096 rays: at 1024 its noise
+/// skews the two-room scene's bounce-1 p-values, KS D = 0.33).
 fn short_config(patches: usize, samples: usize) -> CrossCheckConfig {
-    let mut cfg = CrossCheckConfig {
+    CrossCheckConfig {
         samples,
         discretisation: Discretisation::Count(patches),
         ..Default::default()
-    };
-    cfg.operator.visibility.rays = 1024;
-    cfg
+    }
 }
 
 fn assert_calibrated(scene: &str, cfg: &CrossCheckConfig, seeds: usize) {
@@ -51,11 +51,13 @@ fn assert_calibrated(scene: &str, cfg: &CrossCheckConfig, seeds: usize) {
     assert_eq!(r.untestable, 0, "{scene}: every check must test something");
     // The p-values of every tested bounce are spread over (0, 1): a
     // Kolmogorov–Smirnov distance above 0.4 from 30 uniform values has
-    // probability < 1e-4.
-    for b in r.bounces.iter().filter(|b| b.k > 0) {
-        let d = b.ks_d.expect("bounce tested at every seed");
+    // probability < 1e-4 (bounces tested at 20 or more seeds; with few
+    // paths the highest bounces may be untestable).
+    for b in r.bounces.iter().filter(|b| b.k > 0 && b.tested >= 20) {
+        let d = b.ks_d.expect("tested");
         assert!(d < 0.4, "{scene}: bounce {} p-values KS D = {d}", b.k);
     }
+    assert!(r.bounces[1].tested == seeds && r.bounces[2].tested == seeds);
 }
 
 #[test]
@@ -68,7 +70,7 @@ fn two_rooms_lit_through_a_door_false_alarms_are_calibrated() {
     // Coloured walls, a small light in room A only, room B lit through the
     // door: partly visible pairs, back faces, rare paths at k ≥ 2. With
     // 4000 paths per patch the paths through the door are too rare for the
-    // skewness rule to see (6 of 30 failed, README); 16000 suffice.
+    // skewness rule to see (6 of 30 failed, README); at 16000, 2 of 30.
     assert_calibrated(&two_rooms(), &short_config(40, 16000), 30);
 }
 

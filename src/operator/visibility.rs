@@ -36,9 +36,9 @@ pub struct VisibilityConfig {
     /// A partly visible pair with at most this many candidate occluder
     /// surfaces gets exact visibility ([`super::exact_visibility`]: shadows
     /// clipped from the receiver at each quadrature point, no rays, no
-    /// noise) instead of `rays` samples (0 = always sample; at most 64;
-    /// typical 8–16; 16 makes every pair of the built-in scenes exact, up
-    /// to `exact_max_patches`, so their T is deterministic; the default).
+    /// noise) instead of `rays` samples (0 = always sample, the default;
+    /// at most 64; 16 makes every pair of the built-in scenes exact, up to
+    /// `exact_max_patches`, so their T is deterministic).
     #[serde(default = "default_exact_max_occluders")]
     pub exact_max_occluders: usize,
     /// Accuracy asked of an exact pair, relative to its unoccluded factor:
@@ -60,7 +60,12 @@ fn default_exact_max_patches() -> usize {
 }
 
 fn default_exact_max_occluders() -> usize {
-    16
+    // Off by default: with `exact_tolerance` relative to the unoccluded
+    // factor, a pair that is mostly hidden (a floor patch of the two-room
+    // scene that sees the lamp through the door) is off by ~0.5% — five
+    // standard errors of the cross-check — and the two-room calibration
+    // failed 24 of 40 seeds at bounce 1 with it (sampled: 2 of 40).
+    0
 }
 
 fn default_exact_tolerance() -> f64 {

@@ -19,8 +19,11 @@
 //!    sample skewness of wⱼᵀx. A direction enters the test only when
 //!    |γⱼ|/√n ≤ `max_mean_skew`: the first-order Edgeworth term of the
 //!    studentised mean, (γ/√n)(2z² + 1)/6·φ(z), is then at most 0.8 φ(z)
-//!    at z = 4.5. The rest are `untestable` (reported, with the samples
-//!    that would make them testable).
+//!    at z = 4.5 — and only when no single path carries more than
+//!    `max_sample_share` of the patch's sum (a Lindeberg-type condition,
+//!    at least ~1/share effective events: the sample skewness misses rare
+//!    bright paths it has seen too few of). The rest are `untestable`
+//!    (reported, with the samples that would make them testable).
 //! 3. **Skewness removed** (V3): Hall's (1992) monotone transformation
 //!    t ↦ t + a/6 + a t²/3 + a² t³/27, a = γ/√n, removes the first-order
 //!    skewness of the studentised mean, so the reference is N(0, 1) to O(1/n).
@@ -69,6 +72,10 @@ pub struct VerdictConfig {
     /// M = this × the largest single contribution seen at a bounce bounds
     /// one path's contribution in the never-reached rule (V4); typical 10.
     pub miss_bound_factor: f64,
+    /// Largest share of the sum that one path may carry for the patch to be
+    /// tested (V2, a Lindeberg-type condition: at most 1/share effective
+    /// events); typical 0.01.
+    pub max_sample_share: f64,
 }
 
 impl Default for VerdictConfig {
@@ -78,6 +85,7 @@ impl Default for VerdictConfig {
             cond_cut: 1e-3,
             max_mean_skew: 0.1,
             miss_bound_factor: 10.0,
+            max_sample_share: 0.01,
         }
     }
 }
@@ -254,6 +262,14 @@ fn test_patch(m: &MomentSummary, o: [f64; 3], cfg: &VerdictConfig) -> PatchTest 
         None
     };
     let lam_max = eig.as_ref().map_or(0.0, |e| e.eigenvalues.max().max(0.0));
+    // V2, Lindeberg-type: the share of the sum carried by the largest path.
+    let level = m.mean.iter().fold(0.0f64, |a, &x| a.max(x));
+    let share = if level > 0.0 {
+        m.max / (n * level)
+    } else {
+        0.0
+    };
+    let too_few_events = share > cfg.max_sample_share;
     // The part of d in directions without sample variance (V4).
     let mut d_null = d;
     if let Some(e) = &eig {
@@ -270,6 +286,13 @@ fn test_patch(m: &MomentSummary, o: [f64; 3], cfg: &VerdictConfig) -> PatchTest 
             let wa = [w[0], w[1], w[2]];
             let gamma = m.m3_along(wa) / lam.powf(1.5);
             let a = gamma / n.sqrt();
+            if too_few_events {
+                // Recorded as the skewness that needs the same growth of n
+                // (share ∝ 1/n, a² ∝ 1/n), for `samples_to_test`.
+                out.skewed
+                    .push(cfg.max_mean_skew * (share / cfg.max_sample_share).sqrt());
+                continue;
+            }
             if !a.is_finite() || a.abs() > cfg.max_mean_skew {
                 out.skewed.push(a.abs());
                 continue;
