@@ -552,36 +552,17 @@ fn crosscheck_config(
     })
 }
 
-/// Drops trailing bounces no path reached (and the operator gives ~0), so a
-/// huge `--bounces` does not print rows of nothing.
+/// Drops trailing bounces no path reached, with a note, so a huge
+/// `--bounces` does not print rows of nothing.
 fn trim_unreached(report: &mut neumann::verify::CrossCheckReport, requested: usize) {
-    let last = report
-        .patches
-        .iter()
-        .flat_map(|p| {
-            p.mc_events
-                .iter()
-                .enumerate()
-                .filter(|(_, &e)| e > 0)
-                .map(|(k, _)| k)
-        })
-        .max()
-        .unwrap_or(0);
-    if last + 2 < report.bounces.len() {
-        let keep = (last + 2).min(report.bounces.len());
+    let before = report.bounces.len();
+    let keep = report.trim_unreached();
+    if keep < before {
         eprintln!(
             "note: no path reached bounce {} or beyond; reporting k = 0..={} of the {requested} requested",
-            last + 1,
+            keep - 1,
             keep - 1
         );
-        report.bounces.truncate(keep);
-        for p in &mut report.patches {
-            p.operator.truncate(keep);
-            p.mc_mean.truncate(keep);
-            p.mc_stderr.truncate(keep);
-            p.mc_events.truncate(keep);
-            p.t2.truncate(keep);
-        }
     }
 }
 
@@ -641,16 +622,8 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
                     ((cam.resolution[0] as f64 * s).round() as u32).max(1),
                     ((cam.resolution[1] as f64 * s).round() as u32).max(1),
                 ];
-                let tracer = neumann::trace::Tracer::new(
-                    &scene,
-                    &run.prep.patches,
-                    neumann::trace::TraceConfig {
-                        mode: cfg.mode,
-                        max_bounces: cfg.bounces,
-                        seed: cfg.seed,
-                        ..cfg.tracer
-                    },
-                );
+                let tracer =
+                    neumann::trace::Tracer::new(&scene, &run.prep.patches, cfg.trace_config());
                 let (_, checks) = render_paired(&tracer, &cam, a.spp, &run.terms, !a.common.quiet);
                 println!("camera check ({}×{} at {} spp; reported beside the verdict, not part of it): per bounce, z of (render − operator image) per pixel", cam.resolution[0], cam.resolution[1], a.spp);
                 println!(

@@ -71,6 +71,16 @@ impl CrossCheckConfig {
             Mode::Continuous => (0..=self.bounces.min(1)).collect(),
         }
     }
+
+    /// The tracer's settings: `tracer` with this check's mode, bounces and seed.
+    pub fn trace_config(&self) -> TraceConfig {
+        TraceConfig {
+            mode: self.mode,
+            max_bounces: self.bounces,
+            seed: self.seed,
+            ..self.tracer
+        }
+    }
 }
 
 /// One cross-check and what it was made of.
@@ -114,13 +124,7 @@ pub fn crosscheck_prepared(
     progress: bool,
 ) -> CrossCheckRun {
     let terms = bounce_terms_with_direct(&prep.op, &prep.le, &prep.direct, cfg.bounces);
-    let tcfg = TraceConfig {
-        mode: cfg.mode,
-        max_bounces: cfg.bounces,
-        seed: cfg.seed,
-        ..cfg.tracer
-    };
-    let tracer = Tracer::new(scene, &prep.patches, tcfg);
+    let tracer = Tracer::new(scene, &prep.patches, cfg.trace_config());
     let mc = probe_patches(&tracer, cfg.samples, progress);
     let report = cross_check(&terms, &mc, cfg.mode, &cfg.verdict, &cfg.checked());
     CrossCheckRun {

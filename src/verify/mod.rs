@@ -214,6 +214,27 @@ impl CrossCheckReport {
         }
     }
 
+    /// Drops the bounces after the first one that no path reached (that one
+    /// is kept: it says nothing arrived); returns the bounces kept.
+    pub fn trim_unreached(&mut self) -> usize {
+        let last = self
+            .patches
+            .iter()
+            .flat_map(|p| p.mc_events.iter().rposition(|&e| e > 0))
+            .max()
+            .unwrap_or(0);
+        let keep = (last + 2).min(self.bounces.len());
+        self.bounces.truncate(keep);
+        for p in &mut self.patches {
+            p.operator.truncate(keep);
+            p.mc_mean.truncate(keep);
+            p.mc_stderr.truncate(keep);
+            p.mc_events.truncate(keep);
+            p.t2.truncate(keep);
+        }
+        keep
+    }
+
     /// Bounces tested (pass or fail).
     pub fn bounces_tested(&self) -> usize {
         self.bounces
