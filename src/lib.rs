@@ -50,6 +50,7 @@ pub mod patches;
 pub mod platform;
 pub mod plot;
 pub mod progress;
+pub mod radiance;
 pub mod report;
 pub mod run;
 pub mod sampling;
