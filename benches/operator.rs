@@ -44,9 +44,11 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Samplin
 use neumann::operator::visibility::VisibilityConfig;
 use neumann::operator::{assemble_transport, Operator, OperatorConfig};
 use neumann::patches::{discretise, Discretisation, PatchSet};
-use neumann::run::{area_norm, prepare, Prepared};
+use neumann::radiance::Rgb;
+use neumann::run::{prepare, Prepared};
 use neumann::scene::{load_scene, Scene};
 use neumann::solve::{solve, SolveConfig, Solver};
+use neumann::stats::norms::rel_area_diff;
 use std::cell::OnceCell;
 use std::hint::black_box;
 use std::time::Duration;
@@ -117,11 +119,11 @@ fn print_bounce1_accuracy(n: usize) {
     }
     let scene = cornell();
     let patches = cornell_patches(&scene, n);
-    let le: Vec<[f64; 3]> = patches.patches.iter().map(|q| q.emission).collect();
+    let le: Vec<Rgb> = patches.patches.iter().map(|q| q.emission).collect();
     let bounce1 = |cfg: &OperatorConfig| {
         let (t, stats) = assemble_transport(&scene, &patches, cfg, false);
         let op = Operator::new(t, &patches);
-        let mut l1 = vec![[0.0; 3]; op.len()];
+        let mut l1 = vec![Rgb::ZERO; op.len()];
         op.apply_k(&le, &mut l1);
         (l1, op.areas().to_vec(), stats.seconds)
     };
@@ -134,12 +136,7 @@ fn print_bounce1_accuracy(n: usize) {
         ..OperatorConfig::default()
     };
     let (l1_ref, _, secs_ref) = bounce1(&reference);
-    let diff: Vec<[f64; 3]> = l1
-        .iter()
-        .zip(&l1_ref)
-        .map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]])
-        .collect();
-    let rel = area_norm(&area, &diff) / area_norm(&area, &l1_ref);
+    let rel = rel_area_diff(&area, &l1, &l1_ref);
     eprintln!(
         "bounce-1 accuracy, cornell {} patches: ‖L₁(rays={}) − L₁(rays={REFERENCE_RAYS})‖_A / ‖L₁(rays={REFERENCE_RAYS})‖_A = {rel:.3e} (T in {secs:.1} s and {secs_ref:.1} s)",
         patches.len(),

@@ -35,6 +35,7 @@ use neumann::operator::{Operator, OperatorConfig};
 use neumann::output::write_json;
 use neumann::patches::Discretisation;
 use neumann::plot::{line_chart, Axes, Series};
+use neumann::radiance::Rgb;
 use neumann::run::{area_norm, prepare};
 use neumann::scene::load_scene;
 use neumann::solve::{solve, SolveConfig, Solver};
@@ -178,7 +179,7 @@ pub struct Summary {
 }
 
 /// max |a − b| / max |b| over patches and channels.
-fn max_rel_diff(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
+fn max_rel_diff(a: &[Rgb], b: &[Rgb]) -> f64 {
     let scale = b.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     let d = a
         .iter()
@@ -189,14 +190,14 @@ fn max_rel_diff(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
 }
 
 /// Errors of Sₙ for n = 0, 1, … (L2, L∞), until `target` or `max_terms`.
-fn neumann_curve(op: &Operator, le: &[[f64; 3]], l: &[[f64; 3]], cfg: &Config) -> Vec<(f64, f64)> {
+fn neumann_curve(op: &Operator, le: &[Rgb], l: &[Rgb], cfg: &Config) -> Vec<(f64, f64)> {
     let n = op.len();
     let l_norm = area_norm(op.areas(), l);
     let l_max = l.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     let mut term = le.to_vec();
     let mut sum = le.to_vec();
-    let mut next = vec![[0.0; 3]; n];
-    let mut diff = vec![[0.0; 3]; n];
+    let mut next = vec![Rgb::ZERO; n];
+    let mut diff = vec![Rgb::ZERO; n];
     let mut out = Vec::new();
     for k in 0..=cfg.max_terms {
         if k > 0 {
@@ -204,15 +205,11 @@ fn neumann_curve(op: &Operator, le: &[[f64; 3]], l: &[[f64; 3]], cfg: &Config) -
             op.apply_k(&term, &mut next);
             std::mem::swap(&mut term, &mut next);
             for (s, t) in sum.iter_mut().zip(&term) {
-                for c in 0..3 {
-                    s[c] += t[c];
-                }
+                *s += *t;
             }
         }
         for i in 0..n {
-            for c in 0..3 {
-                diff[i][c] = sum[i][c] - l[i][c];
-            }
+            diff[i] = sum[i] - l[i];
         }
         let e2 = area_norm(op.areas(), &diff) / l_norm;
         let einf = diff.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())) / l_max;

@@ -56,6 +56,7 @@ use neumann::operator::{Operator, OperatorConfig, TransportMatrix};
 use neumann::output::write_json;
 use neumann::patches::{discretise, Discretisation, PatchId, PatchSet};
 use neumann::plot::{line_chart, Axes, Series};
+use neumann::radiance::Rgb;
 use neumann::run::{area_norm, prepare};
 use neumann::sampling::{sample_cosine_hemisphere, Pcg32, RandomStream};
 use neumann::scene::{load_scene, Scene, SurfaceId};
@@ -222,17 +223,15 @@ pub struct Summary {
 }
 
 /// Area-weighted mean of per-patch values over each scene surface.
-fn surface_means(scene: &Scene, patches: &PatchSet, vals: &[[f64; 3]]) -> Vec<[f64; 3]> {
+fn surface_means(scene: &Scene, patches: &PatchSet, vals: &[Rgb]) -> Vec<Rgb> {
     (0..scene.surfaces.len())
         .map(|s| {
-            let mut acc = [0.0; 3];
+            let mut acc = Rgb::ZERO;
             let mut area = 0.0;
             for i in patches.of_surface(SurfaceId(s as u32)) {
                 let a = patches.patches[i].area;
                 area += a;
-                for c in 0..3 {
-                    acc[c] += a * vals[i][c];
-                }
+                acc += a * vals[i];
             }
             acc.map(|v| v / area.max(1e-300))
         })
@@ -275,24 +274,24 @@ fn mc_transport(scene: &Scene, patches: &PatchSet, m: usize, seed: u64) -> Trans
 /// keeping the total of each sample's bins so that the standard error of
 /// the total includes the covariances between bounces (the probe reports
 /// each bin's alone): (mean, stderr) per patch.
-fn probe_total(tracer: &Tracer, spp: usize) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+fn probe_total(tracer: &Tracer, spp: usize) -> (Vec<Rgb>, Vec<Rgb>) {
     let nb = tracer.cfg.max_bounces + 2;
     (0..tracer.patches.len())
         .into_par_iter()
         .map(|i| {
             let mut total = [Welford::new(); 3];
-            let mut bins = vec![[0.0f64; 3]; nb];
+            let mut bins = vec![Rgb::ZERO; nb];
             let mut stats = PathStats::default();
             for s in 0..spp {
                 let mut rng = Pcg32::for_item(tracer.cfg.seed, i as u64, s as u64);
-                bins.iter_mut().for_each(|b| *b = [0.0; 3]);
+                bins.iter_mut().for_each(|b| *b = Rgb::ZERO);
                 let v = tracer.uniform_point_on_patch(PatchId(i as u32), &mut rng);
                 tracer.trace_from(v, &mut rng, &mut bins, &mut stats);
                 for (c, w) in total.iter_mut().enumerate() {
                     w.push(bins.iter().map(|b| b[c]).sum());
                 }
             }
-            (total.map(|w| w.mean()), total.map(|w| w.stderr()))
+            (Rgb(total.map(|w| w.mean())), Rgb(total.map(|w| w.stderr())))
         })
         .unzip()
 }
@@ -352,7 +351,7 @@ fn operator_point(
     n: usize,
     op_cfg: &OperatorConfig,
     tol: f64,
-) -> Result<(f64, Vec<[f64; 3]>), BoxError> {
+) -> Result<(f64, Vec<Rgb>), BoxError> {
     let t0 = Instant::now();
     let prep = prepare(
         scene,
@@ -448,13 +447,10 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
             },
         );
         let r = probe_patches(&tracer, spp, false);
-        let total: Vec<[f64; 3]> = r
+        let total: Vec<Rgb> = r
             .mean
             .iter()
-            .map(|bins| {
-                bins.iter()
-                    .fold([0.0; 3], |a, b| [a[0] + b[0], a[1] + b[1], a[2] + b[2]])
-            })
+            .map(|bins| bins.iter().fold(Rgb::ZERO, |a, &b| a + b))
             .collect();
         (t0.elapsed().as_secs_f64(), total)
     };
@@ -473,11 +469,11 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
     });
     let long_means = surface_means(&scene, &pt_mesh, &long);
     // stderr of a surface mean: √Σ (Aᵢ/Aₛ)² seᵢ² (patches independent).
-    let long_se_s: Vec<[f64; 3]> = (0..scene.surfaces.len())
+    let long_se_s: Vec<Rgb> = (0..scene.surfaces.len())
         .map(|s| {
             let r = pt_mesh.of_surface(SurfaceId(s as u32));
             let a: f64 = r.clone().map(|i| pt_mesh.patches[i].area).sum();
-            let mut v = [0.0; 3];
+            let mut v = Rgb::ZERO;
             for i in r {
                 let w = pt_mesh.patches[i].area / a;
                 for c in 0..3 {
@@ -654,7 +650,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, BoxError> {
         });
         let op = Operator::new(t, &mesh);
         let sr = op.spectral_radius(1e-6, 2000);
-        let le: Vec<[f64; 3]> = mesh.patches.iter().map(|p| p.emission).collect();
+        let le: Vec<Rgb> = mesh.patches.iter().map(|p| p.emission).collect();
         let r = solve(
             &op,
             &le,

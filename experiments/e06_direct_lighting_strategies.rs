@@ -43,6 +43,7 @@ use neumann::experiment::{ExperimentArgs, Row, RunDir};
 use neumann::output::{write_exr, write_json, write_png};
 use neumann::patches::{discretise, Discretisation, PatchSet};
 use neumann::plot::{contact_sheet, line_chart, Axes, Series};
+use neumann::radiance::Rgb;
 use neumann::scene::{load_scene, Camera, Material, MaterialId, Scene, Shape, Surface};
 use neumann::trace::render::{render, RenderResult};
 use neumann::trace::{DirectStrategy, TraceConfig, Tracer};
@@ -57,7 +58,7 @@ pub struct ExtraLight {
     /// Edge length, scene units.
     pub size: f64,
     /// Emitted radiance, W/(m²·sr) per channel.
-    pub emission: [f64; 3],
+    pub emission: Rgb,
 }
 
 /// Resolved configuration (written to `config.json`).
@@ -89,7 +90,7 @@ pub struct Config {
 impl Config {
     /// CI setting: 64×64, sweep to 64 spp, reference 2 × 1024 spp.
     pub fn quick() -> Self {
-        let light = |corner: [f64; 3], emission: [f64; 3]| ExtraLight {
+        let light = |corner: [f64; 3], emission: Rgb| ExtraLight {
             corner,
             size: 0.12,
             emission,
@@ -102,9 +103,9 @@ impl Config {
             reference_seed_offset: 1_000_003,
             all_lights_m: vec![1, 4],
             extra_lights: vec![
-                light([-0.85, 0.9, -0.85], [45.0, 30.0, 15.0]),
-                light([0.73, 0.9, -0.85], [15.0, 30.0, 45.0]),
-                light([-0.06, 0.9, 0.6], [30.0, 30.0, 30.0]),
+                light([-0.85, 0.9, -0.85], Rgb::new(45.0, 30.0, 15.0)),
+                light([0.73, 0.9, -0.85], Rgb::new(15.0, 30.0, 45.0)),
+                light([-0.06, 0.9, 0.6], Rgb::splat(30.0)),
             ],
             patches: 200,
             trace: TraceConfig {
@@ -211,7 +212,7 @@ fn with_extra_lights(base: &Scene, lights: &[ExtraLight]) -> Result<Scene, neuma
         let m = MaterialId(s.materials.len() as u32);
         s.materials.push(Material {
             name: format!("extra_light_{k}"),
-            albedo: [0.0; 3],
+            albedo: Rgb::ZERO,
             emission: l.emission,
         });
         s.surfaces.push(Surface {

@@ -32,6 +32,7 @@ use neumann::experiment::{ExperimentArgs, Row, RunDir};
 use neumann::operator::{assemble_transport, Operator, OperatorConfig};
 use neumann::patches::{discretise, Discretisation};
 use neumann::plot::{line_chart, Axes, Series};
+use neumann::radiance::Rgb;
 use neumann::scene::{load_scene, Scene};
 use neumann::solve::bounce_terms_with_direct;
 use neumann::stats::dist::clopper_pearson;
@@ -41,7 +42,7 @@ use neumann::verify::calibrate::calibration_seed;
 use neumann::verify::{cross_check, CrossCheckReport, Outcome, VerdictConfig};
 
 /// Operator terms Lₖ per bounce and patch.
-type Terms = Vec<Vec<[f64; 3]>>;
+type Terms = Vec<Vec<Rgb>>;
 
 /// Settings.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -165,8 +166,8 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
     let (t, _) = dir.time("operator", || {
         assemble_transport(&scene, &patches, &op_cfg, false)
     });
-    let le: Vec<[f64; 3]> = patches.patches.iter().map(|p| p.emission).collect();
-    let direct = vec![[0.0; 3]; patches.len()];
+    let le: Vec<Rgb> = patches.patches.iter().map(|p| p.emission).collect();
+    let direct = vec![Rgb::ZERO; patches.len()];
     let terms_for = |patches: &neumann::patches::PatchSet| {
         let op = Operator::new(t.clone(), patches);
         bounce_terms_with_direct(&op, &le, &direct, cfg.bounces)

@@ -8,6 +8,7 @@
 
 use crate::accel::{Accel, PrimShape, Primitive};
 use crate::patches::{PatchId, PatchSet};
+use crate::radiance::{Rgb, CHANNELS};
 use crate::scene::{Camera, Scene, Shape, SurfaceId};
 use glam::{DVec3, Vec3A};
 use rayon::prelude::*;
@@ -29,15 +30,15 @@ impl Image {
         Image {
             width,
             height,
-            data: vec![[0.0; 3]; width as usize * height as usize],
+            data: vec![[0.0f32; 3]; width as usize * height as usize],
         }
     }
 
     /// Mean of each channel over all pixels.
-    pub fn mean(&self) -> [f64; 3] {
-        let mut m = [0.0f64; 3];
+    pub fn mean(&self) -> Rgb {
+        let mut m = Rgb::ZERO;
         for p in &self.data {
-            for c in 0..3 {
+            for c in 0..CHANNELS {
                 m[c] += p[c] as f64;
             }
         }
@@ -118,7 +119,7 @@ pub fn view_patch_values(
     scene: &Scene,
     cam: &Camera,
     patches: &PatchSet,
-    values: &[[f64; 3]],
+    values: &[Rgb],
     sub: u32,
 ) -> Image {
     let accel = scene_accel(scene);
@@ -137,7 +138,7 @@ pub fn view_patch_values(
                 );
                 if let Some(p) = patch_along(&accel, patches, o, d) {
                     let v = values[p.0 as usize];
-                    for c in 0..3 {
+                    for c in 0..CHANNELS {
                         acc[c] += v[c];
                     }
                 }
@@ -170,7 +171,7 @@ mod tests {
         let s = builtin::cornell();
         let p = discretise(&s, Discretisation::Count(200)).unwrap();
         // Value = albedo: the left edge must be red, the right edge green.
-        let vals: Vec<[f64; 3]> = p.patches.iter().map(|q| q.albedo).collect();
+        let vals: Vec<Rgb> = p.patches.iter().map(|q| q.albedo).collect();
         let mut cam = s.camera.clone().unwrap();
         cam.resolution = [32, 32];
         let img = view_patch_values(&s, &cam, &p, &vals, 1);

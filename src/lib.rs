@@ -30,7 +30,7 @@
 //! let p = patches::discretise(&s, patches::Discretisation::Count(24)).unwrap();
 //! let (t, _) = operator::assemble_transport(&s, &p, &Default::default(), false);
 //! let op = operator::Operator::new(t, &p);
-//! let le: Vec<[f64; 3]> = p.patches.iter().map(|q| q.emission).collect();
+//! let le: Vec<neumann::radiance::Rgb> = p.patches.iter().map(|q| q.emission).collect();
 //! let sr = op.spectral_radius(1e-9, 1000);
 //! let r = solve::solve(&op, &le, &sr, &Default::default()).unwrap();
 //! // Closed furnace: L = Le / (1 − ρ) = 2 everywhere.

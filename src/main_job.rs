@@ -16,6 +16,7 @@ use crate::operator::OperatorConfig;
 use crate::output::{create_dir, write_json, RunRecord, RunWithSettings};
 use crate::patches::Discretisation;
 use crate::plot::{line_chart, Axes, Series};
+use crate::radiance::Rgb;
 use crate::report::{
     bounce_decomposition, write_camera_views, write_contact_sheet, write_report_html,
     Decomposition, DecompositionConfig, Section,
@@ -182,7 +183,7 @@ pub fn run_main_job(cfg: &MainJobConfig, progress: bool) -> Result<MainJobReport
     // 2. The table: share of energy (power Φ = Σ Aᵢ Lᵢ over channels) and
     // the cumulative error ‖Sₙ − L_LU‖/‖L_LU‖ (area-weighted L2).
     let area = prep.op.areas();
-    let power = |x: &[[f64; 3]]| {
+    let power = |x: &[Rgb]| {
         x.iter()
             .zip(area)
             .map(|(v, a)| a * (v[0] + v[1] + v[2]))

@@ -8,6 +8,7 @@
 //! ([`PatchSet::locate`]) — how a ray hit becomes a patch index.
 
 use crate::error::{Error, Result};
+use crate::radiance::Rgb;
 use crate::scene::{Scene, Shape, SurfaceId};
 use glam::DVec3;
 
@@ -42,9 +43,9 @@ pub struct Patch {
     /// Unit front normal nᵢ.
     pub normal: DVec3,
     /// Albedo ρᵢ (linear RGB).
-    pub albedo: [f64; 3],
+    pub albedo: Rgb,
     /// Emitted radiance Leᵢ (linear RGB).
-    pub emission: [f64; 3],
+    pub emission: Rgb,
 }
 
 impl Patch {
@@ -369,7 +370,7 @@ mod tests {
 
     #[test]
     fn locate_inverts_the_triangle_split() {
-        let mut s = builtin::plates([0.5; 3], [1.0; 3]);
+        let mut s = builtin::plates([0.5; 3], Rgb::ONE);
         s.surfaces[0].shape = Shape::Triangle {
             vertices: [DVec3::ZERO, DVec3::X * 2.0, DVec3::Y * 2.0],
         };
@@ -388,7 +389,7 @@ mod tests {
 
     #[test]
     fn locate_finds_quad_cells() {
-        let s = builtin::plates([0.5; 3], [1.0; 3]);
+        let s = builtin::plates([0.5; 3], Rgb::ONE);
         let p = discretise(&s, Discretisation::Size(0.25)).unwrap();
         for k in p.of_surface(SurfaceId(1)) {
             let q = &p.patches[k];

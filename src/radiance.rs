@@ -98,6 +98,14 @@ impl From<Rgb> for [f64; CHANNELS] {
     }
 }
 
+impl<'a> IntoIterator for &'a Rgb {
+    type Item = &'a f64;
+    type IntoIter = std::slice::Iter<'a, f64>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.iter()
+    }
+}
+
 impl Index<usize> for Rgb {
     type Output = f64;
     fn index(&self, c: usize) -> &f64 {

@@ -11,6 +11,7 @@ use crate::camera::{view_patch_values, Image};
 use crate::error::{Error, Result};
 use crate::operator::OperatorConfig;
 use crate::patches::Discretisation;
+use crate::radiance::{Rgb, CHANNELS};
 use crate::run::{prepare, Prepared};
 use crate::scene::Scene;
 use crate::solve::{bounce_terms_with_direct, solve_with_direct, SolveConfig, SolveReport, Solver};
@@ -164,7 +165,7 @@ pub fn bounce_decomposition(
     let terms = &report.bounces;
     let t_solve = t_solve.elapsed().as_secs_f64();
     let area = prep.op.areas();
-    let power = |x: &[[f64; 3]]| {
+    let power = |x: &[Rgb]| {
         x.iter()
             .zip(area)
             .map(|(v, a)| std::f64::consts::PI * a * (v[0] + v[1] + v[2]))
@@ -205,8 +206,8 @@ pub fn bounce_decomposition(
 pub fn write_camera_views(
     scene: &Scene,
     patches: &crate::patches::PatchSet,
-    bounces: &[Vec<[f64; 3]>],
-    total: &[[f64; 3]],
+    bounces: &[Vec<Rgb>],
+    total: &[Rgb],
     dir: &Path,
 ) -> Result<bool> {
     let Some(cam) = &scene.camera else {
@@ -233,7 +234,7 @@ pub fn partial_sums(terms: &[Image]) -> Vec<Image> {
             .cloned()
             .unwrap_or_else(|| Image::new(t.width, t.height));
         for (a, b) in next.data.iter_mut().zip(&t.data) {
-            for c in 0..3 {
+            for c in 0..CHANNELS {
                 a[c] += b[c];
             }
         }

@@ -8,6 +8,7 @@ use crate::operator::{
 };
 use crate::patches::{build_patches, plan_patches, planned_count, Discretisation, PatchSet};
 use crate::platform::available_memory;
+use crate::radiance::Rgb;
 use crate::scene::Scene;
 use crate::solve::{check_memory, SolveConfig, SolveReport, Solver};
 use std::time::Instant;
@@ -20,9 +21,9 @@ pub struct Prepared {
     /// K = R∘T.
     pub op: Operator,
     /// Emission Le per patch.
-    pub le: Vec<[f64; 3]>,
+    pub le: Vec<Rgb>,
     /// First-bounce source E₁ from point lights (zeros without them).
-    pub direct: Vec<[f64; 3]>,
+    pub direct: Vec<Rgb>,
     /// Assembly counts.
     pub stats: AssemblyStats,
     /// ρ(K).
@@ -93,9 +94,9 @@ pub struct PatchJson {
     /// Unit front normal.
     pub normal: [f64; 3],
     /// Albedo.
-    pub albedo: [f64; 3],
+    pub albedo: Rgb,
     /// Emitted radiance.
-    pub emission: [f64; 3],
+    pub emission: Rgb,
 }
 
 /// Patches as CONTRACT.md writes them.
@@ -122,9 +123,9 @@ pub struct SolveJson {
     /// Patches.
     pub patches: Vec<PatchJson>,
     /// Lₖ per k, per patch.
-    pub bounces: Vec<Vec<[f64; 3]>>,
+    pub bounces: Vec<Vec<Rgb>>,
     /// L per patch.
-    pub total: Vec<[f64; 3]>,
+    pub total: Vec<Rgb>,
     /// ρ(K) estimate (largest channel).
     pub spectral_radius: f64,
     /// Smallest row sum of T.

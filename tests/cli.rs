@@ -7,6 +7,7 @@ use crate::common::{
     image_mean, neumann_in, num, read_exr, read_json, rgb_list, scene, temp_dir, vec3, F_PLATES,
     RECIPROCITY_TOL, U,
 };
+use neumann::radiance::Rgb;
 use serde_json::Value;
 use std::collections::HashMap;
 use std::path::Path;
@@ -146,7 +147,7 @@ fn cli_solve_json_has_the_contract_fields() {
     assert_close!(area, cornell.total_area(), rel <= n as f64 * U);
 
     // bounces: K + 1 = 6 lists of N × [r,g,b]; total: N × [r,g,b].
-    let bounces: Vec<Vec<[f64; 3]>> = field(&j, "bounces")
+    let bounces: Vec<Vec<Rgb>> = field(&j, "bounces")
         .as_array()
         .expect("bounces is a list")
         .iter()
@@ -161,7 +162,7 @@ fn cli_solve_json_has_the_contract_fields() {
     for (k, p) in patches.iter().enumerate() {
         assert_eq!(
             bounces[0][k],
-            vec3(field(p, "emission")),
+            Rgb(vec3(field(p, "emission"))),
             "L₀ = Le at patch {k}"
         );
     }
@@ -258,7 +259,7 @@ fn cli_solve_furnace_bounces_follow_albedo_powers() {
         "rows [{lo}, {hi}]"
     );
     let rho = 0.5f64;
-    let bounces: Vec<Vec<[f64; 3]>> = field(&j, "bounces")
+    let bounces: Vec<Vec<Rgb>> = field(&j, "bounces")
         .as_array()
         .expect("bounces")
         .iter()

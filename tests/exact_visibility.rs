@@ -8,6 +8,7 @@ use glam::DVec3;
 use neumann::operator::transport::assemble_transport;
 use neumann::operator::{Operator, OperatorConfig};
 use neumann::patches::{discretise, Discretisation};
+use neumann::radiance::Rgb;
 use neumann::scene::{builtin, MaterialId, Scene, Shape, Surface};
 
 fn cornell_config(seed: u64, exact: bool, rays: usize) -> OperatorConfig {
@@ -89,11 +90,11 @@ fn exact_cornell_agrees_with_sampled_visibility_within_its_noise() {
     const RAYS: usize = 4096;
     let s = scene("cornell", &[]);
     let patches = discretise(&s, Discretisation::Count(200)).unwrap();
-    let le: Vec<[f64; 3]> = patches.patches.iter().map(|p| p.emission).collect();
+    let le: Vec<Rgb> = patches.patches.iter().map(|p| p.emission).collect();
     let measures = |cfg: &OperatorConfig| {
         let (t, st) = assemble_transport(&s, &patches, cfg, false);
         let op = Operator::new(t, &patches);
-        let mut l1 = vec![[0.0; 3]; op.len()];
+        let mut l1 = vec![Rgb::ZERO; op.len()];
         op.apply_k(&le, &mut l1);
         let mut v: Vec<f64> = l1.iter().map(|x| x[0]).collect();
         v.extend(op.row_sums());

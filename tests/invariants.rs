@@ -6,6 +6,7 @@
 use crate::common::{assemble, scene, Assembled, RECIPROCITY_TOL, U};
 use neumann::operator::OperatorConfig;
 use neumann::patches::Discretisation;
+use neumann::radiance::Rgb;
 use neumann::scene::builtin::Builtin;
 use neumann::scene::file::parse_scene;
 use neumann::solve::{solve, SolveConfig};
@@ -138,8 +139,8 @@ v = [0, 1, 0]
     assert_eq!(sr.max(), 0.0, "K = 0 has ρ(K) = 0: {sr:?}");
     let r = solve(&op, &a.le(), &sr, &SolveConfig::default()).expect("solves");
     // Nothing is reflected: L = Le exactly, and L₁ = 0.
-    assert_eq!(r.total, vec![[2.0, 3.0, 4.0]]);
-    assert_eq!(r.bounces[1], vec![[0.0; 3]]);
+    assert_eq!(r.total, vec![Rgb::new(2.0, 3.0, 4.0)]);
+    assert_eq!(r.bounces[1], vec![Rgb::ZERO]);
 }
 
 #[test]

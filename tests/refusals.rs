@@ -7,6 +7,7 @@
 use crate::common::{decimal_after, neumann_in, number_after, scene, temp_dir};
 use neumann::operator::{assemble_transport, Operator, OperatorConfig};
 use neumann::patches::{discretise, Discretisation};
+use neumann::radiance::Rgb;
 use neumann::solve::{check_memory, solve, SolveConfig, Solver};
 use std::time::Duration;
 
@@ -65,7 +66,7 @@ fn refusal_unit_albedo_closed_furnace_is_singular_in_the_library() {
     let p = discretise(&s, Discretisation::Count(24)).expect("discretises");
     let (t, _) = assemble_transport(&s, &p, &OperatorConfig::default(), false);
     let op = Operator::new(t, &p);
-    let le: Vec<[f64; 3]> = p.patches.iter().map(|q| q.emission).collect();
+    let le: Vec<Rgb> = p.patches.iter().map(|q| q.emission).collect();
     let sr = op.spectral_radius(1e-9, 10_000);
     let mut failures = Vec::new();
     for (solver, label) in Solver::ALL {
@@ -243,7 +244,7 @@ fn refusal_over_counting_form_factors_diverge_near_albedo_one() {
     let (mut t, _) = assemble_transport(&s, &p, &OperatorConfig::default(), false);
     t.scale(1.002);
     let op = Operator::new(t, &p);
-    let le: Vec<[f64; 3]> = p.patches.iter().map(|q| q.emission).collect();
+    let le: Vec<Rgb> = p.patches.iter().map(|q| q.emission).collect();
     let sr = op.spectral_radius(1e-9, 10_000);
     // ρ(K) = 0.999·1.002·(1 − 2e-6) ≈ 1.001 (rows within 2e-6 of 1, measured).
     assert!(sr.max_lower() > 1.0, "{sr:?}");

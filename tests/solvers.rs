@@ -11,13 +11,14 @@ use crate::common::{
     cornell_300, furnace_operator, furnace_tight, max_abs, max_abs_diff, residual_from_entries, U,
 };
 use neumann::operator::Operator;
+use neumann::radiance::Rgb;
 use neumann::run::area_norm;
 use neumann::solve::{bounce_terms, solve, SolveConfig, SolveReport, Solver};
 
 /// The agreement with LU (relative).
 const AGREE_TOL: f64 = 1e-6;
 
-fn run(op: &Operator, le: &[[f64; 3]], solver: Solver, max_iterations: usize) -> SolveReport {
+fn run(op: &Operator, le: &[Rgb], solver: Solver, max_iterations: usize) -> SolveReport {
     let sr = op.spectral_radius(1e-6, 2000);
     let cfg = SolveConfig {
         solver,
@@ -27,7 +28,7 @@ fn run(op: &Operator, le: &[[f64; 3]], solver: Solver, max_iterations: usize) ->
     solve(op, le, &sr, &cfg).unwrap_or_else(|e| panic!("{} refused: {e}", solver.label()))
 }
 
-fn check_agreement(op: &Operator, le: &[[f64; 3]], what: &str) -> Vec<SolveReport> {
+fn check_agreement(op: &Operator, le: &[Rgb], what: &str) -> Vec<SolveReport> {
     let tol = SolveConfig::default().tol;
     let lu = run(op, le, Solver::Lu, 100_000);
     let lu_norm = area_norm(op.areas(), &lu.total);
@@ -50,11 +51,11 @@ fn check_agreement(op: &Operator, le: &[[f64; 3]], what: &str) -> Vec<SolveRepor
         );
         // Agreement with the LU reference (the 1e-6 relative, in
         // both norms).
-        let diff: Vec<[f64; 3]> = r
+        let diff: Vec<Rgb> = r
             .total
             .iter()
             .zip(&lu.total)
-            .map(|(a, b)| [a[0] - b[0], a[1] - b[1], a[2] - b[2]])
+            .map(|(&a, &b)| a - b)
             .collect();
         let rel_area = area_norm(op.areas(), &diff) / lu_norm;
         assert!(

@@ -6,6 +6,7 @@
 
 use neumann::operator::OperatorConfig;
 use neumann::patches::{discretise, Discretisation, PatchSet};
+use neumann::radiance::Rgb;
 use neumann::run::prepare;
 use neumann::scene::{load_scene, Scene};
 use neumann::solve::{bounce_terms, bounce_terms_with_direct, Solver};
@@ -16,7 +17,7 @@ use neumann::verify::{cross_check, sidak_z, CrossCheckReport, VerdictConfig};
 use std::sync::OnceLock;
 
 /// A scene, its prepared operator and its bounce terms L₀..L₅.
-type Fixture = (Scene, neumann::run::Prepared, Vec<Vec<[f64; 3]>>);
+type Fixture = (Scene, neumann::run::Prepared, Vec<Vec<Rgb>>);
 
 /// On failure, the per-patch means, stderrs and operator values go to
 /// target/test-artifacts/<name>.json (STYLE B6); returns the path.
@@ -36,9 +37,9 @@ fn furnace(albedo: f64) -> (Scene, PatchSet) {
 }
 
 /// Exact furnace terms Lₖ = ρᵏ Le (Le = 1) for k = 0..=k_max.
-fn furnace_terms(albedo: f64, n: usize, k_max: usize) -> Vec<Vec<[f64; 3]>> {
+fn furnace_terms(albedo: f64, n: usize, k_max: usize) -> Vec<Vec<Rgb>> {
     (0..=k_max)
-        .map(|k| vec![[albedo.powi(k as i32); 3]; n])
+        .map(|k| vec![Rgb::splat(albedo.powi(k as i32)); n])
         .collect()
 }
 
@@ -65,7 +66,7 @@ fn furnace_probe_bounce_k_equals_albedo_power_in_both_modes() {
             );
             assert!(r.pass, "ρ = {albedo}, {mode:?}: {:#?}", r.bounces);
             // Bounce 0 is Le exactly (no variance).
-            assert!(mc.mean.iter().all(|m| m[0] == [1.0; 3]));
+            assert!(mc.mean.iter().all(|m| m[0] == Rgb::splat(1.0)));
         }
     }
 }
@@ -119,7 +120,7 @@ fn cornell() -> &'static Fixture {
 
 /// The discrete verdict over bounces 0..=5 at the default settings.
 fn discrete_verdict(
-    terms: &[Vec<[f64; 3]>],
+    terms: &[Vec<Rgb>],
     mc: &neumann::trace::probe::ProbeResult,
 ) -> CrossCheckReport {
     cross_check(
@@ -131,7 +132,7 @@ fn discrete_verdict(
     )
 }
 
-fn cornell_check(cfg: TraceConfig, terms: &[Vec<[f64; 3]>]) -> CrossCheckReport {
+fn cornell_check(cfg: TraceConfig, terms: &[Vec<Rgb>]) -> CrossCheckReport {
     let (s, prep, _) = cornell();
     let mc = probe_patches(&Tracer::new(s, &prep.patches, cfg), 32000, false);
     discrete_verdict(terms, &mc)
@@ -242,8 +243,8 @@ fn two_lights() -> &'static Fixture {
         let mut s = load_scene("cornell", &[], false).expect("cornell");
         s.materials.push(neumann::scene::Material {
             name: "lamp2".into(),
-            albedo: [0.5; 3],
-            emission: [2.0, 3.0, 4.0],
+            albedo: Rgb([0.5; 3]),
+            emission: Rgb([2.0, 3.0, 4.0]),
         });
         s.surfaces.push(neumann::scene::Surface {
             name: "lamp2".into(),
@@ -449,7 +450,10 @@ fn brdf_sampling_alone_never_finds_a_point_light() {
         ..Default::default()
     };
     let mc = probe_patches(&Tracer::new(&s, &p, cfg), 2000, false);
-    assert!(mc.mean.iter().all(|m| m.iter().all(|b| *b == [0.0; 3])));
+    assert!(mc
+        .mean
+        .iter()
+        .all(|m| m.iter().all(|b| *b == Rgb::splat(0.0))));
     let cfg = TraceConfig {
         max_bounces: 3,
         ..Default::default()
@@ -466,7 +470,7 @@ fn point_light_with_occluders_passes_the_cornell_discrete_crosscheck() {
     let mut s = load_scene("cornell", &[], false).expect("cornell");
     s.point_lights.push(neumann::scene::PointLight {
         position: glam::DVec3::new(0.3, 0.5, 0.2),
-        intensity: [1.0, 2.0, 3.0],
+        intensity: Rgb([1.0, 2.0, 3.0]),
     });
     let mut op_cfg = OperatorConfig::default();
     op_cfg.visibility.rays = 4096;

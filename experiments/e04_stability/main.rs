@@ -54,6 +54,7 @@ use neumann::experiment::{ExperimentArgs, Row, RunDir};
 use neumann::operator::OperatorConfig;
 use neumann::patches::PatchId;
 use neumann::plot::Axes;
+use neumann::radiance::Rgb;
 use neumann::sampling::{Pcg32, RandomStream};
 use neumann::scene::{builtin, Scene, Shape};
 use neumann::stats::accum::Welford;
@@ -107,7 +108,7 @@ impl Config {
                 patches: 24,
                 samples: 2000,
                 albedo: 0.5,
-                intensity: [1.0, 2.0, 3.0],
+                intensity: Rgb::new(1.0, 2.0, 3.0),
                 bounces: 3,
             },
             roulette: RouletteConfig {
@@ -208,14 +209,14 @@ struct TotalStats {
 /// the time is per path.
 fn probe_total(tracer: &Tracer, samples: usize, seed: u64) -> TotalStats {
     let n = tracer.patches.len();
-    let mut bins = vec![[0.0f64; 3]; tracer.cfg.max_bounces + 2];
+    let mut bins = vec![Rgb::ZERO; tracer.cfg.max_bounces + 2];
     let mut stats = PathStats::default();
     let mut total = Welford::new();
     let t0 = Instant::now();
     for s in 0..samples {
         let i = s % n;
         let mut rng = Pcg32::for_item(seed, i as u64, s as u64);
-        bins.iter_mut().for_each(|b| *b = [0.0; 3]);
+        bins.iter_mut().for_each(|b| *b = Rgb::ZERO);
         let v = tracer.uniform_point_on_patch(PatchId(i as u32), &mut rng);
         tracer.trace_from(v, &mut rng, &mut bins, &mut stats);
         total.push(bins.iter().map(|b| b[0]).sum());

@@ -8,6 +8,7 @@ use neumann::experiment::RunDir;
 use neumann::operator::OperatorConfig;
 use neumann::patches::Discretisation;
 use neumann::plot::{line_chart, Axes, Series};
+use neumann::radiance::Rgb;
 use neumann::run::prepare;
 use neumann::scene::{builtin, PointLight};
 use neumann::solve::{bounce_terms_with_direct, Solver};
@@ -26,7 +27,7 @@ pub struct PointLightConfig {
     /// Albedo of the walls.
     pub albedo: f64,
     /// Intensity of the light at the centre, W/sr.
-    pub intensity: [f64; 3],
+    pub intensity: Rgb,
     /// Bounces binned.
     pub bounces: usize,
 }

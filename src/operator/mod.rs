@@ -23,6 +23,7 @@ pub mod visibility;
 pub use transport::{assemble_transport, AssemblyStats, OperatorConfig, TransportMatrix};
 
 use crate::patches::PatchSet;
+use crate::radiance::{Rgb, CHANNELS};
 use nalgebra::DMatrix;
 
 /// K = R∘T for three colour channels.
@@ -31,7 +32,7 @@ pub struct Operator {
     /// Transport T, the form factors.
     t: TransportMatrix,
     /// Reflection R: albedo ρᵢ per patch and channel.
-    rho: Vec<[f64; 3]>,
+    rho: Vec<Rgb>,
     /// Patch areas Aᵢ (for reciprocity, shooting and area-weighted norms).
     area: Vec<f64>,
 }
@@ -63,11 +64,11 @@ impl MemoryNeed {
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct SpectralRadius {
     /// Best estimate per channel.
-    pub estimate: [f64; 3],
+    pub estimate: Rgb,
     /// Collatz–Wielandt lower bound per channel: min over i of (Kx)ᵢ/xᵢ.
-    pub lower: [f64; 3],
+    pub lower: Rgb,
     /// Collatz–Wielandt upper bound per channel: max over i of (Kx)ᵢ/xᵢ.
-    pub upper: [f64; 3],
+    pub upper: Rgb,
     /// Power iterations used.
     pub iterations: usize,
 }
@@ -104,7 +105,7 @@ impl Operator {
     ///
     /// # Panics
     /// If `rho` or `area` does not have one entry per row of `t`.
-    pub fn from_parts(t: TransportMatrix, rho: Vec<[f64; 3]>, area: Vec<f64>) -> Self {
+    pub fn from_parts(t: TransportMatrix, rho: Vec<Rgb>, area: Vec<f64>) -> Self {
         assert_eq!(rho.len(), t.len(), "one albedo per patch");
         assert_eq!(area.len(), t.len(), "one area per patch");
         Operator { t, rho, area }
@@ -134,7 +135,7 @@ impl Operator {
     }
 
     /// Albedo ρᵢ of patch i, per channel.
-    pub fn albedo(&self, i: usize) -> [f64; 3] {
+    pub fn albedo(&self, i: usize) -> Rgb {
         self.rho[i]
     }
 
@@ -181,34 +182,30 @@ impl Operator {
 
     /// One Gauss–Seidel sweep in place, patches in index order:
     /// xᵢ ← Leᵢ + ρᵢ Σⱼ Fᵢⱼ xⱼ, each row reading the values already updated.
-    pub fn gauss_seidel_sweep(&self, le: &[[f64; 3]], x: &mut [[f64; 3]]) {
+    pub fn gauss_seidel_sweep(&self, le: &[Rgb], x: &mut [Rgb]) {
         for i in 0..self.len() {
             let row = self.t.row(i);
-            let mut s = [0.0; 3];
+            let mut s = Rgb::ZERO;
             for (f, xj) in row.iter().zip(x.iter()) {
                 s[0] += f * xj[0];
                 s[1] += f * xj[1];
                 s[2] += f * xj[2];
             }
-            for c in 0..3 {
-                x[i][c] = le[i][c] + self.rho[i][c] * s[c];
-            }
+            x[i] = le[i] + self.rho[i] * s;
         }
     }
 
     /// A Southwell shot (progressive refinement): patch i shoots the unshot
     /// radiance `unshot`, adding ρⱼ Fⱼᵢ Uᵢ to both xⱼ and uⱼ. Fⱼᵢ comes from
     /// reciprocity, Fⱼᵢ = Aᵢ Fᵢⱼ / Aⱼ, so the shot reads row i contiguously.
-    pub fn shoot(&self, i: usize, unshot: [f64; 3], x: &mut [[f64; 3]], u: &mut [[f64; 3]]) {
+    pub fn shoot(&self, i: usize, unshot: Rgb, x: &mut [Rgb], u: &mut [Rgb]) {
         let a_i = self.area[i];
         for (j, &f) in self.t.row(i).iter().enumerate() {
             if f != 0.0 {
                 let fji = a_i * f / self.area[j];
-                for c in 0..3 {
-                    let d = self.rho[j][c] * fji * unshot[c];
-                    x[j][c] += d;
-                    u[j][c] += d;
-                }
+                let d = self.rho[j] * fji * unshot;
+                x[j] += d;
+                u[j] += d;
             }
         }
     }
@@ -248,12 +245,10 @@ impl Operator {
     }
 
     /// y = K x = R (T x), DESIGN (3): (K x)ᵢ = ρᵢ Σⱼ Fᵢⱼ xⱼ.
-    pub fn apply_k(&self, x: &[[f64; 3]], y: &mut [[f64; 3]]) {
+    pub fn apply_k(&self, x: &[Rgb], y: &mut [Rgb]) {
         self.t.apply(x, y);
         for (yi, r) in y.iter_mut().zip(&self.rho) {
-            for c in 0..3 {
-                yi[c] *= r[c];
-            }
+            *yi *= *r;
         }
     }
 
@@ -278,22 +273,22 @@ impl Operator {
     /// or after `max_iterations`.
     pub fn spectral_radius(&self, rel_tol: f64, max_iterations: usize) -> SpectralRadius {
         let n = self.len();
-        let mut x = vec![[1.0f64; 3]; n];
-        let mut y = vec![[0.0f64; 3]; n];
+        let mut x = vec![Rgb::ONE; n];
+        let mut y = vec![Rgb::ZERO; n];
         let mut out = SpectralRadius {
-            estimate: [0.0; 3],
-            lower: [0.0; 3],
-            upper: [f64::INFINITY; 3],
+            estimate: Rgb::ZERO,
+            lower: Rgb::ZERO,
+            upper: Rgb::splat(f64::INFINITY),
             iterations: 0,
         };
         if n == 0 {
-            out.upper = [0.0; 3];
+            out.upper = Rgb::ZERO;
             return out;
         }
         for it in 1..=max_iterations.max(1) {
             self.apply_k(&x, &mut y);
             let mut done = true;
-            for c in 0..3 {
+            for c in 0..CHANNELS {
                 let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
                 let (mut num, mut den) = (0.0, 0.0);
                 for i in 0..n {
@@ -330,7 +325,7 @@ impl Operator {
             // eigenvalue ρ + 1, and primitive even when K is periodic, as
             // for two plates that only see each other); normalise each
             // channel by its max to avoid under/overflow.
-            for c in 0..3 {
+            for c in 0..CHANNELS {
                 let m = (0..n).map(|i| y[i][c] + x[i][c]).fold(0.0, f64::max);
                 for i in 0..n {
                     x[i][c] = if m > 0.0 {
@@ -359,7 +354,9 @@ mod tests {
         let g = [[0.0, 0.3, 0.4], [0.3, 0.0, 0.8], [0.4, 0.8, 0.0]];
         let data = (0..9).map(|k| g[k / 3][k % 3] / area[k / 3]).collect();
         let t = TransportMatrix::from_row_major(3, data);
-        let rho = vec![[0.5, 0.6, 0.7], [0.8, 0.1, 0.2], [0.3, 0.9, 0.4]];
+        let rho = [[0.5, 0.6, 0.7], [0.8, 0.1, 0.2], [0.3, 0.9, 0.4]]
+            .map(Rgb)
+            .to_vec();
         Operator::from_parts(t, rho, area)
     }
 
@@ -369,14 +366,14 @@ mod tests {
         // the shot reads row i and reciprocity, so equality is to rounding.
         let op = three_patches();
         for i in 0..3 {
-            let mut e = vec![[0.0; 3]; 3];
-            e[i] = [1.0; 3];
-            let mut ke = vec![[0.0; 3]; 3];
+            let mut e = vec![Rgb::ZERO; 3];
+            e[i] = Rgb::ONE;
+            let mut ke = vec![Rgb::ZERO; 3];
             op.apply_k(&e, &mut ke);
-            let (mut x, mut u) = (vec![[0.0; 3]; 3], vec![[0.0; 3]; 3]);
-            op.shoot(i, [1.0; 3], &mut x, &mut u);
+            let (mut x, mut u) = (vec![Rgb::ZERO; 3], vec![Rgb::ZERO; 3]);
+            op.shoot(i, Rgb::ONE, &mut x, &mut u);
             for j in 0..3 {
-                for c in 0..3 {
+                for c in 0..CHANNELS {
                     // Float bound: one product and one division, 4 ulps.
                     assert!(
                         (x[j][c] - ke[j][c]).abs() <= 4.0 * f64::EPSILON,
@@ -393,12 +390,12 @@ mod tests {
         // Row 0 sees the old x, row 1 the new x₀: x₀ = Le₀ + ρ₀ F₀₁ x₁,
         // x₁ = Le₁ + ρ₁ F₁₀ x₀(new).
         let t = TransportMatrix::from_row_major(2, vec![0.0, 1.0, 1.0, 0.0]);
-        let op = Operator::from_parts(t, vec![[0.5; 3], [0.25; 3]], vec![1.0, 1.0]);
-        let le = vec![[1.0; 3], [0.0; 3]];
-        let mut x = vec![[0.0; 3], [2.0; 3]];
+        let op = Operator::from_parts(t, vec![Rgb::splat(0.5), Rgb::splat(0.25)], vec![1.0, 1.0]);
+        let le = vec![Rgb::ONE, Rgb::ZERO];
+        let mut x = vec![Rgb::ZERO, Rgb::splat(2.0)];
         op.gauss_seidel_sweep(&le, &mut x);
-        assert_eq!(x[0], [2.0; 3]);
-        assert_eq!(x[1], [0.5; 3]);
+        assert_eq!(x[0], Rgb([2.0; 3]));
+        assert_eq!(x[1], Rgb([0.5; 3]));
     }
 
     #[test]
@@ -420,7 +417,7 @@ mod tests {
     #[test]
     fn matrix_market_lists_the_nonzero_factors() {
         let t = TransportMatrix::from_row_major(2, vec![0.0, 0.25, 0.5, 0.0]);
-        let op = Operator::from_parts(t, vec![[1.0; 3]; 2], vec![1.0, 1.0]);
+        let op = Operator::from_parts(t, vec![Rgb::ONE; 2], vec![1.0, 1.0]);
         let mut out = Vec::new();
         op.write_matrix_market(&mut out).expect("write to a Vec");
         let text = String::from_utf8(out).expect("UTF-8");
@@ -436,9 +433,9 @@ mod tests {
         // T = [[0, 1], [1, 0]] (two patches seeing only each other), ρ = 0.5, 0.8:
         // K = [[0, .5], [.8, 0]], eigenvalues ±√0.4.
         let t = TransportMatrix::from_row_major(2, vec![0.0, 1.0, 1.0, 0.0]);
-        let op = Operator::from_parts(t, vec![[0.5; 3], [0.8; 3]], vec![1.0, 1.0]);
+        let op = Operator::from_parts(t, vec![Rgb::splat(0.5), Rgb::splat(0.8)], vec![1.0, 1.0]);
         let s = op.spectral_radius(1e-12, 10_000);
-        for c in 0..3 {
+        for c in 0..CHANNELS {
             assert!(s.lower[c] <= 0.4f64.sqrt() + 1e-12 && s.upper[c] >= 0.4f64.sqrt() - 1e-12);
             assert!((s.estimate[c] - 0.4f64.sqrt()).abs() < 1e-9, "{:?}", s);
         }

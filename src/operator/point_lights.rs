@@ -11,6 +11,7 @@
 
 use super::visibility::{classify, occluders_of, ShaftClass};
 use crate::patches::PatchSet;
+use crate::radiance::Rgb;
 use crate::sampling::{Pcg32, RandomStream};
 use crate::scene::Scene;
 use glam::DVec3;
@@ -42,8 +43,8 @@ pub fn direct_from_point_lights(
     patches: &PatchSet,
     samples: usize,
     seed: u64,
-) -> Vec<[f64; 3]> {
-    let mut out = vec![[0.0; 3]; patches.len()];
+) -> Vec<Rgb> {
+    let mut out = vec![Rgb::ZERO; patches.len()];
     if scene.point_lights.is_empty() {
         return out;
     }
@@ -97,7 +98,7 @@ pub fn direct_from_point_lights(
                     0.0
                 }
             };
-            for (c, o) in out[i].iter_mut().enumerate() {
+            for (c, o) in out[i].0.iter_mut().enumerate() {
                 *o += p.albedo[c] / PI * light.intensity[c] * omega * visible / p.area;
             }
         }

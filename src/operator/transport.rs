@@ -17,6 +17,7 @@ use super::visibility::{
 };
 use crate::patches::PatchSet;
 use crate::progress::progress_bar;
+use crate::radiance::Rgb;
 use crate::sampling::{Pcg32, RandomStream};
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -152,7 +153,7 @@ impl TransportMatrix {
     }
 
     /// y = T x for three channels at once, x and y of length N (parallel over rows).
-    pub fn apply(&self, x: &[[f64; 3]], y: &mut [[f64; 3]]) {
+    pub fn apply(&self, x: &[Rgb], y: &mut [Rgb]) {
         y.par_iter_mut().enumerate().for_each(|(i, yi)| {
             let row = self.row(i);
             let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
@@ -161,7 +162,7 @@ impl TransportMatrix {
                 b += f * xj[1];
                 c += f * xj[2];
             }
-            *yi = [a, b, c];
+            *yi = Rgb::new(a, b, c);
         });
     }
 
@@ -325,7 +326,7 @@ pub fn assemble_transport(
                             let mut rng = Pcg32::for_item(cfg.seed, i as u64, j as u64);
                             let a = (pi.vertices(), pi.normal);
                             let b = (pj.vertices(), pj.normal);
-                            let emits = |e: [f64; 3]| e.iter().any(|&x| x > 0.0);
+                            let emits = |e: Rgb| e.iter().any(|&x| x > 0.0);
                             let rays = if emits(pi.emission) || emits(pj.emission) {
                                 cfg.visibility.rays * cfg.visibility.emitter_boost.max(1)
                             } else {

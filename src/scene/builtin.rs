@@ -15,6 +15,7 @@
 
 use super::{box_quads, Camera, Material, MaterialId, Scene, Shape, Surface};
 use crate::error::{Error, Result};
+use crate::radiance::Rgb;
 use glam::DVec3;
 
 /// The built-in scenes.
@@ -31,13 +32,13 @@ pub enum Builtin {
 }
 
 /// Albedo of Mitsuba's `white` material.
-pub const CORNELL_WHITE: [f64; 3] = [0.885809, 0.698859, 0.666422];
+pub const CORNELL_WHITE: Rgb = Rgb([0.885809, 0.698859, 0.666422]);
 /// Albedo of Mitsuba's `red` material.
-pub const CORNELL_RED: [f64; 3] = [0.570068, 0.0430135, 0.0443706];
+pub const CORNELL_RED: Rgb = Rgb([0.570068, 0.0430135, 0.0443706]);
 /// Albedo of Mitsuba's `green` material.
-pub const CORNELL_GREEN: [f64; 3] = [0.105421, 0.37798, 0.076425];
+pub const CORNELL_GREEN: Rgb = Rgb([0.105421, 0.37798, 0.076425]);
 /// Radiance of the Cornell box light.
-pub const CORNELL_LIGHT: [f64; 3] = [18.387, 13.9873, 6.75357];
+pub const CORNELL_LIGHT: Rgb = Rgb([18.387, 13.9873, 6.75357]);
 
 impl Builtin {
     /// Names accepted on the command line.
@@ -76,8 +77,8 @@ impl Builtin {
     /// Builds the scene with `key=value` parameters applied.
     pub fn build(self, params: &[(String, String)]) -> Result<Scene> {
         let source = format!("builtin:{}", self.name());
-        let mut albedo = [0.5; 3];
-        let mut emission = [1.0; 3];
+        let mut albedo = Rgb::splat(0.5);
+        let mut emission = Rgb::ONE;
         for (key, value) in params {
             let allowed: Vec<&str> = self.parameters().iter().map(|p| p.0).collect();
             let target = match key.as_str() {
@@ -115,7 +116,7 @@ impl Builtin {
 }
 
 /// Parses `0.5` or `[0.1, 0.2, 0.3]`.
-pub fn parse_rgb(s: &str) -> Option<[f64; 3]> {
+pub fn parse_rgb(s: &str) -> Option<Rgb> {
     let t = s.trim();
     if let Some(inner) = t.strip_prefix('[').and_then(|r| r.strip_suffix(']')) {
         let parts: Vec<f64> = inner
@@ -123,13 +124,13 @@ pub fn parse_rgb(s: &str) -> Option<[f64; 3]> {
             .map(|p| p.trim().parse::<f64>())
             .collect::<Result<_, _>>()
             .ok()?;
-        (parts.len() == 3).then(|| [parts[0], parts[1], parts[2]])
+        (parts.len() == 3).then(|| Rgb::new(parts[0], parts[1], parts[2]))
     } else {
-        t.parse::<f64>().ok().map(|x| [x; 3])
+        t.parse::<f64>().ok().map(Rgb::splat)
     }
 }
 
-fn material(name: &str, albedo: [f64; 3], emission: [f64; 3]) -> Material {
+fn material(name: &str, albedo: Rgb, emission: Rgb) -> Material {
     Material {
         name: name.into(),
         albedo,
@@ -220,9 +221,9 @@ pub fn cornell() -> Scene {
     Scene {
         source: "builtin:cornell".into(),
         materials: vec![
-            material("white", CORNELL_WHITE, [0.0; 3]),
-            material("red", CORNELL_RED, [0.0; 3]),
-            material("green", CORNELL_GREEN, [0.0; 3]),
+            material("white", CORNELL_WHITE, Rgb::ZERO),
+            material("red", CORNELL_RED, Rgb::ZERO),
+            material("green", CORNELL_GREEN, Rgb::ZERO),
             material("light", CORNELL_WHITE, CORNELL_LIGHT),
         ],
         surfaces,
@@ -232,7 +233,8 @@ pub fn cornell() -> Scene {
 }
 
 /// The closed cube [-1,1]³ with inward-facing walls.
-pub fn furnace(albedo: [f64; 3], emission: [f64; 3]) -> Scene {
+pub fn furnace(albedo: impl Into<Rgb>, emission: impl Into<Rgb>) -> Scene {
+    let (albedo, emission) = (albedo.into(), emission.into());
     const NAMES: [&str; 6] = ["front", "back", "right", "left", "ceiling", "floor"];
     let identity = [
         [1.0, 0.0, 0.0, 0.0],
@@ -270,12 +272,13 @@ pub fn furnace(albedo: [f64; 3], emission: [f64; 3]) -> Scene {
 }
 
 /// Two parallel unit squares facing each other at distance 1.
-pub fn plates(albedo: [f64; 3], emission: [f64; 3]) -> Scene {
+pub fn plates(albedo: impl Into<Rgb>, emission: impl Into<Rgb>) -> Scene {
+    let (albedo, emission) = (albedo.into(), emission.into());
     Scene {
         source: "builtin:plates".into(),
         materials: vec![
             material("emitter", albedo, emission),
-            material("receiver", albedo, [0.0; 3]),
+            material("receiver", albedo, Rgb::ZERO),
         ],
         surfaces: vec![
             quad(
@@ -299,12 +302,13 @@ pub fn plates(albedo: [f64; 3], emission: [f64; 3]) -> Scene {
 }
 
 /// Two unit squares at a right angle sharing the edge x = z = 0.
-pub fn corner(albedo: [f64; 3], emission: [f64; 3]) -> Scene {
+pub fn corner(albedo: impl Into<Rgb>, emission: impl Into<Rgb>) -> Scene {
+    let (albedo, emission) = (albedo.into(), emission.into());
     Scene {
         source: "builtin:corner".into(),
         materials: vec![
             material("emitter", albedo, emission),
-            material("receiver", albedo, [0.0; 3]),
+            material("receiver", albedo, Rgb::ZERO),
         ],
         surfaces: vec![
             quad(
@@ -340,7 +344,7 @@ mod tests {
 
     #[test]
     fn furnace_walls_face_inward() {
-        let s = furnace([0.5; 3], [1.0; 3]);
+        let s = furnace([0.5; 3], Rgb::ONE);
         for surf in &s.surfaces {
             let n = surf.shape.try_normal().unwrap();
             let c = surf.shape.corners().iter().sum::<DVec3>() / 4.0;
@@ -354,7 +358,7 @@ mod tests {
         let s = Builtin::Furnace
             .build(&[("albedo".into(), "[0.9, 0.8, 0.7]".into())])
             .unwrap();
-        assert_eq!(s.materials[0].albedo, [0.9, 0.8, 0.7]);
+        assert_eq!(s.materials[0].albedo, Rgb([0.9, 0.8, 0.7]));
         let e = Builtin::Furnace
             .build(&[("albedox".into(), "0.9".into())])
             .unwrap_err()

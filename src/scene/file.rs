@@ -126,8 +126,11 @@ impl Reader<'_> {
                 self.check_keys(m, &MATERIAL_KEYS, &at)?;
                 materials.push(Material {
                     name: name.clone(),
-                    albedo: self.opt_vec3(m, "albedo", &at)?.unwrap_or([0.5; 3]),
-                    emission: self.opt_vec3(m, "emission", &at)?.unwrap_or([0.0; 3]),
+                    albedo: self.opt_vec3(m, "albedo", &at)?.unwrap_or([0.5; 3]).into(),
+                    emission: self
+                        .opt_vec3(m, "emission", &at)?
+                        .unwrap_or([0.0; 3])
+                        .into(),
                 });
             }
         }
@@ -213,7 +216,7 @@ impl Reader<'_> {
             }
             point_lights.push(super::PointLight {
                 position: self.req_vec3(l, "position", &at)?.into(),
-                intensity,
+                intensity: intensity.into(),
             });
         }
         let camera = match t.get("camera") {
@@ -434,6 +437,7 @@ fn levenshtein(a: &str, b: &str) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::radiance::Rgb;
 
     const GOOD: &str = r#"
 [materials.white]
@@ -460,8 +464,8 @@ size = [0.5, 0.5, 0.5]
         assert_eq!(s.surfaces.len(), 1 + 1 + 6);
         assert_eq!(s.surfaces[0].name, "floor");
         let lamp = &s.materials[s.surfaces[1].material.0 as usize];
-        assert_eq!(lamp.albedo, [0.5; 3]);
-        assert_eq!(lamp.emission, [1.0; 3]);
+        assert_eq!(lamp.albedo, Rgb([0.5; 3]));
+        assert_eq!(lamp.emission, Rgb([1.0; 3]));
         assert!(s.camera.is_none());
         let n = s.surfaces[0].shape.try_normal().unwrap();
         assert!((n - DVec3::Y).length() < 1e-12, "front of the floor is +y");
@@ -521,7 +525,7 @@ size = [0.5, 0.5, 0.5]
             format!("{GOOD}\n[[point_light]]\nposition = [0, 0.5, 0]\nintensity = [1, 2, 3]\n");
         let s = parse_scene(&text, "f.toml").unwrap();
         assert_eq!(s.point_lights.len(), 1);
-        assert_eq!(s.point_lights[0].intensity, [1.0, 2.0, 3.0]);
+        assert_eq!(s.point_lights[0].intensity, Rgb([1.0, 2.0, 3.0]));
         let e = parse_scene(&text.replace("[1, 2, 3]", "[1, -2, 3]"), "f.toml")
             .unwrap_err()
             .to_string();

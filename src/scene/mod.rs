@@ -11,6 +11,7 @@ pub mod builtin;
 pub mod file;
 
 use crate::error::{Error, Result};
+use crate::radiance::Rgb;
 use glam::DVec3;
 
 /// Index of a material in [`Scene::materials`].
@@ -28,9 +29,9 @@ pub struct Material {
     pub name: String,
     /// Diffuse reflectance ρ per channel, 0..=1 (up to any value with
     /// `allow_nonphysical`, for stability experiments).
-    pub albedo: [f64; 3],
+    pub albedo: Rgb,
     /// Emitted radiance Le per channel, W/(m²·sr), ≥ 0.
-    pub emission: [f64; 3],
+    pub emission: Rgb,
 }
 
 /// Planar convex shapes; the front side is the side the normal points to.
@@ -155,7 +156,7 @@ pub struct PointLight {
     /// Position.
     pub position: DVec3,
     /// Radiant intensity per channel, W/sr (power = 4π · intensity).
-    pub intensity: [f64; 3],
+    pub intensity: Rgb,
 }
 
 impl Scene {

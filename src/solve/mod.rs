@@ -24,6 +24,7 @@
 
 use crate::error::{Error, Result};
 use crate::operator::{Operator, SpectralRadius};
+use crate::radiance::{Rgb, CHANNELS};
 use std::time::Instant;
 
 /// The solvers.
@@ -137,9 +138,9 @@ pub struct SolveReport {
     /// The solver used.
     pub solver: Solver,
     /// The solution L (patch-averaged outgoing radiance), per patch and channel.
-    pub total: Vec<[f64; 3]>,
+    pub total: Vec<Rgb>,
     /// Lₖ = Kᵏ Le for k = 0..=bounces.
-    pub bounces: Vec<Vec<[f64; 3]>>,
+    pub bounces: Vec<Vec<Rgb>>,
     /// ‖Le + K x − x‖₂/‖Le‖₂ after each iteration (one entry for LU).
     pub residual_history: Vec<f64>,
     /// Iterations done.
@@ -150,7 +151,7 @@ pub struct SolveReport {
     pub seconds: f64,
 }
 
-fn norm2(x: &[[f64; 3]]) -> f64 {
+fn norm2(x: &[Rgb]) -> f64 {
     x.iter()
         .map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
         .sum::<f64>()
@@ -158,8 +159,8 @@ fn norm2(x: &[[f64; 3]]) -> f64 {
 }
 
 /// ‖Le + K x − x‖₂ / ‖Le‖₂.
-pub fn relative_residual(op: &Operator, le: &[[f64; 3]], x: &[[f64; 3]]) -> f64 {
-    let mut kx = vec![[0.0; 3]; x.len()];
+pub fn relative_residual(op: &Operator, le: &[Rgb], x: &[Rgb]) -> f64 {
+    let mut kx = vec![Rgb::ZERO; x.len()];
     op.apply_k(x, &mut kx);
     let r: f64 = (0..x.len())
         .map(|i| {
@@ -200,10 +201,10 @@ pub fn is_closed_unit_albedo(op: &Operator, tol: f64) -> bool {
 }
 
 /// Lₖ = Kᵏ Le for k = 0..=k_max (DESIGN (4)).
-pub fn bounce_terms(op: &Operator, le: &[[f64; 3]], k_max: usize) -> Vec<Vec<[f64; 3]>> {
+pub fn bounce_terms(op: &Operator, le: &[Rgb], k_max: usize) -> Vec<Vec<Rgb>> {
     let mut terms = vec![le.to_vec()];
     for k in 1..=k_max {
-        let mut next = vec![[0.0; 3]; le.len()];
+        let mut next = vec![Rgb::ZERO; le.len()];
         op.apply_k(&terms[k - 1], &mut next);
         terms.push(next);
     }
@@ -214,19 +215,17 @@ pub fn bounce_terms(op: &Operator, le: &[[f64; 3]], k_max: usize) -> Vec<Vec<[f6
 /// [`crate::operator::point_lights`]): L₀ = Le, L₁ = K Le + E₁, Lₖ = K Lₖ₋₁.
 pub fn bounce_terms_with_direct(
     op: &Operator,
-    le: &[[f64; 3]],
-    direct: &[[f64; 3]],
+    le: &[Rgb],
+    direct: &[Rgb],
     k_max: usize,
-) -> Vec<Vec<[f64; 3]>> {
+) -> Vec<Vec<Rgb>> {
     let mut terms = vec![le.to_vec()];
     for k in 1..=k_max {
-        let mut next = vec![[0.0; 3]; le.len()];
+        let mut next = vec![Rgb::ZERO; le.len()];
         op.apply_k(&terms[k - 1], &mut next);
         if k == 1 {
             for (n, d) in next.iter_mut().zip(direct) {
-                for c in 0..3 {
-                    n[c] += d[c];
-                }
+                *n += *d;
             }
         }
         terms.push(next);
@@ -238,19 +237,15 @@ pub fn bounce_terms_with_direct(
 /// lights); the bounce terms attribute E₁ to bounce 1.
 pub fn solve_with_direct(
     op: &Operator,
-    le: &[[f64; 3]],
-    direct: &[[f64; 3]],
+    le: &[Rgb],
+    direct: &[Rgb],
     sr: &SpectralRadius,
     cfg: &SolveConfig,
 ) -> Result<SolveReport> {
-    if direct.iter().all(|d| *d == [0.0; 3]) {
+    if direct.iter().all(|d| d.is_black()) {
         return solve(op, le, sr, cfg);
     }
-    let source: Vec<[f64; 3]> = le
-        .iter()
-        .zip(direct)
-        .map(|(a, b)| [a[0] + b[0], a[1] + b[1], a[2] + b[2]])
-        .collect();
+    let source: Vec<Rgb> = le.iter().zip(direct).map(|(&a, &b)| a + b).collect();
     let mut report = solve(op, &source, sr, cfg)?;
     report.bounces = bounce_terms_with_direct(op, le, direct, cfg.bounces);
     Ok(report)
@@ -260,7 +255,7 @@ pub fn solve_with_direct(
 /// refuses divergent or singular systems before any iteration.
 pub fn solve(
     op: &Operator,
-    le: &[[f64; 3]],
+    le: &[Rgb],
     sr: &SpectralRadius,
     cfg: &SolveConfig,
 ) -> Result<SolveReport> {
@@ -277,7 +272,7 @@ pub fn solve(
             // S_n = Σ L_k; residual of S_n is exactly ‖L_{n+1}‖/‖Le‖.
             let mut term = le.to_vec();
             let mut sum = le.to_vec();
-            let mut next = vec![[0.0; 3]; n];
+            let mut next = vec![Rgb::ZERO; n];
             bounces.push(term.clone());
             let mut it = 0;
             let mut converged = false;
@@ -290,9 +285,7 @@ pub fn solve(
                 }
                 let r = norm2(&term) / le_norm;
                 for (s, t) in sum.iter_mut().zip(&term) {
-                    for c in 0..3 {
-                        s[c] += t[c];
-                    }
+                    *s += *t;
                 }
                 history.push(r);
                 if r <= cfg.tol {
@@ -304,7 +297,7 @@ pub fn solve(
         }
         Solver::Jacobi => {
             let mut x = le.to_vec();
-            let mut kx = vec![[0.0; 3]; n];
+            let mut kx = vec![Rgb::ZERO; n];
             let mut it = 0;
             let mut converged = false;
             while it < cfg.max_iterations {
@@ -327,9 +320,7 @@ pub fn solve(
                     }
                 }
                 for i in 0..n {
-                    for c in 0..3 {
-                        x[i][c] = le[i][c] + kx[i][c];
-                    }
+                    x[i] = le[i] + kx[i];
                 }
                 it += 1;
             }
@@ -357,8 +348,8 @@ pub fn solve(
         }
         Solver::Southwell => southwell(op, le, cfg, &mut history),
         Solver::Lu => {
-            let mut x = vec![[0.0; 3]; n];
-            for c in 0..3 {
+            let mut x = vec![Rgb::ZERO; n];
+            for c in 0..CHANNELS {
                 let m = op.i_minus_k_matrix(c);
                 let b = nalgebra::DVector::from_iterator(n, le.iter().map(|v| v[c]));
                 let sol = m.lu().solve(&b).ok_or_else(|| {
@@ -399,10 +390,10 @@ pub fn solve(
 /// invariant L = Le + K(L − U) makes the residual ‖K U‖.
 fn southwell(
     op: &Operator,
-    le: &[[f64; 3]],
+    le: &[Rgb],
     cfg: &SolveConfig,
     history: &mut Vec<f64>,
-) -> (Vec<[f64; 3]>, usize, bool) {
+) -> (Vec<Rgb>, usize, bool) {
     let n = op.len();
     let mut x = le.to_vec();
     let mut u = le.to_vec();
@@ -424,11 +415,11 @@ fn southwell(
                 break;
             }
             let ub = u[best];
-            u[best] = [0.0; 3];
+            u[best] = Rgb::ZERO;
             op.shoot(best, ub, &mut x, &mut u);
         }
         it += 1;
-        let mut ku = vec![[0.0; 3]; n];
+        let mut ku = vec![Rgb::ZERO; n];
         op.apply_k(&u, &mut ku);
         let r = norm2(&ku) / le_norm;
         history.push(r);

@@ -8,6 +8,8 @@
 //! one path are correlated (often exactly proportional), the third moments
 //! for the skewness of a mean in any direction (its normal approximation).
 
+use crate::radiance::Rgb;
+
 /// Index of the unordered pair (c, d), c ≤ d, into a packed symmetric 3×3.
 pub const PAIRS: [(usize, usize); 6] = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)];
 /// The unordered triples (c ≤ d ≤ e) of a packed symmetric 3×3×3 tensor.
@@ -45,8 +47,8 @@ pub fn triple_index(c: usize, d: usize, e: usize) -> usize {
 pub struct Moments3 {
     n: u64,
     nonzero: u64,
-    shift: [f64; 3],
-    s1: [f64; 3],
+    shift: Rgb,
+    s1: Rgb,
     s2: [f64; 6],
     s3: [f64; 10],
     max: f64,
@@ -60,7 +62,7 @@ pub struct MomentSummary {
     /// Samples that were not all zero.
     pub nonzero: u64,
     /// Sample mean.
-    pub mean: [f64; 3],
+    pub mean: Rgb,
     /// Sample covariance (divisor n − 1), packed as [`PAIRS`].
     pub cov: [f64; 6],
     /// Third central sample moment (divisor n), packed as [`TRIPLES`].
@@ -72,24 +74,20 @@ pub struct MomentSummary {
 impl Moments3 {
     /// Adds one sample.
     #[inline]
-    pub fn push(&mut self, x: [f64; 3]) {
+    pub fn push(&mut self, x: Rgb) {
         if self.n == 0 {
             self.shift = x;
         }
         self.n += 1;
-        if x != [0.0; 3] {
+        if !x.is_black() {
             self.nonzero += 1;
         }
         self.max = self.max.max(x[0]).max(x[1]).max(x[2]);
-        let y = [
-            x[0] - self.shift[0],
-            x[1] - self.shift[1],
-            x[2] - self.shift[2],
-        ];
-        if y == [0.0; 3] {
+        let y = x - self.shift;
+        if y.is_black() {
             return;
         }
-        for (s, yc) in self.s1.iter_mut().zip(y) {
+        for (s, yc) in self.s1.0.iter_mut().zip(y.0) {
             *s += yc;
         }
         for (s, &(c, d)) in self.s2.iter_mut().zip(PAIRS.iter()) {
@@ -106,8 +104,8 @@ impl Moments3 {
         if self.n == 0 {
             return MomentSummary::default();
         }
-        let ybar = self.s1.map(|s| s / n);
-        let mean = [0, 1, 2].map(|c| self.shift[c] + ybar[c]);
+        let ybar = self.s1 / n;
+        let mean = self.shift + ybar;
         let mut cov = [0.0; 6];
         if self.n > 1 {
             for (v, (&(c, d), s)) in cov.iter_mut().zip(PAIRS.iter().zip(self.s2)) {
@@ -159,15 +157,15 @@ impl MomentSummary {
     }
 
     /// Standard error of each channel's mean.
-    pub fn stderr(&self) -> [f64; 3] {
+    pub fn stderr(&self) -> Rgb {
         let n = self.n as f64;
-        [0, 3, 5].map(|p| {
+        Rgb([0, 3, 5].map(|p| {
             if self.n > 1 {
                 (self.cov[p].max(0.0) / n).sqrt()
             } else {
                 f64::INFINITY
             }
-        })
+        }))
     }
 }
 
@@ -188,7 +186,7 @@ mod tests {
             })
             .collect();
         let mut m = Moments3::default();
-        xs.iter().for_each(|&x| m.push(x));
+        xs.iter().for_each(|&x| m.push(Rgb(x)));
         let s = m.summary();
         let n = xs.len() as f64;
         let mean: [f64; 3] = [0, 1, 2].map(|c| xs.iter().map(|x| x[c]).sum::<f64>() / n);
@@ -216,11 +214,11 @@ mod tests {
     #[test]
     fn constant_data_have_exactly_zero_spread() {
         let mut m = Moments3::default();
-        (0..1000).for_each(|_| m.push([0.1, 0.2, 0.3]));
+        (0..1000).for_each(|_| m.push(Rgb::new(0.1, 0.2, 0.3)));
         let s = m.summary();
         assert_eq!(s.cov, [0.0; 6]);
         assert_eq!(s.m3, [0.0; 10]);
-        assert_eq!(s.stderr(), [0.0; 3]);
+        assert_eq!(s.stderr(), Rgb([0.0; 3]));
         assert_eq!(s.nonzero, 1000);
     }
 }

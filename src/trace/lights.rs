@@ -8,6 +8,7 @@
 //! its "pdf" is the discrete choice probability, and BRDF sampling can never
 //! find it (so it takes no MIS weight).
 
+use crate::radiance::Rgb;
 use crate::sampling::{sample_uniform_planar, Pcg32, RandomStream};
 use crate::scene::{Scene, Shape, SurfaceId};
 use glam::DVec3;
@@ -33,14 +34,14 @@ pub struct LightSample {
     /// `intensity` its radiant intensity.
     pub delta: bool,
     /// Radiant intensity of a point light (W/sr), else 0.
-    pub intensity: [f64; 3],
+    pub intensity: Rgb,
 }
 
 /// The emissive surfaces with their selection probabilities.
 #[derive(Clone, Debug)]
 pub struct LightSampler {
     surfaces: Vec<(SurfaceId, Shape, f64, DVec3)>, // id, shape, area, normal
-    points: Vec<(DVec3, [f64; 3])>,                // position, intensity; after the surfaces
+    points: Vec<(DVec3, Rgb)>,                     // position, intensity; after the surfaces
     cdf: Vec<f64>,
     prob: Vec<f64>,
     /// prob_of[surface] (0 for non-emitters).
@@ -66,7 +67,7 @@ impl LightSampler {
                 power.push(phi);
             }
         }
-        let points: Vec<(DVec3, [f64; 3])> = scene
+        let points: Vec<(DVec3, Rgb)> = scene
             .point_lights
             .iter()
             .filter(|l| l.intensity.iter().sum::<f64>() > 0.0)
@@ -155,7 +156,7 @@ impl LightSampler {
             pdf_area: choice / area,
             pdf_area_given_light: 1.0 / area,
             delta: false,
-            intensity: [0.0; 3],
+            intensity: Rgb::ZERO,
         })
     }
 
@@ -192,9 +193,9 @@ mod tests {
     /// Two area lights of different power (a quad and a triangle), a dark
     /// quad and a point light.
     fn lit_scene() -> Scene {
-        let material = |name: &str, emission: [f64; 3]| Material {
+        let material = |name: &str, emission: Rgb| Material {
             name: name.into(),
-            albedo: [0.5; 3],
+            albedo: Rgb([0.5; 3]),
             emission,
         };
         let surface = |name: &str, shape: Shape, m: u32| Surface {
@@ -205,9 +206,9 @@ mod tests {
         Scene {
             source: "test:lights".into(),
             materials: vec![
-                material("dark", [0.0; 3]),
-                material("warm", [1.0, 0.5, 0.25]),
-                material("hot", [3.0, 0.0, 1.0]),
+                material("dark", Rgb::ZERO),
+                material("warm", Rgb([1.0, 0.5, 0.25])),
+                material("hot", Rgb([3.0, 0.0, 1.0])),
             ],
             surfaces: vec![
                 surface(
@@ -243,7 +244,7 @@ mod tests {
             camera: None,
             point_lights: vec![PointLight {
                 position: DVec3::ZERO,
-                intensity: [0.1, 0.2, 0.05],
+                intensity: Rgb([0.1, 0.2, 0.05]),
             }],
         }
     }

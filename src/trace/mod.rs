@@ -23,6 +23,7 @@ pub mod render;
 
 use crate::accel::{offset_point, Accel};
 use crate::patches::{PatchId, PatchSet};
+use crate::radiance::Rgb;
 use crate::sampling::{
     pdf_cosine_hemisphere, sample_cosine_hemisphere, sample_uniform_hemisphere, Pcg32, RandomStream,
 };
@@ -234,11 +235,9 @@ fn power_heuristic(a: f64, b: f64) -> f64 {
     }
 }
 
-fn add(bins: &mut [[f64; 3]], k: usize, v: [f64; 3]) {
+fn add(bins: &mut [Rgb], k: usize, v: Rgb) {
     let k = k.min(bins.len() - 1);
-    for c in 0..3 {
-        bins[k][c] += v[c];
-    }
+    bins[k] += v;
 }
 
 impl<'a> Tracer<'a> {
@@ -298,13 +297,13 @@ impl<'a> Tracer<'a> {
         &self,
         start: Vertex,
         rng: &mut Pcg32,
-        bins: &mut [[f64; 3]],
+        bins: &mut [Rgb],
         stats: &mut PathStats,
     ) {
         let cfg = &self.cfg;
         let rest = bins.len() - 1;
         let mut v = start;
-        let mut beta = [1.0f64; 3];
+        let mut beta = Rgb::ONE;
         // Emission of the first vertex: bounce 0.
         let le0 = self.patches.patches[v.patch.0 as usize].emission;
         add(bins, 0, le0);
@@ -319,30 +318,17 @@ impl<'a> Tracer<'a> {
                 rest
             };
             let rho = self.patches.patches[v.patch.0 as usize].albedo;
-            if rho == [0.0; 3] {
+            if rho.is_black() {
                 break;
             }
             // Direct light by light sampling.
             if matches!(cfg.strategy, DirectStrategy::Light | DirectStrategy::Mis) {
                 let contrib = self.sample_direct(&v, rho, rng, stats);
-                add(
-                    bins,
-                    bin,
-                    [
-                        beta[0] * contrib[0],
-                        beta[1] * contrib[1],
-                        beta[2] * contrib[2],
-                    ],
-                );
+                add(bins, bin, beta * contrib);
             }
             // Russian roulette before extending the path.
             if depth >= cfg.rr_depth {
-                let q = beta
-                    .iter()
-                    .copied()
-                    .fold(0.0, f64::max)
-                    .min(1.0)
-                    .max(cfg.rr_min_q);
+                let q = beta.max_channel().clamp(0.0, 1.0).max(cfg.rr_min_q);
                 if rng.next_f64() >= q {
                     break;
                 }
@@ -352,9 +338,7 @@ impl<'a> Tracer<'a> {
                     Some(Fault::RouletteNoReweightAt(d)) if d == depth => 1.0,
                     _ => q,
                 };
-                for b in &mut beta {
-                    *b /= q;
-                }
+                beta /= q;
             }
             if depth >= cfg.max_depth {
                 break;
@@ -381,9 +365,7 @@ impl<'a> Tracer<'a> {
                     (d, 1.0, pdf)
                 }
             };
-            for c in 0..3 {
-                beta[c] *= rho[c] * weight;
-            }
+            beta *= rho * weight;
             stats.rays += 1;
             let Some((hit, front, actual)) = self.intersect(&v, dir) else {
                 break;
@@ -395,7 +377,7 @@ impl<'a> Tracer<'a> {
             }
             // Emission found by the BRDF ray: bounce `depth`.
             let le = self.patches.patches[hit.patch.0 as usize].emission;
-            if le != [0.0; 3] {
+            if !le.is_black() {
                 let w = match cfg.strategy {
                     DirectStrategy::Light => 0.0,
                     DirectStrategy::Mis => {
@@ -411,15 +393,7 @@ impl<'a> Tracer<'a> {
                     _ => 1.0,
                 };
                 if w > 0.0 {
-                    add(
-                        bins,
-                        bin,
-                        [
-                            beta[0] * le[0] * w,
-                            beta[1] * le[1] * w,
-                            beta[2] * le[2] * w,
-                        ],
-                    );
+                    add(bins, bin, beta * le * w);
                 }
             }
             v = match cfg.mode {
@@ -431,15 +405,9 @@ impl<'a> Tracer<'a> {
 
     /// Next-event estimate at v of (ρ/π) ∫ Le V cos cos'/r² dA over the
     /// lights, MIS-weighted against cosine sampling when the strategy is Mis.
-    fn sample_direct(
-        &self,
-        v: &Vertex,
-        rho: [f64; 3],
-        rng: &mut Pcg32,
-        stats: &mut PathStats,
-    ) -> [f64; 3] {
+    fn sample_direct(&self, v: &Vertex, rho: Rgb, rng: &mut Pcg32, stats: &mut PathStats) -> Rgb {
         let cfg = &self.cfg;
-        let mut sum = [0.0f64; 3];
+        let mut sum = Rgb::ZERO;
         let m = cfg.light_samples.max(1);
         // One light chosen ∝ power (usize::MAX), or every light in turn.
         let n_lights = if cfg.all_lights { self.lights.len() } else { 1 };
@@ -472,9 +440,7 @@ impl<'a> Tracer<'a> {
                         choice = 1.0;
                     }
                     let g = cos_x / (std::f64::consts::PI * r2) / choice / m as f64;
-                    for c in 0..3 {
-                        sum[c] += rho[c] * ls.intensity[c] * g;
-                    }
+                    sum += rho * ls.intensity * g;
                     continue;
                 }
                 if ls.surface == v.surface {
@@ -511,9 +477,7 @@ impl<'a> Tracer<'a> {
                     1.0
                 };
                 let g = cos_x / std::f64::consts::PI / pdf_sa * w / m as f64;
-                for c in 0..3 {
-                    sum[c] += rho[c] * le[c] * g;
-                }
+                sum += rho * le * g;
             }
         }
         sum

@@ -9,6 +9,7 @@
 
 use super::{PathStats, Tracer};
 use crate::patches::PatchId;
+use crate::radiance::Rgb;
 use crate::sampling::{Pcg32, RandomStream};
 use crate::stats::moments::{MomentSummary, Moments3};
 use rayon::prelude::*;
@@ -21,9 +22,9 @@ pub struct ProbeResult {
     #[serde(skip)]
     pub moments: Vec<Vec<MomentSummary>>,
     /// mean[i][k]: estimate of bounce k on patch i; k = K+1 is `rest`.
-    pub mean: Vec<Vec<[f64; 3]>>,
+    pub mean: Vec<Vec<Rgb>>,
     /// Standard error of each mean.
-    pub stderr: Vec<Vec<[f64; 3]>>,
+    pub stderr: Vec<Vec<Rgb>>,
     /// nonzero[i][k]: samples of patch i with a non-zero bounce-k contribution
     /// (the z-test needs enough of them for its normal approximation).
     pub nonzero: Vec<Vec<u32>>,
@@ -46,11 +47,11 @@ pub fn probe_patches(tracer: &Tracer, samples: usize, progress: bool) -> ProbeRe
         .into_par_iter()
         .map(|i| {
             let mut acc = vec![Moments3::default(); nb];
-            let mut bins = vec![[0.0f64; 3]; nb];
+            let mut bins = vec![Rgb::ZERO; nb];
             let mut stats = PathStats::default();
             for s in 0..samples {
                 let mut rng = Pcg32::for_item(tracer.cfg.seed, i as u64, s as u64);
-                bins.iter_mut().for_each(|b| *b = [0.0; 3]);
+                bins.iter_mut().for_each(|b| *b = Rgb::ZERO);
                 let v = tracer.uniform_point_on_patch(PatchId(i as u32), &mut rng);
                 tracer.trace_from(v, &mut rng, &mut bins, &mut stats);
                 for (a, b) in acc.iter_mut().zip(&bins) {

@@ -7,6 +7,7 @@
 
 use super::{Mode, PathStats, Tracer};
 use crate::camera::{Image, RayGen};
+use crate::radiance::{Rgb, CHANNELS};
 use crate::sampling::{Pcg32, RandomStream};
 use crate::scene::{Camera, SurfaceId};
 use crate::stats::accum::{stderr_of_mean, PowerSums, Welford};
@@ -64,7 +65,7 @@ pub fn render_paired(
     tracer: &Tracer,
     cam: &Camera,
     spp: usize,
-    op: &[Vec<[f64; 3]>],
+    op: &[Vec<Rgb>],
     progress: bool,
 ) -> (RenderResult, Vec<ImageCheck>) {
     render_impl(tracer, cam, spp, Some(op), progress)
@@ -74,7 +75,7 @@ fn render_impl(
     tracer: &Tracer,
     cam: &Camera,
     spp: usize,
-    op: Option<&[Vec<[f64; 3]>]>,
+    op: Option<&[Vec<Rgb>]>,
     progress: bool,
 ) -> (RenderResult, Vec<ImageCheck>) {
     let start = std::time::Instant::now();
@@ -103,7 +104,7 @@ fn render_impl(
             let mut tot = vec![[0.0f32; 3]; w];
             let mut tot_se = vec![[0.0f32; 3]; w];
             let mut stats = PathStats::default();
-            let mut bins = vec![[0.0f64; 3]; nb];
+            let mut bins = vec![Rgb::ZERO; nb];
             // z per pixel and bounce (channel 0..3 flattened), NaN when untestable.
             let mut zs = vec![f64::NAN; w * n_op * 3];
             for x in 0..w {
@@ -124,7 +125,7 @@ fn render_impl(
                         (rng.next_f64(), rng.next_f64())
                     };
                     let (o, d) = gen.ray(x as f64 + jx, y as f64 + jy);
-                    bins.iter_mut().for_each(|b| *b = [0.0; 3]);
+                    bins.iter_mut().for_each(|b| *b = Rgb::ZERO);
                     stats.rays += 1;
                     let mut seen: Option<usize> = None;
                     if let Some(hit) = tracer.accel.closest_hit(
@@ -155,30 +156,30 @@ fn render_impl(
                     // Sums and sums of squares of the bins and the total
                     // (PowerSums: f64 keeps the cancellation harmless at
                     // these magnitudes), Welford for the paired differences.
-                    let mut t = [0.0f64; 3];
+                    let mut t = Rgb::ZERO;
                     for k in 0..nb {
-                        for c in 0..3 {
+                        for c in 0..CHANNELS {
                             sums[k][c].push(bins[k][c]);
                             t[c] += bins[k][c];
                         }
                     }
-                    for c in 0..3 {
+                    for c in 0..CHANNELS {
                         tot_sums[c].push(t[c]);
                     }
                     if let Some(op) = op {
                         for k in 0..n_op {
-                            if bins[k] != [0.0; 3] {
+                            if !bins[k].is_black() {
                                 events[k] += 1;
                             }
-                            let o = seen.map_or([0.0; 3], |p| op[k][p]);
-                            for c in 0..3 {
+                            let o = seen.map_or(Rgb::ZERO, |p| op[k][p]);
+                            for c in 0..CHANNELS {
                                 diff[k][c].push(bins[k][c] - o[c]);
                             }
                         }
                     }
                 }
                 for k in 0..n_op {
-                    for c in 0..3 {
+                    for c in 0..CHANNELS {
                         let se = diff[k][c].stderr();
                         // Too few contributing samples: the mean is far from
                         // normal (see crate::verify::MIN_EVENTS); untested.

@@ -11,6 +11,7 @@
 use super::{cross_check, CrossCheckReport, Outcome, VerdictConfig};
 use crate::operator::OperatorConfig;
 use crate::patches::Discretisation;
+use crate::radiance::Rgb;
 use crate::run::{prepare, Prepared};
 use crate::scene::Scene;
 use crate::solve::{bounce_terms_with_direct, Solver};
@@ -88,7 +89,7 @@ pub struct CrossCheckRun {
     /// Scene, patches and operator.
     pub prep: Prepared,
     /// Operator terms Lₖ, k = 0..=bounces.
-    pub terms: Vec<Vec<[f64; 3]>>,
+    pub terms: Vec<Vec<Rgb>>,
     /// The tracer's estimates.
     pub mc: ProbeResult,
     /// The verdict.

@@ -45,6 +45,7 @@
 //! bounce fails and one was tested, fails when any bounce fails, and is
 //! untestable otherwise.
 
+use crate::radiance::{Rgb, CHANNELS};
 use crate::stats::dist::{chi2_upper, sidak_per_test};
 pub use crate::stats::dist::{gamma_q, normal_quantile_upper, normal_upper_tail, sidak_z};
 use crate::stats::moments::MomentSummary;
@@ -172,11 +173,11 @@ pub struct PatchCheck {
     /// Patch index.
     pub id: usize,
     /// Operator's Lₖ per k.
-    pub operator: Vec<[f64; 3]>,
+    pub operator: Vec<Rgb>,
     /// Tracer's mean per k.
-    pub mc_mean: Vec<[f64; 3]>,
+    pub mc_mean: Vec<Rgb>,
     /// Tracer's standard error per k.
-    pub mc_stderr: Vec<[f64; 3]>,
+    pub mc_stderr: Vec<Rgb>,
     /// Paths that contributed to each k.
     pub mc_events: Vec<u32>,
     /// Per-patch T² per k (null where nothing was tested).
@@ -263,7 +264,7 @@ struct PatchTest {
 const NULL_EIGEN: f64 = 1e-12;
 
 /// Tests one patch's mean against the operator at one bounce (V1–V4).
-fn test_patch(m: &MomentSummary, o: [f64; 3], cfg: &VerdictConfig) -> PatchTest {
+fn test_patch(m: &MomentSummary, o: Rgb, cfg: &VerdictConfig) -> PatchTest {
     let n = m.n as f64;
     let d = Vector3::new(m.mean[0] - o[0], m.mean[1] - o[1], m.mean[2] - o[2]);
     let mut out = PatchTest {
@@ -345,7 +346,7 @@ fn test_patch(m: &MomentSummary, o: [f64; 3], cfg: &VerdictConfig) -> PatchTest 
 /// Compares operator bounce terms `op[k][i]` (k = 0..=K) with a probe.
 /// `bounces_checked` lists which k enter the verdict (others are reported).
 pub fn cross_check(
-    op: &[Vec<[f64; 3]>],
+    op: &[Vec<Rgb>],
     mc: &ProbeResult,
     mode: Mode,
     cfg: &VerdictConfig,
@@ -510,10 +511,10 @@ fn median(v: &[f64]) -> Option<f64> {
 
 /// Σ|mc − op|/Σ|op| and the noise-debiased relative L2 difference at bounce k.
 #[allow(clippy::needless_range_loop)] // three channels indexed alike in three arrays
-fn relative_differences(op_k: &[[f64; 3]], mc: &ProbeResult, k: usize) -> (f64, f64) {
+fn relative_differences(op_k: &[Rgb], mc: &ProbeResult, k: usize) -> (f64, f64) {
     let (mut sum_diff, mut sum_op, mut sq_excess, mut sq_op) = (0.0, 0.0, 0.0, 0.0);
     for (i, o) in op_k.iter().enumerate() {
-        for c in 0..3 {
+        for c in 0..CHANNELS {
             let (m, s) = (mc.mean[i][k][c], mc.stderr[i][k][c]);
             sum_diff += (m - o[c]).abs();
             sum_op += o[c].abs();
@@ -538,7 +539,7 @@ mod tests {
     use super::*;
     use crate::stats::moments::Moments3;
 
-    fn summary(xs: &[[f64; 3]]) -> MomentSummary {
+    fn summary(xs: &[Rgb]) -> MomentSummary {
         let mut m = Moments3::default();
         xs.iter().for_each(|&x| m.push(x));
         m.summary()
@@ -548,10 +549,10 @@ mod tests {
     fn proportional_channels_count_once_and_exact_directions_are_compared() {
         // x = s·(1, 2, 3): rank 1. The operator on the line passes with one
         // dof; off the line it is a never-reached part.
-        let xs: Vec<[f64; 3]> = (0..1000)
+        let xs: Vec<Rgb> = (0..1000)
             .map(|i| {
                 let s = 1.0 + ((i * 7919) % 1000) as f64 / 1000.0;
-                [s, 2.0 * s, 3.0 * s]
+                Rgb::new(s, 2.0 * s, 3.0 * s)
             })
             .collect();
         let m = summary(&xs);
@@ -562,7 +563,7 @@ mod tests {
         assert!(t.unreached.is_none());
         let t = test_patch(
             &m,
-            [mean[0] * 1.01, mean[1], mean[2]],
+            Rgb::new(mean[0] * 1.01, mean[1], mean[2]),
             &VerdictConfig::default(),
         );
         assert!(t.unreached.is_some());
@@ -570,11 +571,11 @@ mod tests {
 
     #[test]
     fn a_single_event_is_too_skewed_to_test() {
-        let mut xs = vec![[0.0; 3]; 10_000];
-        xs[17] = [5.0, 4.0, 3.0];
-        xs[18] = [1e-3, 2e-3, 3e-3];
+        let mut xs = vec![Rgb::ZERO; 10_000];
+        xs[17] = Rgb([5.0, 4.0, 3.0]);
+        xs[18] = Rgb([1e-3, 2e-3, 3e-3]);
         let m = summary(&xs);
-        let t = test_patch(&m, [1e-4, 1e-4, 1e-4], &VerdictConfig::default());
+        let t = test_patch(&m, Rgb([1e-4, 1e-4, 1e-4]), &VerdictConfig::default());
         assert_eq!(t.r, 0);
         assert!(!t.skewed.is_empty());
     }

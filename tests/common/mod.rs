@@ -5,6 +5,7 @@
 use neumann::operator::form_factor::FormFactorConfig;
 use neumann::operator::{assemble_transport, Operator, OperatorConfig, TransportMatrix};
 use neumann::patches::{discretise, Discretisation, PatchSet};
+use neumann::radiance::Rgb;
 use neumann::scene::{load_scene, Scene};
 use std::path::Path;
 use std::process::Command;
@@ -102,7 +103,7 @@ impl Assembled {
     }
 
     /// Emission Le per patch.
-    pub fn le(&self) -> Vec<[f64; 3]> {
+    pub fn le(&self) -> Vec<Rgb> {
         self.patches.patches.iter().map(|p| p.emission).collect()
     }
 
@@ -197,7 +198,7 @@ pub fn furnace_default(index: usize) -> &'static Assembled {
 
 /// K for a shared furnace T with uniform albedo `rho`, the albedo taken
 /// from the patches of `furnace --set albedo=rho` (the public pipeline for R).
-pub fn furnace_operator(a: &Assembled, rho: &str) -> (Operator, Vec<[f64; 3]>) {
+pub fn furnace_operator(a: &Assembled, rho: &str) -> (Operator, Vec<Rgb>) {
     let s = scene("furnace", &[("albedo", rho)]);
     let disc = Discretisation::Count(a.n());
     let patches = discretise(&s, disc).expect("furnace discretises");
@@ -207,7 +208,7 @@ pub fn furnace_operator(a: &Assembled, rho: &str) -> (Operator, Vec<[f64; 3]>) {
 }
 
 /// Largest |x − y| over patches and channels.
-pub fn max_abs_diff(x: &[[f64; 3]], y: &[[f64; 3]]) -> f64 {
+pub fn max_abs_diff(x: &[Rgb], y: &[Rgb]) -> f64 {
     x.iter()
         .zip(y)
         .flat_map(|(a, b)| (0..3).map(move |c| (a[c] - b[c]).abs()))
@@ -215,13 +216,13 @@ pub fn max_abs_diff(x: &[[f64; 3]], y: &[[f64; 3]]) -> f64 {
 }
 
 /// Largest |x| over patches and channels.
-pub fn max_abs(x: &[[f64; 3]]) -> f64 {
+pub fn max_abs(x: &[Rgb]) -> f64 {
     x.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max)
 }
 
 /// ‖Le + K x − x‖₂ / ‖Le‖₂ computed from the entries of T and ρ directly
 /// (independent of `Operator::apply_k`).
-pub fn residual_from_entries(op: &Operator, le: &[[f64; 3]], x: &[[f64; 3]]) -> f64 {
+pub fn residual_from_entries(op: &Operator, le: &[Rgb], x: &[Rgb]) -> f64 {
     let n = op.len();
     let (mut r2, mut le2) = (0.0, 0.0);
     for i in 0..n {
@@ -333,11 +334,11 @@ pub fn vec3(v: &serde_json::Value) -> [f64; 3] {
 }
 
 /// A JSON list of `[r, g, b]`, one per patch.
-pub fn rgb_list(v: &serde_json::Value) -> Vec<[f64; 3]> {
+pub fn rgb_list(v: &serde_json::Value) -> Vec<Rgb> {
     v.as_array()
         .unwrap_or_else(|| panic!("expected a list, found {v}"))
         .iter()
-        .map(vec3)
+        .map(|x| Rgb(vec3(x)))
         .collect()
 }
 
