@@ -552,167 +552,114 @@ fn crosscheck_config(
     })
 }
 
-/// Drops trailing bounces no path reached, with a note, so a huge
-/// `--bounces` does not print rows of nothing.
-fn trim_unreached(report: &mut neumann::verify::CrossCheckReport, requested: usize) {
-    let before = report.bounces.len();
-    let keep = report.trim_unreached();
-    if keep < before {
-        eprintln!(
-            "note: no path reached bounce {} or beyond; reporting k = 0..={} of the {requested} requested",
-            keep - 1,
-            keep - 1
-        );
-    }
-}
-
 fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
-    use neumann::trace::{render::render_paired, Mode};
-    use neumann::verify::calibrate::run_crosscheck;
-    use neumann::verify::{overall, Outcome};
+    use neumann::verify::command::{crosscheck_command, CameraRequest, CrossCheckRequest};
+    use neumann::verify::Outcome;
     let scene = a.common.load()?;
-    let cfg = crosscheck_config(&a.common, &a.check)?;
-    if a.levels == 0 || a.levels > 4 {
-        return Err(Error::config(
-            "--levels",
-            format!("{} is not in 1..=4", a.levels),
-        ));
+    let request = CrossCheckRequest {
+        config: crosscheck_config(&a.common, &a.check)?,
+        levels: a.levels,
+        camera: a.camera.then_some(CameraRequest {
+            resolution: a.camera_resolution,
+            spp: a.spp,
+        }),
     }
-    if a.camera && cfg.mode != Mode::Discrete {
-        return Err(Error::config(
-            "--camera",
-            "the pixel-by-pixel check is exact only in --mode discrete",
-        ));
-    }
-    if a.camera && a.camera_resolution == 0 {
-        return Err(Error::config(
-            "--camera-resolution",
-            "must be at least 1 pixel",
-        ));
-    }
-    let mut levels = Vec::new();
-    let mut first: Option<neumann::verify::CrossCheckReport> = None;
-    let mut camera_checks = None;
-    let mut all_bounces = Vec::new();
-    for level in 0..a.levels {
-        let disc = match cfg.discretisation {
-            Discretisation::Count(n) => Discretisation::Count(n * 4usize.pow(level as u32)),
-            Discretisation::Size(h) => Discretisation::Size(h / 2f64.powi(level as i32)),
-        };
-        let run = run_crosscheck(&scene, &cfg, disc, !a.common.quiet)?;
-        let mut report = run.report;
-        trim_unreached(&mut report, a.check.bounces);
+    .checked()?;
+    let r = crosscheck_command(&scene, &request, !a.common.quiet, |level, camera| {
+        let kept = level.report.bounces.len();
+        if kept < level.bounces_before_trim {
+            eprintln!(
+                "note: no path reached bounce {} or beyond; reporting k = 0..={} of the {} requested",
+                kept - 1,
+                kept - 1,
+                a.check.bounces
+            );
+        }
         println!(
             "{} crosscheck, {}: {} patches × {} paths ({:.2} s), α = {}",
             a.check.mode,
             scene.source,
-            run.prep.patches.len(),
+            level.patches,
             a.check.samples,
-            run.mc.seconds,
+            level.mc_seconds,
             a.check.alpha
         );
-        print_crosscheck_table(&report);
-        all_bounces.extend(report.bounces.iter().cloned());
-        if a.camera && level == 0 {
-            if let Some(cam) = &scene.camera {
-                let mut cam = cam.clone();
-                let r = a.camera_resolution;
-                let s = r as f64 / cam.resolution[0].min(cam.resolution[1]) as f64;
-                cam.resolution = [
-                    ((cam.resolution[0] as f64 * s).round() as u32).max(1),
-                    ((cam.resolution[1] as f64 * s).round() as u32).max(1),
-                ];
-                let tracer =
-                    neumann::trace::Tracer::new(&scene, &run.prep.patches, cfg.trace_config());
-                let (_, checks) = render_paired(&tracer, &cam, a.spp, &run.terms, !a.common.quiet);
-                println!("camera check ({}×{} at {} spp; reported beside the verdict, not part of it): per bounce, z of (render − operator image) per pixel", cam.resolution[0], cam.resolution[1], a.spp);
-                println!(
-                    "{:>3} {:>8} {:>9} {:>9} {:>9}",
-                    "k", "pixels", "mean z", "mean z²", "|z|>3"
-                );
-                for c in &checks {
-                    println!(
-                        "{:>3} {:>8} {:>9.3} {:>9.3} {:>8.3}%",
-                        c.k,
-                        c.pixels,
-                        c.mean_z,
-                        c.mean_z2,
-                        100.0 * c.frac_abs_z_above_3
-                    );
-                }
-                if checks.iter().all(|c| c.pixels == 0) {
-                    println!("camera check: untestable — no pixel had enough contributing paths; raise --spp");
-                }
-                camera_checks = Some(checks);
-            }
+        print_crosscheck_table(&level.report);
+        if let Some(c) = camera {
+            print_camera_check(c);
         }
-        levels.push(serde_json::json!({
-            "patches": run.prep.patches.len(),
-            "rel_diff_debiased": report.bounces.iter().map(|b| b.rel_diff_debiased).collect::<Vec<_>>(),
-            "outcome": report.outcome,
-            "pass": report.pass,
-        }));
-        if first.is_none() {
-            first = Some(report);
-        }
-    }
+    })?;
+    let levels = r.level_summaries();
     if a.levels > 1 {
-        print_levels(&levels, first.as_ref().map_or(0, |r| r.bounces.len()));
+        print_levels(&levels, r.levels[0].report.bounces.len());
     }
-    let mut report = first.expect("at least one level");
-    let outcome = overall(&all_bounces);
-    report.outcome = outcome;
-    report.pass = outcome == Outcome::Pass;
-    let tested = all_bounces
-        .iter()
-        .filter(|b| matches!(b.outcome, Outcome::Pass | Outcome::Fail))
-        .count();
     println!(
         "verdict: {} ({} of {} bounces tested)",
-        outcome.label().to_uppercase(),
-        tested,
-        all_bounces.len()
+        r.outcome.label().to_uppercase(),
+        r.bounces_tested,
+        r.bounces_total
     );
-    if outcome == Outcome::Untestable {
-        let need = all_bounces
-            .iter()
-            .filter_map(|b| b.samples_to_test)
-            .fold(f64::NAN, f64::min);
-        if need.is_finite() {
-            println!("nothing could be tested: about {need:.0} paths per patch (--samples) would make comparisons testable");
+    if r.outcome == Outcome::Untestable {
+        if r.samples_to_test.is_finite() {
+            println!("nothing could be tested: about {:.0} paths per patch (--samples) would make comparisons testable", r.samples_to_test);
         } else {
             println!("nothing could be tested: no path contributed beyond bounce 0; raise --samples (now {})", a.check.samples);
         }
     }
     if let Some(p) = &a.common.json {
-        let mut v = serde_json::to_value(&report).map_err(|e| Error::Encode {
+        let encode = |e: serde_json::Error| Error::Encode {
             path: p.clone(),
             message: e.to_string(),
-        })?;
-        v["levels"] = serde_json::Value::Array(levels);
-        v["config"] = serde_json::to_value(&cfg).unwrap_or_default();
-        if let Some(c) = camera_checks {
-            v["camera"] = serde_json::to_value(c).unwrap_or_default();
+        };
+        let mut v = serde_json::to_value(r.report()).map_err(encode)?;
+        v["levels"] = serde_json::to_value(&levels).map_err(encode)?;
+        v["config"] = serde_json::to_value(&request.config).map_err(encode)?;
+        if let Some(c) = &r.camera {
+            v["camera"] = serde_json::to_value(&c.checks).map_err(encode)?;
         }
         write_json(p, &v)?;
     }
-    Ok(report.exit_code())
+    Ok(r.exit_code())
+}
+
+fn print_camera_check(c: &neumann::verify::command::CameraRun) {
+    println!("camera check ({}×{} at {} spp; reported beside the verdict, not part of it): per bounce, z of (render − operator image) per pixel", c.resolution[0], c.resolution[1], c.spp);
+    println!(
+        "{:>3} {:>8} {:>9} {:>9} {:>9}",
+        "k", "pixels", "mean z", "mean z²", "|z|>3"
+    );
+    for c in &c.checks {
+        println!(
+            "{:>3} {:>8} {:>9.3} {:>9.3} {:>8.3}%",
+            c.k,
+            c.pixels,
+            c.mean_z,
+            c.mean_z2,
+            100.0 * c.frac_abs_z_above_3
+        );
+    }
+    if c.checks.iter().all(|c| c.pixels == 0) {
+        println!("camera check: untestable — no pixel had enough contributing paths; raise --spp");
+    }
 }
 
 /// Continuous mode over mesh levels: the debiased discretisation error and
 /// its observed order p (error ∝ h^p, h ∝ N^(−1/2): p = log₂(e_l/e_{l+1})).
-fn print_levels(levels: &[serde_json::Value], n_bounces: usize) {
+fn print_levels(levels: &[neumann::verify::command::LevelSummary], n_bounces: usize) {
+    use neumann::stats::fit::log_log_slope;
     println!("discretisation error of bounce k (noise-debiased relative L2) per mesh level, and observed order p:");
     for k in 0..n_bounces {
         let e: Vec<f64> = levels
             .iter()
-            .map(|l| l["rel_diff_debiased"][k].as_f64().unwrap_or(0.0))
+            .map(|l| l.rel_diff_debiased.get(k).copied().unwrap_or(0.0))
             .collect();
+        // Level l has edges h ∝ 2⁻ˡ: p is the log-log slope of e against h
+        // between neighbouring levels, the definition e05 fits.
         let orders: Vec<String> = e
             .windows(2)
             .map(|w| {
                 if w[0] > 0.0 && w[1] > 0.0 {
-                    format!("{:.2}", (w[0] / w[1]).log2())
+                    format!("{:.2}", log_log_slope(&[(1.0, w[0]), (0.5, w[1])]))
                 } else {
                     "-".into()
                 }

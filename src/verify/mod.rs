@@ -54,6 +54,7 @@ use crate::trace::Mode;
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
 pub mod calibrate;
+pub mod command;
 
 /// Fewest contributing samples for a pixel of the camera check to enter its
 /// z-statistics (the camera check is reported, not part of the verdict).
