@@ -13,7 +13,8 @@
 use super::exact_visibility::{exact_area_form_factor, MAX_OCCLUDERS};
 use super::form_factor::{area_form_factor, FormFactorConfig, Polygon};
 use super::visibility::{
-    candidates, classify, occluder, occluders_of, visible_fraction, ShaftClass, VisibilityConfig,
+    candidates, classify, occluder, occluders_of, visible_fraction, Occluder, ShaftClass,
+    VisibilityConfig,
 };
 use crate::patches::PatchSet;
 use crate::progress::progress_bar;
@@ -228,17 +229,70 @@ pub fn assemble_transport(
     let start = std::time::Instant::now();
     let n = patches.len();
     let occ = occluders_of(scene);
+    let pairs = PairIntegrator {
+        patches,
+        cfg,
+        pools: surface_pools(scene, &occ),
+        ns: scene.surfaces.len(),
+        polys: patches
+            .patches
+            .iter()
+            .map(|p| Polygon::new(p.vertices()))
+            .collect(),
+        exact_max: if n <= cfg.visibility.exact_max_patches {
+            cfg.visibility.exact_max_occluders.min(MAX_OCCLUDERS)
+        } else {
+            0
+        },
+        occ,
+    };
+    let bar = progress_bar(progress, n as u64, "form factors");
+    let counts = [(); 4].map(|_| AtomicU64::new(0));
+    let mut data = vec![0.0f64; n * n];
+    // Upper triangle: G_ij = A_i F_ij for j > i.
+    data.par_chunks_mut(n.max(1))
+        .enumerate()
+        .for_each(|(i, row)| {
+            let mut c = PairCounts::default();
+            let mut cands = Vec::new();
+            for j in i + 1..n {
+                row[j] = pairs.g(i, j, &mut cands, &mut c);
+            }
+            for (total, v) in counts
+                .iter()
+                .zip([c.facing, c.sampled, c.segments, c.exact])
+            {
+                total.fetch_add(v, Ordering::Relaxed);
+            }
+            bar.inc(1);
+        });
+    bar.finish_and_clear();
+    let inv_area: Vec<f64> = patches.patches.iter().map(|p| 1.0 / p.area).collect();
+    reciprocal_rows(&mut data, &inv_area);
+    let [facing, sampled, segments, exact] = counts.map(AtomicU64::into_inner);
+    let stats = AssemblyStats {
+        pairs: (n as u64 * n.saturating_sub(1) as u64) / 2,
+        pairs_facing: facing,
+        pairs_sampled: sampled,
+        pairs_exact: exact,
+        segments,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    (TransportMatrix { n, data }, stats)
+}
+
+/// Candidate occluders per pair of surfaces (the whole surfaces: a
+/// superset of every patch pair's candidates), `ns × ns` row-major.
+fn surface_pools(scene: &Scene, occ: &[Occluder]) -> Vec<Vec<u32>> {
     let ns = scene.surfaces.len();
-    // Candidate occluders per pair of surfaces (the whole surfaces: a
-    // superset of every patch pair's candidates).
-    let mut surface_pool: Vec<Vec<u32>> = vec![Vec::new(); ns * ns];
+    let mut pools: Vec<Vec<u32>> = vec![Vec::new(); ns * ns];
     let all: Vec<u32> = (0..ns as u32).collect();
     let corners: Vec<Vec<glam::DVec3>> = scene.surfaces.iter().map(|s| s.shape.corners()).collect();
     for a in 0..ns {
         for b in a..ns {
             let mut out = Vec::new();
             candidates(
-                &occ,
+                occ,
                 &all,
                 &corners[a],
                 a as u32,
@@ -246,111 +300,19 @@ pub fn assemble_transport(
                 b as u32,
                 &mut out,
             );
-            surface_pool[a * ns + b] = out.clone();
-            surface_pool[b * ns + a] = out;
+            pools[a * ns + b] = out.clone();
+            pools[b * ns + a] = out;
         }
     }
-    let polys: Vec<Polygon> = patches
-        .patches
-        .iter()
-        .map(|p| Polygon::new(p.vertices()))
-        .collect();
-    let bar = progress_bar(progress, n as u64, "form factors");
-    let (facing, occluded, segments) = (AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0));
-    let exact = AtomicU64::new(0);
-    let exact_max = if n <= cfg.visibility.exact_max_patches {
-        cfg.visibility.exact_max_occluders.min(MAX_OCCLUDERS)
-    } else {
-        0
-    };
-    let mut data = vec![0.0f64; n * n];
-    // Upper triangle: G_ij = A_i F_ij for j > i.
-    data.par_chunks_mut(n.max(1))
-        .enumerate()
-        .for_each(|(i, row)| {
-            let pi = &patches.patches[i];
-            let mut cands = Vec::new();
-            let (mut n_facing, mut n_occ, mut n_seg, mut n_exact) = (0u64, 0u64, 0u64, 0u64);
-            for j in i + 1..n {
-                let pj = &patches.patches[j];
-                // Integrate over the smaller patch (fewer cells for the same accuracy).
-                let (o, q) = if pi.area <= pj.area { (i, j) } else { (j, i) };
-                let (po, pq) = (&patches.patches[o], &patches.patches[q]);
-                let g = area_form_factor(
-                    &polys[o],
-                    po.normal,
-                    &polys[q],
-                    pq.normal,
-                    &cfg.form_factors,
-                );
-                if g <= 0.0 {
-                    continue;
-                }
-                n_facing += 1;
-                let (sa, sb) = (pi.surface.0, pj.surface.0);
-                let pool = &surface_pool[sa as usize * ns + sb as usize];
-                let mut vis = 1.0;
-                if !pool.is_empty() {
-                    candidates(&occ, pool, pi.vertices(), sa, pj.vertices(), sb, &mut cands);
-                    if !cands.is_empty() {
-                        // Exact shaft test per candidate; sample only what stays partial.
-                        let mut blocked = false;
-                        cands.retain(|&s| {
-                            match classify(occluder(&occ, s), pi.vertices(), pj.vertices()) {
-                                ShaftClass::Clear => false,
-                                ShaftClass::Blocked => {
-                                    blocked = true;
-                                    true
-                                }
-                                ShaftClass::Partial => true,
-                            }
-                        });
-                        if blocked {
-                            vis = 0.0;
-                        } else if !cands.is_empty() && cands.len() <= exact_max {
-                            // Few occluders: exact visibility, G integrated whole.
-                            n_exact += 1;
-                            let os: Vec<_> = cands.iter().map(|&s| occluder(&occ, s)).collect();
-                            row[j] = exact_area_form_factor(
-                                &os,
-                                &polys[o],
-                                po.normal,
-                                &polys[q],
-                                pq.normal,
-                                &cfg.form_factors,
-                                cfg.visibility.exact_tolerance * g,
-                            );
-                            continue;
-                        } else if !cands.is_empty() {
-                            n_occ += 1;
-                            let mut rng = Pcg32::for_item(cfg.seed, i as u64, j as u64);
-                            let a = (pi.vertices(), pi.normal);
-                            let b = (pj.vertices(), pj.normal);
-                            let emits = |e: Rgb| e.iter().any(|&x| x > 0.0);
-                            let rays = if emits(pi.emission) || emits(pj.emission) {
-                                cfg.visibility.rays * cfg.visibility.emitter_boost.max(1)
-                            } else {
-                                cfg.visibility.rays
-                            };
-                            let (v, k) = visible_fraction(&occ, &cands, a, b, rays, &mut rng);
-                            n_seg += k as u64;
-                            vis = v;
-                        }
-                    }
-                }
-                row[j] = g * vis;
-            }
-            facing.fetch_add(n_facing, Ordering::Relaxed);
-            occluded.fetch_add(n_occ, Ordering::Relaxed);
-            segments.fetch_add(n_seg, Ordering::Relaxed);
-            exact.fetch_add(n_exact, Ordering::Relaxed);
-            bar.inc(1);
-        });
-    bar.finish_and_clear();
-    // Both triangles from G: F_ij = G/A_i, F_ji = G/A_j, in 64×64 tiles so
-    // the transposed writes stay in cache.
-    let inv_area: Vec<f64> = patches.patches.iter().map(|p| 1.0 / p.area).collect();
+    pools
+}
+
+/// G = A F stored in the upper triangle → both triangles of T:
+/// F_ij = G/A_i, F_ji = G/A_j, in 64×64 tiles so the transposed writes stay
+/// in cache.
+fn reciprocal_rows(data: &mut [f64], inv_area: &[f64]) {
     const TILE: usize = 64;
+    let n = inv_area.len();
     for bi in (0..n).step_by(TILE) {
         for bj in (bi..n).step_by(TILE) {
             for i in bi..(bi + TILE).min(n) {
@@ -362,13 +324,94 @@ pub fn assemble_transport(
             }
         }
     }
-    let stats = AssemblyStats {
-        pairs: (n as u64 * n.saturating_sub(1) as u64) / 2,
-        pairs_facing: facing.into_inner(),
-        pairs_sampled: occluded.into_inner(),
-        pairs_exact: exact.into_inner(),
-        segments: segments.into_inner(),
-        seconds: start.elapsed().as_secs_f64(),
-    };
-    (TransportMatrix { n, data }, stats)
+}
+
+/// Pairs counted while integrating one row (AssemblyStats' fields).
+#[derive(Default)]
+struct PairCounts {
+    facing: u64,
+    sampled: u64,
+    segments: u64,
+    exact: u64,
+}
+
+/// What integrating one patch pair needs.
+struct PairIntegrator<'a> {
+    patches: &'a PatchSet,
+    cfg: &'a OperatorConfig,
+    occ: Vec<Occluder>,
+    pools: Vec<Vec<u32>>,
+    ns: usize,
+    polys: Vec<Polygon>,
+    exact_max: usize,
+}
+
+impl PairIntegrator<'_> {
+    /// G_ij = A_i F_ij with visibility, DESIGN (2): the unoccluded double
+    /// integral over the smaller patch, times the visible fraction (0 when
+    /// an occluder blocks the whole shaft, sampled when it stays partial), or
+    /// integrated whole with exact visibility when few occluders remain.
+    fn g(&self, i: usize, j: usize, cands: &mut Vec<u32>, c: &mut PairCounts) -> f64 {
+        let (cfg, occ) = (self.cfg, &self.occ);
+        let (pi, pj) = (&self.patches.patches[i], &self.patches.patches[j]);
+        // Integrate over the smaller patch (fewer cells for the same accuracy).
+        let (o, q) = if pi.area <= pj.area { (i, j) } else { (j, i) };
+        let (po, pq) = (&self.patches.patches[o], &self.patches.patches[q]);
+        let (poly_o, poly_q) = (&self.polys[o], &self.polys[q]);
+        let g = area_form_factor(poly_o, po.normal, poly_q, pq.normal, &cfg.form_factors);
+        if g <= 0.0 {
+            return 0.0;
+        }
+        c.facing += 1;
+        let (sa, sb) = (pi.surface.0, pj.surface.0);
+        let pool = &self.pools[sa as usize * self.ns + sb as usize];
+        if pool.is_empty() {
+            return g;
+        }
+        candidates(occ, pool, pi.vertices(), sa, pj.vertices(), sb, cands);
+        // Exact shaft test per candidate; sample only what stays partial.
+        let mut blocked = false;
+        cands.retain(
+            |&s| match classify(occluder(occ, s), pi.vertices(), pj.vertices()) {
+                ShaftClass::Clear => false,
+                ShaftClass::Blocked => {
+                    blocked = true;
+                    true
+                }
+                ShaftClass::Partial => true,
+            },
+        );
+        if blocked {
+            0.0
+        } else if cands.is_empty() {
+            g
+        } else if cands.len() <= self.exact_max {
+            // Few occluders: exact visibility, G integrated whole.
+            c.exact += 1;
+            let os: Vec<_> = cands.iter().map(|&s| occluder(occ, s)).collect();
+            let tol = cfg.visibility.exact_tolerance * g;
+            exact_area_form_factor(
+                &os,
+                poly_o,
+                po.normal,
+                poly_q,
+                pq.normal,
+                &cfg.form_factors,
+                tol,
+            )
+        } else {
+            c.sampled += 1;
+            let mut rng = Pcg32::for_item(cfg.seed, i as u64, j as u64);
+            let emits = |e: Rgb| e.iter().any(|&x| x > 0.0);
+            let rays = if emits(pi.emission) || emits(pj.emission) {
+                cfg.visibility.rays * cfg.visibility.emitter_boost.max(1)
+            } else {
+                cfg.visibility.rays
+            };
+            let (a, b) = ((pi.vertices(), pi.normal), (pj.vertices(), pj.normal));
+            let (v, k) = visible_fraction(occ, cands, a, b, rays, &mut rng);
+            c.segments += k as u64;
+            g * v
+        }
+    }
 }

@@ -263,108 +263,16 @@ pub fn solve(
     // (FormFactorConfig: within 1e-3), so "closed" is judged at that level.
     check_convergent(sr, op.is_closed_unit_albedo(cfg.closed_tol))?;
     let start = Instant::now();
-    let n = op.len();
-    let le_norm = norm2(le).max(1e-300);
     let mut history = Vec::new();
     let mut bounces = Vec::new();
     let (total, iterations, converged) = match cfg.solver {
-        Solver::Neumann => {
-            // S_n = Σ L_k; residual of S_n is exactly ‖L_{n+1}‖/‖Le‖.
-            let mut term = le.to_vec();
-            let mut sum = le.to_vec();
-            let mut next = vec![Rgb::ZERO; n];
-            bounces.push(term.clone());
-            let mut it = 0;
-            let mut converged = false;
-            while it < cfg.max_iterations {
-                op.apply_k(&term, &mut next);
-                std::mem::swap(&mut term, &mut next);
-                it += 1;
-                if it <= cfg.bounces {
-                    bounces.push(term.clone());
-                }
-                let r = norm2(&term) / le_norm;
-                for (s, t) in sum.iter_mut().zip(&term) {
-                    *s += *t;
-                }
-                history.push(r);
-                if r <= cfg.tol {
-                    converged = true;
-                    break;
-                }
-            }
-            (sum, it, converged)
-        }
-        Solver::Jacobi => {
-            let mut x = le.to_vec();
-            let mut kx = vec![Rgb::ZERO; n];
-            let mut it = 0;
-            let mut converged = false;
-            while it < cfg.max_iterations {
-                op.apply_k(&x, &mut kx);
-                // residual of the current x, then the update x ← Le + Kx
-                let r = (0..n)
-                    .map(|i| {
-                        (0..3)
-                            .map(|c| (le[i][c] + kx[i][c] - x[i][c]).powi(2))
-                            .sum::<f64>()
-                    })
-                    .sum::<f64>()
-                    .sqrt()
-                    / le_norm;
-                if it > 0 {
-                    history.push(r);
-                    if r <= cfg.tol {
-                        converged = true;
-                        break;
-                    }
-                }
-                for i in 0..n {
-                    x[i] = le[i] + kx[i];
-                }
-                it += 1;
-            }
-            if !converged {
-                history.push(relative_residual(op, le, &x));
-                converged = *history.last().unwrap_or(&1.0) <= cfg.tol;
-            }
-            (x, it, converged)
-        }
-        Solver::GaussSeidel => {
-            let mut x = le.to_vec();
-            let mut it = 0;
-            let mut converged = false;
-            while it < cfg.max_iterations {
-                op.gauss_seidel_sweep(le, &mut x);
-                it += 1;
-                let r = relative_residual(op, le, &x);
-                history.push(r);
-                if r <= cfg.tol {
-                    converged = true;
-                    break;
-                }
-            }
-            (x, it, converged)
-        }
+        Solver::Neumann => neumann_series(op, le, cfg, &mut history, &mut bounces),
+        Solver::Jacobi => jacobi(op, le, cfg, &mut history),
+        Solver::GaussSeidel => gauss_seidel(op, le, cfg, &mut history),
         Solver::Southwell => southwell(op, le, cfg, &mut history),
-        Solver::Lu => {
-            let mut x = vec![Rgb::ZERO; n];
-            for c in 0..CHANNELS {
-                let m = op.i_minus_k_matrix(c);
-                let b = nalgebra::DVector::from_iterator(n, le.iter().map(|v| v[c]));
-                let sol = m.lu().solve(&b).ok_or_else(|| {
-                    Error::refused("LU: I − K is singular to working precision (a closed scene with albedo 1 in this channel?)")
-                })?;
-                for i in 0..n {
-                    x[i][c] = sol[i];
-                }
-            }
-            let r = relative_residual(op, le, &x);
-            history.push(r);
-            (x, 1, r <= cfg.tol.max(cfg.lu_residual_floor))
-        }
+        Solver::Lu => lu(op, le, cfg, &mut history)?,
     };
-    if total.iter().any(|v| v.iter().any(|x| !x.is_finite())) {
+    if total.iter().any(|v| !v.is_finite()) {
         return Err(Error::refused(format!(
             "the {} solve produced non-finite values (ρ(K) ≈ {:.6}); the system is numerically singular",
             cfg.solver.label(),
@@ -383,6 +291,113 @@ pub fn solve(
         converged,
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// A solver's result: (L, iterations, converged).
+type Solution = (Vec<Rgb>, usize, bool);
+
+/// DESIGN (4): S_n = Σ_{k≤n} L_k, L_k = K L_{k−1}; the residual of S_n is
+/// exactly ‖L_{n+1}‖/‖Le‖. Keeps L_0..L_bounces in `bounces`.
+fn neumann_series(
+    op: &Operator,
+    le: &[Rgb],
+    cfg: &SolveConfig,
+    history: &mut Vec<f64>,
+    bounces: &mut Vec<Vec<Rgb>>,
+) -> Solution {
+    let le_norm = norm2(le).max(1e-300);
+    let mut term = le.to_vec();
+    let mut sum = le.to_vec();
+    let mut next = vec![Rgb::ZERO; le.len()];
+    bounces.push(term.clone());
+    let mut it = 0;
+    while it < cfg.max_iterations {
+        op.apply_k(&term, &mut next);
+        std::mem::swap(&mut term, &mut next);
+        it += 1;
+        if it <= cfg.bounces {
+            bounces.push(term.clone());
+        }
+        let r = norm2(&term) / le_norm;
+        for (s, t) in sum.iter_mut().zip(&term) {
+            *s += *t;
+        }
+        history.push(r);
+        if r <= cfg.tol {
+            return (sum, it, true);
+        }
+    }
+    (sum, it, false)
+}
+
+/// Jacobi: x ← Le + K x, the residual of each x recorded before its update.
+fn jacobi(op: &Operator, le: &[Rgb], cfg: &SolveConfig, history: &mut Vec<f64>) -> Solution {
+    let n = le.len();
+    let le_norm = norm2(le).max(1e-300);
+    let mut x = le.to_vec();
+    let mut kx = vec![Rgb::ZERO; n];
+    let mut it = 0;
+    while it < cfg.max_iterations {
+        op.apply_k(&x, &mut kx);
+        let r = (0..n)
+            .map(|i| {
+                (0..3)
+                    .map(|c| (le[i][c] + kx[i][c] - x[i][c]).powi(2))
+                    .sum::<f64>()
+            })
+            .sum::<f64>()
+            .sqrt()
+            / le_norm;
+        if it > 0 {
+            history.push(r);
+            if r <= cfg.tol {
+                return (x, it, true);
+            }
+        }
+        for i in 0..n {
+            x[i] = le[i] + kx[i];
+        }
+        it += 1;
+    }
+    history.push(relative_residual(op, le, &x));
+    let converged = *history.last().unwrap_or(&1.0) <= cfg.tol;
+    (x, it, converged)
+}
+
+/// Gauss–Seidel sweeps, the residual after each.
+fn gauss_seidel(op: &Operator, le: &[Rgb], cfg: &SolveConfig, history: &mut Vec<f64>) -> Solution {
+    let mut x = le.to_vec();
+    let mut it = 0;
+    while it < cfg.max_iterations {
+        op.gauss_seidel_sweep(le, &mut x);
+        it += 1;
+        let r = relative_residual(op, le, &x);
+        history.push(r);
+        if r <= cfg.tol {
+            return (x, it, true);
+        }
+    }
+    (x, it, false)
+}
+
+/// Dense LU of I − K per channel (nalgebra); converged when the residual
+/// is within the tolerance or LU's floor.
+fn lu(op: &Operator, le: &[Rgb], cfg: &SolveConfig, history: &mut Vec<f64>) -> Result<Solution> {
+    let n = le.len();
+    let mut x = vec![Rgb::ZERO; n];
+    for c in 0..CHANNELS {
+        let m = op.i_minus_k_matrix(c);
+        let b = nalgebra::DVector::from_iterator(n, le.iter().map(|v| v[c]));
+        let sol = m.lu().solve(&b).ok_or_else(|| {
+            Error::refused("LU: I − K is singular to working precision (a closed scene with albedo 1 in this channel?)")
+        })?;
+        for i in 0..n {
+            x[i][c] = sol[i];
+        }
+    }
+    let r = relative_residual(op, le, &x);
+    history.push(r);
+    Ok((x, 1, r <= cfg.tol.max(cfg.lu_residual_floor)))
 }
 
 /// Progressive refinement (Cohen et al. 1988), the Southwell iteration on

@@ -71,6 +71,11 @@ pub fn render_paired(
     render_impl(tracer, cam, spp, Some(op), progress)
 }
 
+/// Fewest contributing samples for a pixel of the camera check to enter its
+/// z-statistics: with fewer the mean of the paired differences is far from
+/// normal (the camera check is reported, not part of the verdict).
+pub const MIN_EVENTS: u32 = 200;
+
 fn render_impl(
     tracer: &Tracer,
     cam: &Camera,
@@ -81,129 +86,28 @@ fn render_impl(
     let start = std::time::Instant::now();
     let (w, h) = (cam.resolution[0] as usize, cam.resolution[1] as usize);
     let nb = tracer.cfg.max_bounces + 2;
-    let gen = RayGen::new(cam);
     let root = (spp as f64).sqrt().round() as usize;
-    let stratified = root * root == spp;
+    let ctx = PixelRenderer {
+        tracer,
+        gen: RayGen::new(cam),
+        width: w,
+        spp,
+        root,
+        stratified: root * root == spp,
+        nb,
+        op: op.map(|o| &o[..o.len().min(nb - 1)]),
+    };
     let bar = crate::progress::progress_bar(progress, h as u64, "render");
-    let n_op = op.map_or(0, |o| o.len().min(nb - 1));
-    // Per row: per pixel, per bin mean and standard error, the same of the
-    // total, rays, and the paired z-scores against the operator.
-    type Row = (
-        Vec<[f32; 3]>,
-        Vec<[f32; 3]>,
-        Vec<[f32; 3]>,
-        Vec<[f32; 3]>,
-        u64,
-        Vec<f64>,
-    );
-    let rows: Vec<Row> = (0..h)
+    let rows: Vec<(Vec<Pixel>, u64)> = (0..h)
         .into_par_iter()
         .map(|y| {
-            let mut means = vec![[0.0f32; 3]; w * nb];
-            let mut ses = vec![[0.0f32; 3]; w * nb];
-            let mut tot = vec![[0.0f32; 3]; w];
-            let mut tot_se = vec![[0.0f32; 3]; w];
             let mut stats = PathStats::default();
             let mut bins = vec![Rgb::ZERO; nb];
-            // z per pixel and bounce (channel 0..3 flattened), NaN when untestable.
-            let mut zs = vec![f64::NAN; w * n_op * 3];
-            for x in 0..w {
-                // Paired differences (Welford), their contributing samples,
-                // and the sums and squares of every bin and of the total.
-                let mut diff = vec![[Welford::new(); 3]; n_op];
-                let mut events = vec![0u32; n_op];
-                let mut rng = Pcg32::for_item(tracer.cfg.seed, (y * w + x) as u64, 0x5eed);
-                let mut sums = vec![[PowerSums::default(); 3]; nb];
-                let mut tot_sums = [PowerSums::default(); 3];
-                for s in 0..spp {
-                    let (jx, jy) = if stratified {
-                        (
-                            ((s % root) as f64 + rng.next_f64()) / root as f64,
-                            ((s / root) as f64 + rng.next_f64()) / root as f64,
-                        )
-                    } else {
-                        (rng.next_f64(), rng.next_f64())
-                    };
-                    let (o, d) = gen.ray(x as f64 + jx, y as f64 + jy);
-                    bins.iter_mut().for_each(|b| *b = Rgb::ZERO);
-                    stats.rays += 1;
-                    let mut seen: Option<usize> = None;
-                    if let Some(hit) = tracer.accel.closest_hit(
-                        o.as_vec3a(),
-                        d.as_vec3a(),
-                        f32::INFINITY,
-                        u32::MAX,
-                    ) {
-                        if hit.front {
-                            let surface = SurfaceId(hit.id);
-                            let patch =
-                                tracer
-                                    .patches
-                                    .locate(surface, hit.s as f64, hit.t_param as f64);
-                            seen = Some(patch.0 as usize);
-                            let v = match tracer.cfg.mode {
-                                Mode::Continuous => super::Vertex {
-                                    p: o + d * hit.t as f64,
-                                    n: tracer.patches.patches[patch.0 as usize].normal,
-                                    surface,
-                                    patch,
-                                },
-                                Mode::Discrete => tracer.uniform_point_on_patch(patch, &mut rng),
-                            };
-                            tracer.trace_from(v, &mut rng, &mut bins, &mut stats);
-                        }
-                    }
-                    // Sums and sums of squares of the bins and the total
-                    // (PowerSums: f64 keeps the cancellation harmless at
-                    // these magnitudes), Welford for the paired differences.
-                    let mut t = Rgb::ZERO;
-                    for k in 0..nb {
-                        for c in 0..CHANNELS {
-                            sums[k][c].push(bins[k][c]);
-                            t[c] += bins[k][c];
-                        }
-                    }
-                    for c in 0..CHANNELS {
-                        tot_sums[c].push(t[c]);
-                    }
-                    if let Some(op) = op {
-                        for k in 0..n_op {
-                            if !bins[k].is_black() {
-                                events[k] += 1;
-                            }
-                            let o = seen.map_or(Rgb::ZERO, |p| op[k][p]);
-                            for c in 0..CHANNELS {
-                                diff[k][c].push(bins[k][c] - o[c]);
-                            }
-                        }
-                    }
-                }
-                for k in 0..n_op {
-                    for c in 0..CHANNELS {
-                        let se = diff[k][c].stderr();
-                        // Too few contributing samples: the mean is far from
-                        // normal (see crate::verify::MIN_EVENTS); untested.
-                        if se > 0.0 && events[k] >= crate::verify::MIN_EVENTS {
-                            zs[(x * n_op + k) * 3 + c] = diff[k][c].mean() / se;
-                        }
-                    }
-                }
-                // Sums → (mean, standard error) per channel, as f32.
-                let n = spp as u64;
-                let moments = |p: &[PowerSums; 3]| -> ([f32; 3], [f32; 3]) {
-                    let m = p.map(|q| q.moments(n));
-                    (
-                        m.map(|(mean, _)| mean as f32),
-                        m.map(|(_, m2)| stderr_of_mean(m2, n) as f32),
-                    )
-                };
-                for k in 0..nb {
-                    (means[x * nb + k], ses[x * nb + k]) = moments(&sums[k]);
-                }
-                (tot[x], tot_se[x]) = moments(&tot_sums);
-            }
+            let row = (0..w)
+                .map(|x| ctx.pixel(x, y, &mut bins, &mut stats))
+                .collect();
             bar.inc(1);
-            (means, ses, tot, tot_se, stats.rays, zs)
+            (row, stats.rays)
         })
         .collect();
     bar.finish_and_clear();
@@ -212,42 +116,19 @@ fn render_impl(
     let mut total = Image::new(w as u32, h as u32);
     let mut stderr_total = Image::new(w as u32, h as u32);
     let mut rays = 0;
-    // Paired z statistics per bounce (over pixels and channels).
-    let mut acc = vec![(0usize, 0.0f64, 0.0f64, 0usize); n_op];
-    for (y, (means, ses, tot, tot_se, r, zs)) in rows.into_iter().enumerate() {
+    for (y, (row, r)) in rows.iter().enumerate() {
         rays += r;
-        for (idx, z) in zs.iter().enumerate() {
-            if z.is_finite() {
-                let k = (idx / 3) % n_op.max(1);
-                let a = &mut acc[k];
-                a.0 += 1;
-                a.1 += z;
-                a.2 += z * z;
-                if z.abs() > 3.0 {
-                    a.3 += 1;
-                }
-            }
-        }
-        for x in 0..w {
+        for (x, px) in row.iter().enumerate() {
             for k in 0..nb {
-                bounce[k].data[y * w + x] = means[x * nb + k];
-                stderr[k].data[y * w + x] = ses[x * nb + k];
+                bounce[k].data[y * w + x] = px.mean[k];
+                stderr[k].data[y * w + x] = px.stderr[k];
             }
-            total.data[y * w + x] = tot[x];
-            stderr_total.data[y * w + x] = tot_se[x];
+            total.data[y * w + x] = px.total;
+            stderr_total.data[y * w + x] = px.stderr_total;
         }
     }
-    let checks = acc
-        .iter()
-        .enumerate()
-        .map(|(k, a)| ImageCheck {
-            k,
-            pixels: a.0,
-            mean_z: a.1 / a.0.max(1) as f64,
-            mean_z2: a.2 / a.0.max(1) as f64,
-            frac_abs_z_above_3: a.3 as f64 / a.0.max(1) as f64,
-        })
-        .collect();
+    let n_op = ctx.op.map_or(0, |o| o.len());
+    let checks = image_checks(rows.iter().flat_map(|r| &r.0), n_op);
     let result = RenderResult {
         bounce,
         total,
@@ -259,4 +140,172 @@ fn render_impl(
         seconds: start.elapsed().as_secs_f64(),
     };
     (result, checks)
+}
+
+/// One pixel's result: per bin and for the total, mean and standard error
+/// per channel (f32, as the images store them), and the paired z per bounce
+/// and channel against the operator (NaN where untested).
+struct Pixel {
+    mean: Vec<[f32; 3]>,
+    stderr: Vec<[f32; 3]>,
+    total: [f32; 3],
+    stderr_total: [f32; 3],
+    z: Vec<[f64; 3]>,
+}
+
+/// Mean z, mean z² and the share of |z| > 3 per bounce over the pixels and
+/// channels that were tested.
+fn image_checks<'a>(pixels: impl Iterator<Item = &'a Pixel>, n_op: usize) -> Vec<ImageCheck> {
+    let mut acc = vec![(0usize, 0.0f64, 0.0f64, 0usize); n_op];
+    for px in pixels {
+        for (a, zk) in acc.iter_mut().zip(&px.z) {
+            for &z in zk.iter().filter(|z| z.is_finite()) {
+                a.0 += 1;
+                a.1 += z;
+                a.2 += z * z;
+                if z.abs() > 3.0 {
+                    a.3 += 1;
+                }
+            }
+        }
+    }
+    acc.iter()
+        .enumerate()
+        .map(|(k, a)| ImageCheck {
+            k,
+            pixels: a.0,
+            mean_z: a.1 / a.0.max(1) as f64,
+            mean_z2: a.2 / a.0.max(1) as f64,
+            frac_abs_z_above_3: a.3 as f64 / a.0.max(1) as f64,
+        })
+        .collect()
+}
+
+/// What rendering one pixel needs.
+struct PixelRenderer<'a> {
+    tracer: &'a Tracer<'a>,
+    gen: RayGen,
+    /// Image width in pixels.
+    width: usize,
+    spp: usize,
+    root: usize,
+    stratified: bool,
+    nb: usize,
+    /// The operator's terms op[k][patch] for the paired check.
+    op: Option<&'a [Vec<Rgb>]>,
+}
+
+impl PixelRenderer<'_> {
+    /// All samples of pixel (x, y) from the stream (seed, pixel index).
+    fn pixel(&self, x: usize, y: usize, bins: &mut [Rgb], stats: &mut PathStats) -> Pixel {
+        let w = self.width;
+        let mut rng = Pcg32::for_item(self.tracer.cfg.seed, (y * w + x) as u64, 0x5eed);
+        let n_op = self.op.map_or(0, |o| o.len());
+        // Sums and sums of squares of the bins and the total (PowerSums: f64
+        // keeps the cancellation harmless at these magnitudes), Welford for
+        // the paired differences, and the samples that contributed to each.
+        let mut sums = vec![[PowerSums::default(); 3]; self.nb];
+        let mut tot_sums = [PowerSums::default(); 3];
+        let mut diff = vec![[Welford::new(); 3]; n_op];
+        let mut events = vec![0u32; n_op];
+        for s in 0..self.spp {
+            bins.iter_mut().for_each(|b| *b = Rgb::ZERO);
+            let seen = self.sample(x, y, s, &mut rng, bins, stats);
+            let mut t = Rgb::ZERO;
+            for (sk, b) in sums.iter_mut().zip(bins.iter()) {
+                for c in 0..CHANNELS {
+                    sk[c].push(b[c]);
+                }
+                t += *b;
+            }
+            for c in 0..CHANNELS {
+                tot_sums[c].push(t[c]);
+            }
+            if let Some(op) = self.op {
+                for k in 0..n_op {
+                    if !bins[k].is_black() {
+                        events[k] += 1;
+                    }
+                    let o = seen.map_or(Rgb::ZERO, |p| op[k][p]);
+                    for c in 0..CHANNELS {
+                        diff[k][c].push(bins[k][c] - o[c]);
+                    }
+                }
+            }
+        }
+        let z = (0..n_op)
+            .map(|k| {
+                std::array::from_fn(|c| {
+                    let se = diff[k][c].stderr();
+                    if se > 0.0 && events[k] >= MIN_EVENTS {
+                        diff[k][c].mean() / se
+                    } else {
+                        f64::NAN
+                    }
+                })
+            })
+            .collect();
+        // Sums → (mean, standard error) per channel, as f32.
+        let n = self.spp as u64;
+        let moments = |p: &[PowerSums; 3]| -> ([f32; 3], [f32; 3]) {
+            let m = p.map(|q| q.moments(n));
+            (
+                m.map(|(mean, _)| mean as f32),
+                m.map(|(_, m2)| stderr_of_mean(m2, n) as f32),
+            )
+        };
+        let (mean, stderr) = sums.iter().map(moments).unzip();
+        let (total, stderr_total) = moments(&tot_sums);
+        Pixel {
+            mean,
+            stderr,
+            total,
+            stderr_total,
+            z,
+        }
+    }
+
+    /// Sample s of pixel (x, y): a jittered camera ray (stratified on the
+    /// √spp grid when spp is a square) and the path from its first hit,
+    /// added to `bins`; returns the patch the camera ray saw.
+    fn sample(
+        &self,
+        x: usize,
+        y: usize,
+        s: usize,
+        rng: &mut Pcg32,
+        bins: &mut [Rgb],
+        stats: &mut PathStats,
+    ) -> Option<usize> {
+        let (tracer, root) = (self.tracer, self.root);
+        let (jx, jy) = if self.stratified {
+            (
+                ((s % root) as f64 + rng.next_f64()) / root as f64,
+                ((s / root) as f64 + rng.next_f64()) / root as f64,
+            )
+        } else {
+            (rng.next_f64(), rng.next_f64())
+        };
+        let (o, d) = self.gen.ray(x as f64 + jx, y as f64 + jy);
+        stats.rays += 1;
+        let hit = tracer
+            .accel
+            .closest_hit(o.as_vec3a(), d.as_vec3a(), f32::INFINITY, u32::MAX)
+            .filter(|hit| hit.front)?;
+        let surface = SurfaceId(hit.id);
+        let patch = tracer
+            .patches
+            .locate(surface, hit.s as f64, hit.t_param as f64);
+        let v = match tracer.cfg.mode {
+            Mode::Continuous => super::Vertex {
+                p: o + d * hit.t as f64,
+                n: tracer.patches.patches[patch.0 as usize].normal,
+                surface,
+                patch,
+            },
+            Mode::Discrete => tracer.uniform_point_on_patch(patch, rng),
+        };
+        tracer.trace_from(v, rng, bins, stats);
+        Some(patch.0 as usize)
+    }
 }

@@ -56,9 +56,9 @@ use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 pub mod calibrate;
 pub mod command;
 
-/// Fewest contributing samples for a pixel of the camera check to enter its
-/// z-statistics (the camera check is reported, not part of the verdict).
-pub const MIN_EVENTS: u32 = 200;
+/// Fewest contributing samples for a pixel of the camera check (its home is
+/// the renderer that computes the check).
+pub use crate::trace::render::MIN_EVENTS;
 
 /// The settings of the verdict (recorded in every cross-check JSON).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -355,113 +355,20 @@ pub fn cross_check(
 ) -> CrossCheckReport {
     let n_bounces = op.len();
     let n_patches = mc.moments.len();
-    let b = bounces_checked.len().max(1) as f64;
-    let alpha_each = cfg.alpha / (2.0 * b);
-    let n = mc.samples as f64;
+    let alpha_each = cfg.alpha / (2.0 * bounces_checked.len().max(1) as f64);
     let mut t2_table = vec![vec![None; n_bounces]; n_patches];
     let mut bounces = Vec::new();
     for (k, op_k) in op.iter().enumerate() {
         let tests: Vec<PatchTest> = (0..n_patches)
             .map(|i| test_patch(&mc.moments[i][k], op_k[i], cfg))
             .collect();
-        // Sum and max statistics (4).
-        let dof: usize = tests.iter().map(|t| t.r).sum();
-        let chi2: f64 = tests.iter().map(|t| t.t2).sum();
-        let ts: Vec<f64> = tests.iter().flat_map(|t| t.ts.iter().copied()).collect();
-        let patch_p: Vec<f64> = tests
-            .iter()
-            .filter(|t| t.r > 0)
-            .map(|t| chi2_upper(t.r as f64, t.t2))
-            .collect();
         for (i, t) in tests.iter().enumerate() {
             if t.r > 0 {
                 t2_table[i][k] = Some(t.t2);
             }
         }
-        let p_value = (dof > 0).then(|| chi2_upper(dof as f64, chi2));
-        let p_max = patch_p
-            .iter()
-            .copied()
-            .reduce(f64::min)
-            .map(|p| -((patch_p.len() as f64) * (-p).ln_1p()).exp_m1());
-        // Never reached (5): M bounds one path's contribution at this bounce.
-        let biggest = mc.moments.iter().map(|m| m[k].max).fold(0.0f64, f64::max);
-        let m_bound = cfg.miss_bound_factor * biggest;
-        let per_test_miss = sidak_per_test(alpha_each, n_patches.max(1));
-        let (mut exact_bad, mut unreached, mut min_miss) = (0usize, 0usize, None::<f64>);
-        for t in &tests {
-            if let Some(delta) = t.unreached {
-                let p_miss = if m_bound > 0.0 {
-                    (-n * delta / m_bound).exp()
-                } else if k == 0 {
-                    0.0 // bounce 0 is deterministic: any difference is a mismatch
-                } else {
-                    1.0 // nothing seen anywhere: no bound, nothing to say
-                };
-                min_miss = Some(min_miss.map_or(p_miss, |m: f64| m.min(p_miss)));
-                if p_miss < per_test_miss {
-                    exact_bad += 1;
-                } else {
-                    unreached += 1;
-                }
-            }
-        }
-        let skews: Vec<f64> = tests
-            .iter()
-            .flat_map(|t| t.skewed.iter().copied())
-            .collect();
-        let samples_to_test = median(&skews).map(|a| n * (a / cfg.max_mean_skew).powi(2));
-        let tested = 3 * tests.iter().filter(|t| t.covered).count();
         let checked = bounces_checked.contains(&k);
-        let mut failed_by = Vec::new();
-        if checked {
-            if p_value.is_some_and(|p| p < alpha_each) {
-                failed_by.push("sum".to_string());
-            }
-            if p_max.is_some_and(|p| p < alpha_each) {
-                failed_by.push("max".to_string());
-            }
-            if exact_bad > 0 {
-                failed_by.push("never-reached".to_string());
-            }
-        }
-        let outcome = if !checked {
-            Outcome::Reported
-        } else if !failed_by.is_empty() {
-            Outcome::Fail
-        } else if dof == 0 && exact_bad == 0 && tested == 0 {
-            Outcome::Untestable
-        } else if dof == 0 && k > 0 {
-            // Only exact agreement on zero-variance parts: at k ≥ 1 that is
-            // no statistical evidence (e.g. bounce 1 of a patch that sees no light).
-            Outcome::Untestable
-        } else {
-            Outcome::Pass
-        };
-        let (diff, noise) = relative_differences(op_k, mc, k);
-        bounces.push(BounceCheck {
-            k,
-            outcome,
-            pass: outcome != Outcome::Fail,
-            failed_by,
-            chi2,
-            dof,
-            p_value,
-            p_max,
-            max_abs_z: ts.iter().fold(0.0f64, |a, t| a.max(t.abs())),
-            patches_tested: tests.iter().filter(|t| t.r > 0).count(),
-            tested,
-            untestable: skews.len(),
-            unreached,
-            exact_mismatches: exact_bad,
-            min_miss_probability: min_miss,
-            samples_to_test,
-            frac_z_above_3: ts.iter().filter(|t| t.abs() > 3.0).count() as f64
-                / ts.len().max(1) as f64,
-            mean_z: ts.iter().sum::<f64>() / ts.len().max(1) as f64,
-            rel_diff: diff,
-            rel_diff_debiased: noise,
-        });
+        bounces.push(check_bounce(k, op_k, &tests, mc, cfg, alpha_each, checked));
     }
     let patches = (0..n_patches)
         .map(|i| PatchCheck {
@@ -483,6 +390,134 @@ pub fn cross_check(
         samples: mc.samples,
         bounces,
         patches,
+    }
+}
+
+/// The never-reached parts of one bounce, docs/verdict.md (5).
+struct Misses {
+    /// Parts whose miss is improbable (a failure).
+    improbable: usize,
+    /// Parts whose miss is not improbable (reported).
+    unreached: usize,
+    /// Smallest miss probability.
+    min_probability: Option<f64>,
+}
+
+/// Classifies each part no path reached by P(miss) = exp(−nδ/M), with M
+/// bounding one path's contribution at bounce k.
+fn never_reached(
+    tests: &[PatchTest],
+    mc: &ProbeResult,
+    k: usize,
+    cfg: &VerdictConfig,
+    alpha_each: f64,
+) -> Misses {
+    let n = mc.samples as f64;
+    let biggest = mc.moments.iter().map(|m| m[k].max).fold(0.0f64, f64::max);
+    let m_bound = cfg.miss_bound_factor * biggest;
+    let per_test = sidak_per_test(alpha_each, mc.moments.len().max(1));
+    let mut out = Misses {
+        improbable: 0,
+        unreached: 0,
+        min_probability: None,
+    };
+    for delta in tests.iter().filter_map(|t| t.unreached) {
+        let p_miss = if m_bound > 0.0 {
+            (-n * delta / m_bound).exp()
+        } else if k == 0 {
+            0.0 // bounce 0 is deterministic: any difference is a mismatch
+        } else {
+            1.0 // nothing seen anywhere: no bound, nothing to say
+        };
+        out.min_probability = Some(out.min_probability.map_or(p_miss, |m| m.min(p_miss)));
+        if p_miss < per_test {
+            out.improbable += 1;
+        } else {
+            out.unreached += 1;
+        }
+    }
+    out
+}
+
+/// One bounce's verdict from its per-patch tests: the sum and max
+/// statistics (4), the never-reached rule (5), the outcome.
+fn check_bounce(
+    k: usize,
+    op_k: &[Rgb],
+    tests: &[PatchTest],
+    mc: &ProbeResult,
+    cfg: &VerdictConfig,
+    alpha_each: f64,
+    checked: bool,
+) -> BounceCheck {
+    let n = mc.samples as f64;
+    let dof: usize = tests.iter().map(|t| t.r).sum();
+    let chi2: f64 = tests.iter().map(|t| t.t2).sum();
+    let ts: Vec<f64> = tests.iter().flat_map(|t| t.ts.iter().copied()).collect();
+    let patch_p: Vec<f64> = tests
+        .iter()
+        .filter(|t| t.r > 0)
+        .map(|t| chi2_upper(t.r as f64, t.t2))
+        .collect();
+    let p_value = (dof > 0).then(|| chi2_upper(dof as f64, chi2));
+    let p_max = patch_p
+        .iter()
+        .copied()
+        .reduce(f64::min)
+        .map(|p| -((patch_p.len() as f64) * (-p).ln_1p()).exp_m1());
+    let misses = never_reached(tests, mc, k, cfg, alpha_each);
+    let skews: Vec<f64> = tests
+        .iter()
+        .flat_map(|t| t.skewed.iter().copied())
+        .collect();
+    let samples_to_test = median(&skews).map(|a| n * (a / cfg.max_mean_skew).powi(2));
+    let tested = 3 * tests.iter().filter(|t| t.covered).count();
+    let mut failed_by = Vec::new();
+    if checked {
+        if p_value.is_some_and(|p| p < alpha_each) {
+            failed_by.push("sum".to_string());
+        }
+        if p_max.is_some_and(|p| p < alpha_each) {
+            failed_by.push("max".to_string());
+        }
+        if misses.improbable > 0 {
+            failed_by.push("never-reached".to_string());
+        }
+    }
+    let outcome = if !checked {
+        Outcome::Reported
+    } else if !failed_by.is_empty() {
+        Outcome::Fail
+    } else if dof == 0 && (tested == 0 || k > 0) {
+        // Nothing tested, or at k ≥ 1 only exact agreement on zero-variance
+        // parts: no statistical evidence (e.g. bounce 1 of a patch that sees
+        // no light).
+        Outcome::Untestable
+    } else {
+        Outcome::Pass
+    };
+    let (diff, noise) = relative_differences(op_k, mc, k);
+    BounceCheck {
+        k,
+        outcome,
+        pass: outcome != Outcome::Fail,
+        failed_by,
+        chi2,
+        dof,
+        p_value,
+        p_max,
+        max_abs_z: ts.iter().fold(0.0f64, |a, t| a.max(t.abs())),
+        patches_tested: tests.iter().filter(|t| t.r > 0).count(),
+        tested,
+        untestable: skews.len(),
+        unreached: misses.unreached,
+        exact_mismatches: misses.improbable,
+        min_miss_probability: misses.min_probability,
+        samples_to_test,
+        frac_z_above_3: ts.iter().filter(|t| t.abs() > 3.0).count() as f64 / ts.len().max(1) as f64,
+        mean_z: ts.iter().sum::<f64>() / ts.len().max(1) as f64,
+        rel_diff: diff,
+        rel_diff_debiased: noise,
     }
 }
 
