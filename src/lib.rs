@@ -41,6 +41,7 @@
 
 pub mod accel;
 pub mod camera;
+pub mod distribution;
 pub mod error;
 pub mod experiment;
 pub mod main_job;
