@@ -16,7 +16,7 @@
 
 /// A piecewise-constant density on [0, 1) with `n` equal bins, the mass
 /// of bin i proportional to its weight.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Distribution1D {
     /// Cumulative masses, cdf[0] = 0 ≤ … ≤ cdf[n] = 1 exactly.
     cdf: Vec<f64>,
@@ -114,7 +114,7 @@ impl Distribution1D {
 /// A piecewise-constant density on the unit square over a `cols × rows`
 /// grid of equal cells: a row from the marginal, then a column from the
 /// row's conditional.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Distribution2D {
     cols: usize,
     rows: usize,

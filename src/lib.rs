@@ -42,6 +42,7 @@
 pub mod accel;
 pub mod camera;
 pub mod distribution;
+pub mod environment;
 pub mod error;
 pub mod experiment;
 pub mod main_job;

@@ -92,6 +92,13 @@ impl From<[f64; CHANNELS]> for Rgb {
     }
 }
 
+impl From<f64> for Rgb {
+    /// The same value in every channel (a grey).
+    fn from(v: f64) -> Self {
+        Rgb::splat(v)
+    }
+}
+
 impl From<Rgb> for [f64; CHANNELS] {
     fn from(v: Rgb) -> Self {
         v.0

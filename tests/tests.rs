@@ -18,6 +18,9 @@
 //! - `refusals`: singular, divergent and too-large-for-memory work;
 //! - `bad_input`: every bad input through the binary (exit 2, the file, the
 //!   field and the fix, no panic);
+//! - `environment`: the sky in the tracer (ρL under a constant sky, a
+//!   closed scene ignores it, the importance-sampled map against BRDF
+//!   sampling);
 //! - `cli`: CONTRACT.md's JSON, Matrix Market, CSV and EXR outputs,
 //!   determinism, and the main job;
 //! - `verdict`: the cross-check's calibration on coloured scenes (Cornell,
@@ -39,6 +42,7 @@ mod common;
 
 mod bad_input;
 mod cli;
+mod environment;
 mod exact_visibility;
 mod experiments_e01;
 mod experiments_e02;

@@ -229,6 +229,7 @@ pub fn cornell() -> Scene {
         surfaces,
         camera: Some(Camera::default()),
         point_lights: Vec::new(),
+        environment: None,
     }
 }
 
@@ -268,6 +269,7 @@ pub fn furnace(albedo: impl Into<Rgb>, emission: impl Into<Rgb>) -> Scene {
             resolution: [64, 64],
         }),
         point_lights: Vec::new(),
+        environment: None,
     }
 }
 
@@ -298,6 +300,7 @@ pub fn plates(albedo: impl Into<Rgb>, emission: impl Into<Rgb>) -> Scene {
         ],
         camera: None,
         point_lights: Vec::new(),
+        environment: None,
     }
 }
 
@@ -322,6 +325,7 @@ pub fn corner(albedo: impl Into<Rgb>, emission: impl Into<Rgb>) -> Scene {
         ],
         camera: None,
         point_lights: Vec::new(),
+        environment: None,
     }
 }
 

@@ -6,6 +6,7 @@
 //! panic. A file states only what differs from the defaults.
 
 use super::{box_matrix, box_quads, Camera, Material, MaterialId, Scene, Shape, Surface};
+use crate::environment::{EnvMap, Environment};
 use crate::error::{Error, Result};
 use glam::DVec3;
 use std::path::Path;
@@ -55,14 +56,16 @@ fn syntax_message(text: &str, e: &toml::de::Error) -> String {
     }
 }
 
-const TOP_KEYS: [&str; 6] = [
+const TOP_KEYS: [&str; 7] = [
     "materials",
     "quad",
     "triangle",
     "box",
     "camera",
     "point_light",
+    "environment",
 ];
+const ENVIRONMENT_KEYS: [&str; 3] = ["radiance", "map", "scale"];
 const POINT_LIGHT_KEYS: [&str; 2] = ["position", "intensity"];
 const MATERIAL_KEYS: [&str; 2] = ["albedo", "emission"];
 const QUAD_KEYS: [&str; 5] = ["material", "origin", "u", "v", "name"];
@@ -109,36 +112,65 @@ impl Reader<'_> {
 
     fn scene(&self, t: &Table) -> Result<Scene> {
         self.check_keys(t, &TOP_KEYS, "")?;
-        // Materials, in file order (toml keeps insertion order only with a
-        // feature; sort by name for a stable order instead).
-        let mut materials = Vec::new();
-        if let Some(v) = t.get("materials") {
-            let mt = v.as_table().ok_or_else(|| {
-                self.err("materials", "must be a table of [materials.NAME] sections")
-            })?;
-            let mut names: Vec<&String> = mt.keys().collect();
-            names.sort();
-            for name in names {
-                let at = format!("materials.{name}");
-                let m = mt[name]
-                    .as_table()
-                    .ok_or_else(|| self.err(&at, "must be a table with albedo and/or emission"))?;
-                self.check_keys(m, &MATERIAL_KEYS, &at)?;
-                materials.push(Material {
-                    name: name.clone(),
-                    albedo: self.opt_vec3(m, "albedo", &at)?.unwrap_or([0.5; 3]).into(),
-                    emission: self
-                        .opt_vec3(m, "emission", &at)?
-                        .unwrap_or([0.0; 3])
-                        .into(),
-                });
-            }
+        let materials = self.materials(t)?;
+        let mut surfaces = self.quads(t, &materials)?;
+        surfaces.extend(self.triangles(t, &materials)?);
+        surfaces.extend(self.boxes(t, &materials)?);
+        if surfaces.is_empty() {
+            return Err(self.err(
+                "(file)",
+                "the scene has no surfaces; add at least one [[quad]], [[triangle]] or [[box]]",
+            ));
         }
+        Ok(Scene {
+            source: self.file.into(),
+            materials,
+            surfaces,
+            camera: t.get("camera").map(|v| self.camera(v)).transpose()?,
+            point_lights: self.point_lights(t)?,
+            environment: t
+                .get("environment")
+                .map(|v| self.environment(v))
+                .transpose()?,
+        })
+    }
+
+    /// `[materials.NAME]`, sorted by name for a stable order (toml keeps
+    /// file order only with a feature).
+    fn materials(&self, t: &Table) -> Result<Vec<Material>> {
+        let mut materials = Vec::new();
+        let Some(v) = t.get("materials") else {
+            return Ok(materials);
+        };
+        let mt = v
+            .as_table()
+            .ok_or_else(|| self.err("materials", "must be a table of [materials.NAME] sections"))?;
+        let mut names: Vec<&String> = mt.keys().collect();
+        names.sort();
+        for name in names {
+            let at = format!("materials.{name}");
+            let m = mt[name]
+                .as_table()
+                .ok_or_else(|| self.err(&at, "must be a table with albedo and/or emission"))?;
+            self.check_keys(m, &MATERIAL_KEYS, &at)?;
+            materials.push(Material {
+                name: name.clone(),
+                albedo: self.opt_vec3(m, "albedo", &at)?.unwrap_or([0.5; 3]).into(),
+                emission: self
+                    .opt_vec3(m, "emission", &at)?
+                    .unwrap_or([0.0; 3])
+                    .into(),
+            });
+        }
+        Ok(materials)
+    }
+
+    fn quads(&self, t: &Table, materials: &[Material]) -> Result<Vec<Surface>> {
         let mut surfaces = Vec::new();
         for (k, q) in self.array_of_tables(t, "quad")?.iter().enumerate() {
             let at = format!("quad[{k}]");
             self.check_keys(q, &QUAD_KEYS, &at)?;
-            let material = self.material_ref(q, &at, &materials)?;
+            let material = self.material_ref(q, &at, materials)?;
             let shape = Shape::Quad {
                 origin: self.req_vec3(q, "origin", &at)?.into(),
                 u: self.req_vec3(q, "u", &at)?.into(),
@@ -147,10 +179,15 @@ impl Reader<'_> {
             let name = self.opt_str(q, "name", &at)?.unwrap_or_else(|| at.clone());
             surfaces.push(self.checked_surface(name, shape, material, &at)?);
         }
+        Ok(surfaces)
+    }
+
+    fn triangles(&self, t: &Table, materials: &[Material]) -> Result<Vec<Surface>> {
+        let mut surfaces = Vec::new();
         for (k, tri) in self.array_of_tables(t, "triangle")?.iter().enumerate() {
             let at = format!("triangle[{k}]");
             self.check_keys(tri, &TRIANGLE_KEYS, &at)?;
-            let material = self.material_ref(tri, &at, &materials)?;
+            let material = self.material_ref(tri, &at, materials)?;
             let field = format!("{at}.vertices");
             let verts = tri
                 .get("vertices")
@@ -172,17 +209,19 @@ impl Reader<'_> {
             let name = self
                 .opt_str(tri, "name", &at)?
                 .unwrap_or_else(|| at.clone());
-            surfaces.push(self.checked_surface(
-                name,
-                Shape::Triangle { vertices: v },
-                material,
-                &at,
-            )?);
+            let shape = Shape::Triangle { vertices: v };
+            surfaces.push(self.checked_surface(name, shape, material, &at)?);
         }
+        Ok(surfaces)
+    }
+
+    /// `[[box]]`: six outward-facing quads.
+    fn boxes(&self, t: &Table, materials: &[Material]) -> Result<Vec<Surface>> {
+        let mut surfaces = Vec::new();
         for (k, b) in self.array_of_tables(t, "box")?.iter().enumerate() {
             let at = format!("box[{k}]");
             self.check_keys(b, &BOX_KEYS, &at)?;
-            let material = self.material_ref(b, &at, &materials)?;
+            let material = self.material_ref(b, &at, materials)?;
             let center: DVec3 = self.opt_vec3(b, "center", &at)?.unwrap_or([0.0; 3]).into();
             let size: DVec3 = self.opt_vec3(b, "size", &at)?.unwrap_or([1.0; 3]).into();
             if size.min_element() <= 0.0 {
@@ -195,14 +234,14 @@ impl Reader<'_> {
             let name = self.opt_str(b, "name", &at)?.unwrap_or_else(|| at.clone());
             const FACES: [&str; 6] = ["front", "back", "right", "left", "top", "bottom"];
             for (face, shape) in FACES.iter().zip(box_quads(box_matrix(center, size, rot))) {
-                surfaces.push(self.checked_surface(
-                    format!("{name}_{face}"),
-                    shape,
-                    material,
-                    &at,
-                )?);
+                let face_name = format!("{name}_{face}");
+                surfaces.push(self.checked_surface(face_name, shape, material, &at)?);
             }
         }
+        Ok(surfaces)
+    }
+
+    fn point_lights(&self, t: &Table) -> Result<Vec<super::PointLight>> {
         let mut point_lights = Vec::new();
         for (k, l) in self.array_of_tables(t, "point_light")?.iter().enumerate() {
             let at = format!("point_light[{k}]");
@@ -219,23 +258,49 @@ impl Reader<'_> {
                 intensity: intensity.into(),
             });
         }
-        let camera = match t.get("camera") {
-            None => None,
-            Some(v) => Some(self.camera(v)?),
-        };
-        if surfaces.is_empty() {
-            return Err(self.err(
-                "(file)",
-                "the scene has no surfaces; add at least one [[quad]], [[triangle]] or [[box]]",
-            ));
+        Ok(point_lights)
+    }
+
+    /// `[environment]`: a constant `radiance`, or a lat-long EXR `map`
+    /// (relative to the scene file) times `scale` (default 1).
+    fn environment(&self, v: &Value) -> Result<Environment> {
+        let at = "environment";
+        let e = v
+            .as_table()
+            .ok_or_else(|| self.err(at, "must be a table: [environment] with radiance or map"))?;
+        self.check_keys(e, &ENVIRONMENT_KEYS, at)?;
+        let radiance = self.opt_vec3(e, "radiance", at)?;
+        let map = self.opt_str(e, "map", at)?;
+        let scale = self.opt_f64(e, "scale", at)?;
+        match (radiance, map) {
+            (Some(_), Some(_)) => Err(self.err(
+                at,
+                "give either `radiance` (a constant sky) or `map` (an EXR), not both",
+            )),
+            (None, None) => Err(self.err(
+                at,
+                "needs `radiance = [r, g, b]` (a constant sky) or `map = \"sky.exr\"`",
+            )),
+            (Some(r), None) => {
+                if scale.is_some() {
+                    return Err(self.err(
+                        "environment.scale",
+                        "applies to a `map` only; scale the `radiance` itself",
+                    ));
+                }
+                if r.iter().any(|x| *x < 0.0) {
+                    return Err(self.err("environment.radiance", "every channel must be ≥ 0"));
+                }
+                Ok(Environment::Constant { radiance: r.into() })
+            }
+            (None, Some(m)) => {
+                let dir = Path::new(self.file).parent().unwrap_or(Path::new("."));
+                let path = dir.join(&m);
+                let map = EnvMap::load(&path, scale.unwrap_or(1.0))
+                    .map_err(|reason| self.err("environment.map", reason))?;
+                Ok(Environment::Map(map))
+            }
         }
-        Ok(Scene {
-            source: self.file.into(),
-            materials,
-            surfaces,
-            camera,
-            point_lights,
-        })
     }
 
     fn checked_surface(

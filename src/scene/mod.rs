@@ -148,6 +148,9 @@ pub struct Scene {
     pub camera: Option<Camera>,
     /// Point lights (delta lights: found only by light sampling).
     pub point_lights: Vec<PointLight>,
+    /// Light from infinitely far away for rays that leave the scene
+    /// (`[environment]`); `None`: a ray that leaves finds nothing.
+    pub environment: Option<crate::environment::Environment>,
 }
 
 /// An isotropic point light.

@@ -246,6 +246,7 @@ mod tests {
                 position: DVec3::ZERO,
                 intensity: Rgb([0.1, 0.2, 0.05]),
             }],
+            environment: None,
         }
     }
 

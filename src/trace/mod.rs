@@ -17,7 +17,6 @@
 //! uniform point on a patch, the patch-averaged quantity the operator
 //! computes) and [`render`] (a pinhole camera).
 
-pub mod environment;
 pub mod lights;
 pub mod probe;
 pub mod render;
@@ -369,6 +368,18 @@ impl<'a> Tracer<'a> {
             beta *= rho * weight;
             stats.rays += 1;
             let Some((hit, front, actual)) = self.intersect(&v, dir) else {
+                // The ray leaves the scene: the environment's radiance,
+                // MIS-weighted against its light sample (bounce `depth`).
+                if let Some(env) = &self.scene.environment {
+                    let w = match cfg.strategy {
+                        DirectStrategy::Light => 0.0,
+                        DirectStrategy::Mis => power_heuristic(pdf, env.pdf(dir)),
+                        _ => 1.0,
+                    };
+                    if w > 0.0 {
+                        add(bins, bin, beta * env.eval(dir) * w);
+                    }
+                }
                 break;
             };
             if !front {
@@ -481,6 +492,42 @@ impl<'a> Tracer<'a> {
                 sum += rho * le * g;
             }
         }
+        if let Some(env) = &self.scene.environment {
+            sum += self.sample_environment(env, v, rho, rng, stats);
+        }
         sum
+    }
+
+    /// Next-event estimate at v of (ρ/π) ∫ L_env(ω) V(v, ω) cos θ dω: one
+    /// direction from the environment's importance sampler, a shadow ray to
+    /// infinity, MIS-weighted against cosine sampling when the strategy is
+    /// Mis (docs/environment.md (E5)–(E7)).
+    fn sample_environment(
+        &self,
+        env: &crate::environment::Environment,
+        v: &Vertex,
+        rho: Rgb,
+        rng: &mut Pcg32,
+        stats: &mut PathStats,
+    ) -> Rgb {
+        let s = env.sample([rng.next_f64(), rng.next_f64()]);
+        let cos = v.n.dot(s.dir);
+        if cos <= 0.0 || s.pdf <= 0.0 {
+            return Rgb::ZERO;
+        }
+        stats.rays += 1;
+        let o = offset_point(v.p, v.n, s.dir);
+        if self
+            .accel
+            .occluded(o, s.dir.as_vec3a(), f32::INFINITY, v.surface.0, u32::MAX)
+        {
+            return Rgb::ZERO;
+        }
+        let w = if self.cfg.strategy == DirectStrategy::Mis {
+            power_heuristic(s.pdf, pdf_cosine_hemisphere(cos))
+        } else {
+            1.0
+        };
+        rho * s.radiance * (cos / std::f64::consts::PI / s.pdf * w)
     }
 }

@@ -288,10 +288,20 @@ impl PixelRenderer<'_> {
         };
         let (o, d) = self.gen.ray(x as f64 + jx, y as f64 + jy);
         stats.rays += 1;
-        let hit = tracer
-            .accel
-            .closest_hit(o.as_vec3a(), d.as_vec3a(), f32::INFINITY, u32::MAX)
-            .filter(|hit| hit.front)?;
+        let Some(hit) =
+            tracer
+                .accel
+                .closest_hit(o.as_vec3a(), d.as_vec3a(), f32::INFINITY, u32::MAX)
+        else {
+            // The environment seen directly is bounce 0.
+            if let Some(env) = &tracer.scene.environment {
+                bins[0] += env.eval(d);
+            }
+            return None;
+        };
+        if !hit.front {
+            return None;
+        }
         let surface = SurfaceId(hit.id);
         let patch = tracer
             .patches

@@ -54,7 +54,7 @@ pub struct EnvSample {
 }
 
 /// Light from infinitely far away, for rays that leave the scene.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum Environment {
     /// The same radiance from every direction (Mitsuba's `constant`).
     Constant {
@@ -153,7 +153,7 @@ pub fn sample_uniform_sphere(u: [f64; 2]) -> DVec3 {
 /// A latitude-longitude environment map: `width × height` linear RGB
 /// pixels, row 0 at the top (+y), looked up bilinearly (E4) and sampled by
 /// a piecewise-constant density over its cells (E5–E7).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct EnvMap {
     width: usize,
     height: usize,
