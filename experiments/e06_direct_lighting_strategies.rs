@@ -214,6 +214,7 @@ fn with_extra_lights(base: &Scene, lights: &[ExtraLight]) -> Result<Scene, neuma
             name: format!("extra_light_{k}"),
             albedo: Rgb::ZERO,
             emission: l.emission,
+            bsdf: None,
         });
         s.surfaces.push(Surface {
             name: format!("extra_light_{k}"),

@@ -34,6 +34,35 @@ pub struct Prepared {
     pub t_form_factors: f64,
 }
 
+/// Refuses what the patch operator K = R∘T cannot represent: a material
+/// with a non-diffuse BSDF on some surface, or an environment light. Only
+/// `render` supports those yet (until the directional operator); a silent
+/// diffuse approximation would make every comparison meaningless.
+pub fn check_operator_scene(scene: &Scene) -> Result<()> {
+    for s in &scene.surfaces {
+        let m = &scene.materials[s.material.0 as usize];
+        if let Some(b) = &m.bsdf {
+            return Err(crate::Error::Scene {
+                file: scene.source.clone(),
+                field: format!("materials.{}.bsdf", m.name),
+                reason: format!(
+                    "\"{}\" (on surface `{}`) is not diffuse: the patch operator K = R∘T represents diffuse reflection only, so solve, operator, crosscheck and calibrate refuse it; only `render` supports it yet",
+                    b.plugin_name(),
+                    s.name
+                ),
+            });
+        }
+    }
+    if scene.environment.is_some() {
+        return Err(crate::Error::Scene {
+            file: scene.source.clone(),
+            field: "environment".into(),
+            reason: "the patch operator has no environment term yet, so solve, operator, crosscheck and calibrate refuse it; only `render` supports environment light".into(),
+        });
+    }
+    Ok(())
+}
+
 /// Plans the patches, checks memory for `solver`, builds patches and T,
 /// estimates ρ(K).
 pub fn prepare(
@@ -43,6 +72,7 @@ pub fn prepare(
     solver: Solver,
     progress: bool,
 ) -> Result<Prepared> {
+    check_operator_scene(scene)?;
     let t0 = Instant::now();
     let grids = plan_patches(scene, disc)?;
     check_memory(planned_count(&grids), solver, available_memory())?;

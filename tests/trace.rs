@@ -245,6 +245,7 @@ fn two_lights() -> &'static Fixture {
             name: "lamp2".into(),
             albedo: Rgb([0.5; 3]),
             emission: Rgb([2.0, 3.0, 4.0]),
+            bsdf: None,
         });
         s.surfaces.push(neumann::scene::Surface {
             name: "lamp2".into(),

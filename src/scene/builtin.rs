@@ -135,6 +135,7 @@ fn material(name: &str, albedo: Rgb, emission: Rgb) -> Material {
         name: name.into(),
         albedo,
         emission,
+        bsdf: None,
     }
 }
 

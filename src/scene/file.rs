@@ -6,8 +6,10 @@
 //! panic. A file states only what differs from the defaults.
 
 use super::{box_matrix, box_quads, Camera, Material, MaterialId, Scene, Shape, Surface};
+use crate::bsdf::Bsdf;
 use crate::environment::{EnvMap, Environment};
 use crate::error::{Error, Result};
+use crate::radiance::Rgb;
 use glam::DVec3;
 use std::path::Path;
 use toml::{Table, Value};
@@ -152,14 +154,40 @@ impl Reader<'_> {
             let m = mt[name]
                 .as_table()
                 .ok_or_else(|| self.err(&at, "must be a table with albedo and/or emission"))?;
-            self.check_keys(m, &MATERIAL_KEYS, &at)?;
-            materials.push(Material {
-                name: name.clone(),
-                albedo: self.opt_vec3(m, "albedo", &at)?.unwrap_or([0.5; 3]).into(),
-                emission: self
-                    .opt_vec3(m, "emission", &at)?
-                    .unwrap_or([0.0; 3])
-                    .into(),
+            let emission: Rgb = self
+                .opt_vec3(m, "emission", &at)?
+                .unwrap_or([0.0; 3])
+                .into();
+            if !m.contains_key("bsdf") {
+                self.check_keys(m, &MATERIAL_KEYS, &at)?;
+                materials.push(Material {
+                    name: name.clone(),
+                    albedo: self.opt_vec3(m, "albedo", &at)?.unwrap_or([0.5; 3]).into(),
+                    emission,
+                    bsdf: None,
+                });
+                continue;
+            }
+            // A Mitsuba 3 plugin: its parameters, names and defaults
+            // (crate::bsdf); `diffuse` is the operator's own material.
+            let bsdf = Bsdf::from_params(name, m).map_err(|e| {
+                // "materials.NAME.FIELD: reason" → the field and the reason.
+                let (field, reason) = e.split_once(": ").unwrap_or((at.as_str(), e.as_str()));
+                self.err(field, reason)
+            })?;
+            materials.push(match bsdf {
+                Bsdf::Diffuse(d) => Material {
+                    name: name.clone(),
+                    albedo: d.reflectance,
+                    emission,
+                    bsdf: None,
+                },
+                b => Material {
+                    name: name.clone(),
+                    albedo: b.albedo_hint(),
+                    emission,
+                    bsdf: Some(b),
+                },
             });
         }
         Ok(materials)

@@ -32,6 +32,18 @@ pub struct Material {
     pub albedo: Rgb,
     /// Emitted radiance Le per channel, W/(m²·sr), ≥ 0.
     pub emission: Rgb,
+    /// A non-diffuse BSDF (Mitsuba 3's plugins, [`crate::bsdf`]); `None`
+    /// for the diffuse reflector with reflectance `albedo`, the one the
+    /// patch operator represents. With a BSDF, `albedo` holds its
+    /// normal-incidence albedo, for previews only.
+    pub bsdf: Option<crate::bsdf::Bsdf>,
+}
+
+impl Material {
+    /// True for the diffuse reflector (the operator's materials).
+    pub fn is_diffuse(&self) -> bool {
+        self.bsdf.is_none()
+    }
 }
 
 /// Planar convex shapes; the front side is the side the normal points to.

@@ -197,6 +197,7 @@ mod tests {
             name: name.into(),
             albedo: Rgb([0.5; 3]),
             emission,
+            bsdf: None,
         };
         let surface = |name: &str, shape: Shape, m: u32| Surface {
             name: name.into(),

@@ -17,7 +17,6 @@
 //! uniform point on a patch, the patch-averaged quantity the operator
 //! computes) and [`render`] (a pinhole camera).
 
-pub mod bsdf;
 pub mod lights;
 pub mod probe;
 pub mod render;
