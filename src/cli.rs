@@ -266,6 +266,25 @@ pub struct OperatorArgs {
     out: PathBuf,
 }
 
+/// A command's JSON result with its run record added as `run` (CONTRACT.md
+/// "Run records"), for the JSON files that have no run.json beside them.
+fn with_run<T: serde::Serialize>(
+    path: &Path,
+    value: &T,
+    timings_s: BTreeMap<String, f64>,
+) -> Result<serde_json::Value> {
+    let encode = |e: serde_json::Error| Error::Encode {
+        path: path.into(),
+        message: e.to_string(),
+    };
+    let mut v = serde_json::to_value(value).map_err(encode)?;
+    if let Some(map) = v.as_object_mut() {
+        let run = serde_json::to_value(RunRecord::current(timings_s)).map_err(encode)?;
+        map.insert("run".into(), run);
+    }
+    Ok(v)
+}
+
 /// Runs the parsed command line; returns the exit status.
 pub fn run(cli: Cli) -> Result<i32> {
     match cli.command {
@@ -316,7 +335,7 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         if report.converged { "" } else { " (NOT converged: raise --max-iterations)" }
     );
     if let Some(path) = &a.common.json {
-        write_json(path, &json)?;
+        write_json(path, &with_run(path, &json, json.timings_s.clone())?)?;
     }
     if let Some(dir) = &a.out {
         create_dir(dir)?;
@@ -353,7 +372,7 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
     timings.insert("form_factors".to_string(), prep.t_form_factors);
     write_json(
         &a.out.join("run.json"),
-        &serde_json::json!({ "run": RunRecord::current(timings), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len() }),
+        &serde_json::json!({ "run": RunRecord::current(timings.clone()), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len() }),
     )?;
     let (row_min, row_max) = prep.op.row_sum_range();
     println!(
@@ -374,16 +393,14 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
             spectral_radius: f64,
             assembly: neumann::operator::AssemblyStats,
         }
-        write_json(
-            path,
-            &OpJson {
-                patches: prep.patches.len(),
-                row_sum_min: row_min,
-                row_sum_max: row_max,
-                spectral_radius: prep.spectral_radius.max(),
-                assembly: prep.stats,
-            },
-        )?;
+        let op = OpJson {
+            patches: prep.patches.len(),
+            row_sum_min: row_min,
+            row_sum_max: row_max,
+            spectral_radius: prep.spectral_radius.max(),
+            assembly: prep.stats,
+        };
+        write_json(path, &with_run(path, &op, timings)?)?;
     }
     Ok(0)
 }
@@ -570,6 +587,7 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
     use neumann::trace::{render::render_paired, Mode};
     use neumann::verify::calibrate::run_crosscheck;
     use neumann::verify::{overall, Outcome};
+    let started = std::time::Instant::now();
     let scene = a.common.load()?;
     let cfg = crosscheck_config(&a.common, &a.check)?;
     if a.levels == 0 || a.levels > 4 {
@@ -694,6 +712,12 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
         if let Some(c) = camera_checks {
             v["camera"] = serde_json::to_value(c).unwrap_or_default();
         }
+        let total = started.elapsed().as_secs_f64();
+        v["run"] = serde_json::to_value(RunRecord::current(BTreeMap::from([(
+            "total".to_string(),
+            total,
+        )])))
+        .unwrap_or_default();
         write_json(p, &v)?;
     }
     Ok(report.exit_code())
@@ -761,17 +785,19 @@ fn cmd_calibrate(a: CalibrateArgs) -> Result<i32> {
         "false alarms: {} of {} (rate {:.3}, 95% interval [{:.3}, {:.3}]) against α = {}; untestable: {}",
         r.false_alarms, r.seeds, r.false_alarm_rate, r.ci95[0], r.ci95[1], r.alpha, r.untestable
     );
+    let timings = || BTreeMap::from([("calibrate".to_string(), r.seconds)]);
     if let Some(dir) = &a.out {
         create_dir(dir)?;
         write_qq_plot(&dir.join("qq_p_values"), &r)?;
-        write_json(&dir.join("calibrate.json"), &r)?;
+        let path = dir.join("calibrate.json");
+        write_json(&path, &with_run(&path, &r, timings())?)?;
         println!(
             "wrote {}/qq_p_values.{{svg,png}} and calibrate.json",
             dir.display()
         );
     }
     if let Some(p) = &a.common.json {
-        write_json(p, &r)?;
+        write_json(p, &with_run(p, &r, timings())?)?;
     }
     // A calibration measures; its exit status says whether the rate is
     // consistent with α (the interval's lower end not above it).

@@ -4,8 +4,8 @@
 //! arguments).
 
 use crate::common::{
-    image_mean, neumann_in, num, read_exr, read_json, rgb_list, scene, temp_dir, vec3, F_PLATES,
-    RECIPROCITY_TOL, U,
+    assert_run_record, image_mean, neumann_in, num, read_exr, read_json, rgb_list, scene, temp_dir,
+    vec3, F_PLATES, RECIPROCITY_TOL, U,
 };
 use neumann::radiance::Rgb;
 use serde_json::Value;
@@ -319,6 +319,7 @@ fn cli_solve_out_writes_one_exr_per_bounce_and_the_total() {
     assert_eq!(field(&run, "operator_config")["seed"].as_u64(), Some(1));
     assert_eq!(field(&run, "solve_config")["bounces"].as_u64(), Some(8));
     assert!(field(&run, "solve_config")["closed_tol"].is_number());
+    assert_run_record(&run, "solve --out run.json");
 
     // The images: the default camera's 256×256, linear in the patch values,
     // so total ≥ Σ_{k≤8} bounce_k pixel by pixel (the remainder ≥ 0).
@@ -365,6 +366,80 @@ fn cli_solve_out_writes_one_exr_per_bounce_and_the_total() {
                 s[c]
             );
         }
+    }
+}
+
+#[test]
+fn cli_run_records_state_the_build() {
+    // CONTRACT.md "Run records": crate and compiler versions, git commit and
+    // dirty flag, CPU model and threads in every record: render.json, the
+    // run.json of operator, and the `run` of the JSON results.
+    let dir = temp_dir();
+    let d = dir.path();
+    let small = ["--patches", "24", "--quiet"];
+    let runs: [&[&str]; 5] = [
+        &["render", "furnace", "--spp", "1", "--out", "r"],
+        &["operator", "furnace", "--out", "o", "--json", "o.json"],
+        &["solve", "furnace", "--json", "s.json"],
+        &[
+            "crosscheck",
+            "furnace",
+            "--samples",
+            "400",
+            "--bounces",
+            "2",
+            "--json",
+            "c.json",
+        ],
+        &[
+            "calibrate",
+            "furnace",
+            "--samples",
+            "400",
+            "--bounces",
+            "2",
+            "--seeds",
+            "2",
+            "--out",
+            "k",
+            "--json",
+            "k.json",
+        ],
+    ];
+    for args in runs {
+        let args: Vec<&str> = args.iter().chain(&small).copied().collect();
+        neumann_in(d, &args, &[("RAYON_NUM_THREADS", "2")])
+            .expect_no_panic()
+            .expect_code(0);
+    }
+    for file in [
+        "r/render.json",
+        "o/run.json",
+        "o.json",
+        "s.json",
+        "c.json",
+        "k.json",
+        "k/calibrate.json",
+    ] {
+        let run = &read_json(&d.join(file))["run"];
+        assert_run_record(run, file);
+        assert_eq!(run["threads"].as_u64(), Some(2), "{file}");
+    }
+    // The results are still where they were, beside the record.
+    assert!(read_json(&d.join("s.json"))["total"].is_array());
+    assert!(read_json(&d.join("c.json"))["bounces"].is_array());
+    assert!(read_json(&d.join("k.json"))["false_alarms"].is_number());
+    // Built from a git checkout (git answers in the crate's folder, as it
+    // did for build.rs), the commit is known; skipped outside git (a tarball).
+    let in_git = std::process::Command::new("git")
+        .args(["ls-files", "--error-unmatch", "Cargo.toml"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if in_git {
+        let run = &read_json(&d.join("s.json"))["run"];
+        assert!(run["git_commit"].is_string(), "{run}");
+        assert!(run["git_dirty"].is_boolean(), "{run}");
     }
 }
 
@@ -597,6 +672,7 @@ fn main_job_writes_the_cornell_bounce_decomposition() {
     let run = read_json(&out.join("run.json"));
     assert!(field(&run, "command_line").is_array());
     assert!(field(&run, "timings_s")["total"].as_f64().is_some());
+    assert_run_record(&run, "out/run.json");
     // Neumann to convergence against LU: the residual 1e-10 over (1 − ρ(K))
     // gives ≈ 3e-10 (measured 1.7e-10 on 2026-12-12); 1e-8 is the bound.
     let agree = field(&run, "summary")["neumann_vs_lu"]

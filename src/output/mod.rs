@@ -134,16 +134,30 @@ pub fn write_patches_csv(path: &Path, scene: &Scene, patches: &PatchSet) -> Resu
     write_atomic(path, out.as_bytes())
 }
 
-/// What every command records beside its results: the command line, the
-/// crate version, the git commit if known, the thread count and timings.
+/// What every command records beside its results (docs/contract.md "Run
+/// records"): the command line, the build (crate and compiler versions, the
+/// git commit and whether it had uncommitted changes), the machine (CPU
+/// model, target CPU, thread count) and timings.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct RunRecord {
     /// argv.
     pub command_line: Vec<String>,
-    /// Crate version.
+    /// Crate version (the same as `crate_version`; kept for older readers).
     pub version: String,
-    /// `git rev-parse HEAD` of the working directory, if any.
+    /// Crate version, Cargo.toml's `version`.
+    pub crate_version: String,
+    /// `rustc --version` of the compiler that built the binary (captured by
+    /// build.rs; `unknown` if it could not be asked).
+    pub rustc_version: String,
+    /// `git rev-parse HEAD` of the checkout the binary was built from;
+    /// `null` outside git (a tarball).
     pub git_commit: Option<String>,
+    /// Whether that checkout had uncommitted changes (`git status
+    /// --porcelain` not empty) when built; `null` outside git.
+    pub git_dirty: Option<bool>,
+    /// The CPU's model name ([`crate::platform::cpu_model`]; `unknown`
+    /// where the OS does not say).
+    pub cpu_model: String,
     /// rayon threads.
     pub threads: usize,
     /// Target CPU the binary was built for.
@@ -165,19 +179,27 @@ pub struct RunWithSettings<S: serde::Serialize> {
     pub settings: S,
 }
 
+/// The build's facts from build.rs: `rustc --version`, the git commit and
+/// dirty flag (empty outside git).
+const RUSTC_VERSION: &str = env!("NEUMANN_RUSTC_VERSION");
+const GIT_COMMIT: &str = env!("NEUMANN_GIT_COMMIT");
+const GIT_DIRTY: &str = env!("NEUMANN_GIT_DIRTY");
+
 impl RunRecord {
     /// A record of the current process.
     pub fn current(timings_s: std::collections::BTreeMap<String, f64>) -> Self {
-        let git_commit = std::process::Command::new("git")
-            .args(["rev-parse", "HEAD"])
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
         RunRecord {
             command_line: std::env::args().collect(),
             version: env!("CARGO_PKG_VERSION").into(),
-            git_commit,
+            crate_version: env!("CARGO_PKG_VERSION").into(),
+            rustc_version: RUSTC_VERSION.into(),
+            git_commit: (!GIT_COMMIT.is_empty()).then(|| GIT_COMMIT.to_string()),
+            git_dirty: match GIT_DIRTY {
+                "true" => Some(true),
+                "false" => Some(false),
+                _ => None,
+            },
+            cpu_model: crate::platform::cpu_model(),
             threads: rayon::current_num_threads(),
             target_cpu: if cfg!(target_feature = "avx2") {
                 "x86-64-v3".into()

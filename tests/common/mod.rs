@@ -358,6 +358,40 @@ pub fn read_exr(path: &Path) -> (usize, usize, Vec<[f32; 3]>) {
     (size.width(), size.height(), px)
 }
 
+/// A run record (CONTRACT.md "Run records") with plausible build and
+/// machine facts: this crate's version, the compiler, the git commit and
+/// dirty flag (both known or both null), the CPU model, the thread count.
+pub fn assert_run_record(run: &serde_json::Value, what: &str) {
+    let version = env!("CARGO_PKG_VERSION");
+    assert_eq!(
+        run["crate_version"].as_str(),
+        Some(version),
+        "{what}: {run}"
+    );
+    assert_eq!(run["version"].as_str(), Some(version), "{what}: {run}");
+    let rustc = run["rustc_version"].as_str().unwrap_or("");
+    assert!(
+        rustc.starts_with("rustc "),
+        "{what}: rustc_version {rustc:?}"
+    );
+    let cpu = run["cpu_model"].as_str().unwrap_or("");
+    assert!(!cpu.trim().is_empty(), "{what}: cpu_model {cpu:?}");
+    assert!(
+        run["threads"].as_u64().is_some_and(|t| t >= 1),
+        "{what}: threads"
+    );
+    assert!(run["command_line"].is_array(), "{what}: command_line");
+    assert!(run["timings_s"].is_object(), "{what}: timings_s");
+    match (&run["git_commit"], &run["git_dirty"]) {
+        (serde_json::Value::String(c), serde_json::Value::Bool(_)) => assert!(
+            c.len() == 40 && c.chars().all(|ch| ch.is_ascii_hexdigit()),
+            "{what}: git_commit {c:?}"
+        ),
+        (serde_json::Value::Null, serde_json::Value::Null) => {}
+        (c, d) => panic!("{what}: git_commit {c} and git_dirty {d} (both known or both null)"),
+    }
+}
+
 /// Mean of each channel of an image.
 pub fn image_mean(px: &[[f32; 3]]) -> [f64; 3] {
     let mut m = [0.0; 3];
@@ -396,6 +430,7 @@ pub fn read_run_folder(dir: &Path) -> String {
     for f in ["config.json", "run.json", "results.csv"] {
         assert!(dir.join(f).is_file(), "{f} missing in {}", dir.display());
     }
+    assert_run_record(&read_json(&dir.join("run.json")), "experiment run.json");
     let csv = std::fs::read_to_string(dir.join("results.csv")).expect("results.csv");
     assert_eq!(
         csv.lines().next(),
