@@ -14,6 +14,7 @@
 //! e01_bounce_decomposition -- [--quick]`.
 
 use neumann::experiment::{ExperimentArgs, Row, RunDir};
+use neumann::output::ExrMeta;
 use neumann::plot::{line_chart, Axes, Series};
 use neumann::report::{bounce_decomposition, write_contact_sheet, DecompositionConfig};
 
@@ -47,16 +48,27 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
         .chain((cfg.max_bounce > 8).then_some(cfg.max_bounce))
         .collect();
     let out = dir.dir.clone();
+    let n_patches = d.prep.patches.len();
+    let op_meta = ExrMeta::operator(
+        &scene,
+        &cfg.operator_config(),
+        cfg.solve_config().solver,
+        cfg.max_bounce,
+    )
+    .with("patches", n_patches);
+    let pt_meta = ExrMeta::traced(&scene, &cfg.trace_config(), cfg.spp).with("patches", n_patches);
     dir.time("images", || -> neumann::Result<()> {
         write_contact_sheet(&out.join("contact_sheet.png"), &d, &rows)?;
         for k in 0..d.op_terms.len() {
             neumann::output::write_exr(
                 &out.join(format!("operator_bounce_{k}.exr")),
                 &d.op_terms[k],
+                &op_meta.bounce(k),
             )?;
             neumann::output::write_exr(
                 &out.join(format!("path_tracer_bounce_{k}.exr")),
                 &d.pt_terms[k],
+                &pt_meta.bounce(k),
             )?;
         }
         Ok(())

@@ -40,7 +40,7 @@
 
 use neumann::camera::Image;
 use neumann::experiment::{ExperimentArgs, Row, RunDir};
-use neumann::output::{write_exr, write_json, write_png};
+use neumann::output::{write_exr, write_json, write_png, ExrMeta};
 use neumann::patches::{discretise, Discretisation, PatchSet};
 use neumann::plot::{contact_sheet, line_chart, Axes, Series};
 use neumann::radiance::Rgb;
@@ -241,11 +241,11 @@ struct Setup<'a> {
     seed: u64,
 }
 
-/// Images of one study, for the files.
+/// Images of one study with their EXR metadata, for the files.
 struct StudyImages {
-    reference: Image,
-    equal_spp: Vec<Image>,
-    equal_time: Vec<Image>,
+    reference: (Image, ExrMeta),
+    equal_spp: Vec<(Image, ExrMeta)>,
+    equal_time: Vec<(Image, ExrMeta)>,
 }
 
 /// Runs the sweep, equal-spp and equal-time renders of `methods` against a
@@ -300,19 +300,39 @@ fn run_study(
         "reference_noise_rmse",
         noise,
     ));
+    // The EXRs' metadata: the bounce-1 image of a method's render.
+    let meta = |tc: TraceConfig, spp: usize, label: &str| {
+        ExrMeta::traced(scene, &tc, spp)
+            .bounce(1)
+            .with("method", label)
+            .with("patches", n_patches)
+    };
+    let ref_meta = meta(
+        TraceConfig {
+            seed: setup.seed,
+            ..reference
+        },
+        2 * half,
+        "reference_mis",
+    )
+    .with(
+        "reference",
+        format!(
+            "mean of two renders of {half} spp, seeds seed + {} and seed + {}",
+            cfg.reference_seed_offset,
+            2 * cfg.reference_seed_offset
+        ),
+    );
 
     // Sweep: RMSE vs spp, and seconds per sample from the largest render.
     let mut sums = Vec::new();
     let mut eq_spp_imgs = Vec::new();
     for m in methods {
-        let tracer = Tracer::new(
-            scene,
-            patches,
-            TraceConfig {
-                seed: setup.seed,
-                ..m.cfg
-            },
-        );
+        let tc = TraceConfig {
+            seed: setup.seed,
+            ..m.cfg
+        };
+        let tracer = Tracer::new(scene, patches, tc);
         let mut s = MethodSummary {
             label: m.label.clone(),
             rmse: Vec::new(),
@@ -335,7 +355,7 @@ fn run_study(
             if spp == cfg.equal_spp {
                 s.rmse_equal_spp = e;
                 dir.push(row(&m.label, Some(spp), "rmse_equal_spp", e));
-                eq_spp_imgs.push(r.bounce[1].clone());
+                eq_spp_imgs.push((r.bounce[1].clone(), meta(tc, spp, &m.label)));
             }
         }
         dir.push(row(
@@ -357,14 +377,11 @@ fn run_study(
     let mut eq_time_imgs = Vec::new();
     for (m, s) in methods.iter().zip(sums.iter_mut()) {
         let spp = ((budget / (s.seconds_per_sample * pixels)).round() as usize).max(1);
-        let tracer = Tracer::new(
-            scene,
-            patches,
-            TraceConfig {
-                seed: setup.seed,
-                ..m.cfg
-            },
-        );
+        let tc = TraceConfig {
+            seed: setup.seed,
+            ..m.cfg
+        };
+        let tracer = Tracer::new(scene, patches, tc);
         let r = dir.time("equal_time", || render(&tracer, cam, spp, false));
         let e = subtract_noise(rmse(&r.bounce[1], &ref_img), noise);
         s.equal_time_spp = spp;
@@ -372,7 +389,7 @@ fn run_study(
         s.rmse_equal_time = e;
         dir.push(row(&m.label, Some(spp), "rmse_equal_time", e));
         dir.push(row(&m.label, Some(spp), "seconds_equal_time", r.seconds));
-        eq_time_imgs.push(r.bounce[1].clone());
+        eq_time_imgs.push((r.bounce[1].clone(), meta(tc, spp, &m.label)));
     }
     dir.push(row(budget_from, Some(cfg.equal_spp), "budget_s", budget));
     Ok((
@@ -385,7 +402,7 @@ fn run_study(
             methods: sums,
         },
         StudyImages {
-            reference: ref_img,
+            reference: (ref_img, ref_meta),
             equal_spp: eq_spp_imgs,
             equal_time: eq_time_imgs,
         },
@@ -403,13 +420,14 @@ fn write_study(
     exposure: f32,
 ) -> Result<Vec<String>, Box<dyn std::error::Error>> {
     let mut files = Vec::new();
-    let mut save = |stem: String, img: &Image| -> Result<(), Box<dyn std::error::Error>> {
-        write_exr(&out.join(format!("{stem}.exr")), img)?;
-        write_png(&out.join(format!("{stem}.png")), img, exposure)?;
-        files.push(format!("{stem}.exr"));
-        files.push(format!("{stem}.png"));
-        Ok(())
-    };
+    let mut save =
+        |stem: String, (img, meta): &(Image, ExrMeta)| -> Result<(), Box<dyn std::error::Error>> {
+            write_exr(&out.join(format!("{stem}.exr")), img, meta)?;
+            write_png(&out.join(format!("{stem}.png")), img, exposure)?;
+            files.push(format!("{stem}.exr"));
+            files.push(format!("{stem}.png"));
+            Ok(())
+        };
     save(format!("{prefix}reference"), &imgs.reference)?;
     let mut rows = Vec::new();
     for (k, m) in study.methods.iter().enumerate() {
@@ -424,9 +442,9 @@ fn write_study(
         rows.push((
             m.label.clone(),
             vec![
-                imgs.equal_spp[k].clone(),
-                imgs.equal_time[k].clone(),
-                imgs.reference.clone(),
+                imgs.equal_spp[k].0.clone(),
+                imgs.equal_time[k].0.clone(),
+                imgs.reference.0.clone(),
             ],
         ));
     }

@@ -37,7 +37,7 @@
 
 use neumann::camera::Image;
 use neumann::experiment::{ExperimentArgs, Row, RunDir};
-use neumann::output::{write_exr, write_json, write_png};
+use neumann::output::{write_exr, write_json, write_png, ExrMeta};
 use neumann::patches::{discretise, Discretisation};
 use neumann::plot::{contact_sheet, line_chart, Axes, Series};
 use neumann::scene::load_scene;
@@ -302,15 +302,24 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
 
     // Files: images, contact sheet, plot, summary.
     let mut files = Vec::new();
+    let meta = |spp: usize| ExrMeta::traced(&scene, &cfg.trace, spp).with("patches", n_patches);
+    let ref_meta = meta(2 * half).with(
+        "reference",
+        format!(
+            "mean of two renders of {half} spp, seeds seed + {} and seed + {}",
+            cfg.reference_seed_offset,
+            2 * cfg.reference_seed_offset
+        ),
+    );
     dir.time("write", || -> Result<(), Box<dyn std::error::Error>> {
         for (spp, img) in &images {
             let stem = format!("total_{spp}spp");
-            write_exr(&out.join(format!("{stem}.exr")), img)?;
+            write_exr(&out.join(format!("{stem}.exr")), img, &meta(*spp))?;
             write_png(&out.join(format!("{stem}.png")), img, cfg.exposure)?;
             files.push(format!("{stem}.exr"));
             files.push(format!("{stem}.png"));
         }
-        write_exr(&out.join("reference.exr"), &reference)?;
+        write_exr(&out.join("reference.exr"), &reference, &ref_meta)?;
         write_png(&out.join("reference.png"), &reference, cfg.exposure)?;
         files.extend(["reference.exr".into(), "reference.png".into()]);
         let mut labels: Vec<String> = images.iter().map(|(s, _)| format!("{s} spp")).collect();

@@ -7,8 +7,8 @@ use neumann::error::{Error, Result};
 use neumann::main_job::{run_main_job, MainJobConfig, MainJobReport};
 use neumann::operator::OperatorConfig;
 use neumann::output::{
-    create_dir, write_exr, write_json, write_matrix_market, write_patches_csv, write_png,
-    RunRecord, RunWithSettings,
+    create_dir, write_exr, write_json, write_matrix_market, write_patches_csv, write_png, ExrMeta,
+    RunRecord, RunWithSettings, EXR_UNITS_STDERR,
 };
 use neumann::patches::Discretisation;
 use neumann::report::write_camera_views;
@@ -340,7 +340,16 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
     if let Some(dir) = &a.out {
         create_dir(dir)?;
         write_json(&dir.join("solve.json"), &json)?;
-        if !write_camera_views(&scene, &prep.patches, &report.bounces, &report.total, dir)? {
+        let meta = ExrMeta::operator(&scene, &op_cfg, solver, cfg.bounces)
+            .with("patches", prep.patches.len());
+        if !write_camera_views(
+            &scene,
+            &prep.patches,
+            &report.bounces,
+            &report.total,
+            dir,
+            &meta,
+        )? {
             eprintln!("note: {} has no [camera]; no images written", scene.source);
         }
         write_json(
@@ -483,16 +492,28 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
     let tracer = Tracer::new(&scene, &patches, cfg);
     let r = render(&tracer, &cam, a.spp, !a.common.quiet);
     create_dir(&a.out)?;
-    for (k, img) in r.bounce.iter().enumerate() {
-        let name = if k == a.max_bounces + 1 {
-            "rest.exr".to_string()
-        } else {
-            format!("bounce_{k}.exr")
-        };
-        write_exr(&a.out.join(name), img)?;
+    let mut meta = ExrMeta::traced(&scene, &cfg, a.spp).with("patches", patches.len());
+    if !a.common.set.is_empty() {
+        meta = meta.with("set", a.common.set.join(" "));
     }
-    write_exr(&a.out.join("total.exr"), &r.total)?;
-    write_exr(&a.out.join("stderr_total.exr"), &r.stderr_total)?;
+    for (k, img) in r.bounce.iter().enumerate() {
+        let (name, label) = if k == a.max_bounces + 1 {
+            ("rest.exr".to_string(), "rest".to_string())
+        } else {
+            (format!("bounce_{k}.exr"), k.to_string())
+        };
+        write_exr(&a.out.join(name), img, &meta.bounce(label))?;
+    }
+    write_exr(&a.out.join("total.exr"), &r.total, &meta.bounce("total"))?;
+    let stderr_meta = ExrMeta {
+        units: EXR_UNITS_STDERR.into(),
+        ..meta.bounce("stderr_total")
+    };
+    write_exr(
+        &a.out.join("stderr_total.exr"),
+        &r.stderr_total,
+        &stderr_meta,
+    )?;
     write_png(&a.out.join("preview.png"), &r.total, 1.0)?;
     let info = serde_json::json!({
         "spp": a.spp, "resolution": cam.resolution, "mode": a.trace.mode, "max_bounces": a.max_bounces,

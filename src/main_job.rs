@@ -13,7 +13,7 @@
 
 use crate::error::Result;
 use crate::operator::OperatorConfig;
-use crate::output::{create_dir, write_json, RunRecord, RunWithSettings};
+use crate::output::{create_dir, write_json, ExrMeta, RunRecord, RunWithSettings};
 use crate::patches::Discretisation;
 use crate::plot::{line_chart, Axes, Series};
 use crate::radiance::Rgb;
@@ -261,12 +261,21 @@ impl MainJobReport {
         let k_cam = self.config.camera_bounces;
         write_json(&dir.join("solve.json"), &self.solve_json)?;
         write_json(&dir.join("bounce_table.json"), &self.table)?;
+        let dcfg = &self.config.decomposition;
+        let meta = ExrMeta::operator(
+            &self.scene,
+            &dcfg.operator_config(),
+            dcfg.solve_config().solver,
+            k_max,
+        )
+        .with("patches", prep.patches.len());
         write_camera_views(
             &self.scene,
             &prep.patches,
             &report.bounces[..=k_cam.min(k_max)],
             &report.total,
             dir,
+            &meta,
         )?;
         // Figures: the contact sheet and the convergence of Σ Kⁱ Le.
         let sheet_rows: Vec<usize> = (0..=k_cam).chain(std::iter::once(k_max)).collect();
@@ -312,7 +321,6 @@ impl MainJobReport {
             "neumann — the Cornell box, bounce by bounce",
             &self.sections(dir, &timings),
         )?;
-        let dcfg = &self.config.decomposition;
         let settings = MainJobRecord {
             config: &self.config,
             operator_config: dcfg.operator_config(),

@@ -201,14 +201,16 @@ pub fn bounce_decomposition(
 }
 
 /// The camera view of per-patch values: `bounce_k.exr` for every given term,
-/// `total.exr` and `preview.png` (exposure 1) in `dir`. Returns false, and
-/// writes nothing, when the scene has no camera.
+/// `total.exr` and `preview.png` (exposure 1) in `dir`, the EXRs with `meta`
+/// ([`crate::output::ExrMeta::operator`]) and their bounce. Returns false,
+/// and writes nothing, when the scene has no camera.
 pub fn write_camera_views(
     scene: &Scene,
     patches: &crate::patches::PatchSet,
     bounces: &[Vec<Rgb>],
     total: &[Rgb],
     dir: &Path,
+    meta: &crate::output::ExrMeta,
 ) -> Result<bool> {
     let Some(cam) = &scene.camera else {
         return Ok(false);
@@ -217,10 +219,11 @@ pub fn write_camera_views(
         crate::output::write_exr(
             &dir.join(format!("bounce_{k}.exr")),
             &view_patch_values(scene, cam, patches, b, 2),
+            &meta.bounce(k),
         )?;
     }
     let img = view_patch_values(scene, cam, patches, total, 2);
-    crate::output::write_exr(&dir.join("total.exr"), &img)?;
+    crate::output::write_exr(&dir.join("total.exr"), &img, &meta.bounce("total"))?;
     crate::output::write_png(&dir.join("preview.png"), &img, 1.0)?;
     Ok(true)
 }

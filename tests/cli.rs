@@ -4,8 +4,8 @@
 //! arguments).
 
 use crate::common::{
-    assert_run_record, image_mean, neumann_in, num, read_exr, read_json, rgb_list, scene, temp_dir,
-    vec3, F_PLATES, RECIPROCITY_TOL, U,
+    assert_run_record, image_mean, neumann_in, num, read_exr, read_exr_attributes, read_json,
+    rgb_list, scene, temp_dir, vec3, F_PLATES, RECIPROCITY_TOL, U,
 };
 use neumann::radiance::Rgb;
 use serde_json::Value;
@@ -320,6 +320,16 @@ fn cli_solve_out_writes_one_exr_per_bounce_and_the_total() {
     assert_eq!(field(&run, "solve_config")["bounces"].as_u64(), Some(8));
     assert!(field(&run, "solve_config")["closed_tol"].is_number());
     assert_run_record(&run, "solve --out run.json");
+    // The operator's camera views say so (CONTRACT.md "EXR metadata").
+    for (name, bounce) in [("bounce_2.exr", "2"), ("total.exr", "total")] {
+        let a = read_exr_attributes(&res.join(name));
+        assert_eq!(a["neumann:bounce"], bounce, "{name}: {a:?}");
+        assert_eq!(a["neumann:mode"], "operator", "{name}");
+        assert_eq!(a["neumann:spp"], "none", "{name}");
+        assert_eq!(a["neumann:max_bounces"], "8", "{name}");
+        assert_eq!(a["neumann:solver"], "neumann", "{name}");
+        assert!(a["neumann:units"].contains("patch-averaged"), "{name}");
+    }
 
     // The images: the default camera's 256×256, linear in the patch values,
     // so total ≥ Σ_{k≤8} bounce_k pixel by pixel (the remainder ≥ 0).
@@ -364,6 +374,90 @@ fn cli_solve_out_writes_one_exr_per_bounce_and_the_total() {
                 "pixel {i} channel {c}: total {} < Σ bounces {}",
                 t[c],
                 s[c]
+            );
+        }
+    }
+}
+
+#[test]
+fn cli_render_exrs_carry_their_metadata_and_repeat_byte_for_byte() {
+    // CONTRACT.md "EXR metadata": every EXR of `render` names its bounce,
+    // spp, seed, scene, units, mode, bounce count and the crate version;
+    // the same seed gives the same bytes, whatever the thread count.
+    let dir = temp_dir();
+    let args = |out: &'static str| {
+        [
+            "render",
+            "cornell",
+            "--spp",
+            "4",
+            "--max-bounces",
+            "2",
+            "--seed",
+            "7",
+            "--patches",
+            "100",
+            "--quiet",
+            "--out",
+            out,
+        ]
+    };
+    for (out, threads) in [("a", "1"), ("b", "2")] {
+        neumann_in(dir.path(), &args(out), &[("RAYON_NUM_THREADS", threads)])
+            .expect_no_panic()
+            .expect_code(0);
+    }
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let version = env!("CARGO_PKG_VERSION");
+    for (name, bounce) in [
+        ("bounce_0.exr", "0"),
+        ("bounce_1.exr", "1"),
+        ("bounce_2.exr", "2"),
+        ("rest.exr", "rest"),
+        ("total.exr", "total"),
+        ("stderr_total.exr", "stderr_total"),
+    ] {
+        let attrs = read_exr_attributes(&a.join(name));
+        let get = |k: &str| {
+            attrs
+                .get(k)
+                .unwrap_or_else(|| panic!("{name}: no {k} in {attrs:?}"))
+                .as_str()
+        };
+        assert_eq!(get("neumann:bounce"), bounce, "{name}");
+        assert_eq!(get("neumann:spp"), "4", "{name}");
+        assert_eq!(get("neumann:seed"), "7", "{name}");
+        assert_eq!(get("neumann:scene"), "builtin:cornell", "{name}");
+        assert_eq!(get("neumann:mode"), "continuous", "{name}");
+        assert_eq!(get("neumann:max_bounces"), "2", "{name}");
+        assert_eq!(get("neumann:version"), version, "{name}");
+        assert_eq!(get("software"), format!("neumann {version}"), "{name}");
+        assert!(get("neumann:units").starts_with("W/(m^2 sr)"), "{name}");
+        let standard_error = get("neumann:units").contains("standard error");
+        assert_eq!(standard_error, bounce == "stderr_total", "{name}");
+        let tc: Value = serde_json::from_str(get("neumann:trace_config")).expect("JSON");
+        assert_eq!(tc["seed"].as_u64(), Some(7), "{name}");
+        // Byte for byte: pixels, header order and block order alike.
+        let (x, y) = (
+            std::fs::read(a.join(name)).expect("a"),
+            std::fs::read(b.join(name)).expect("b"),
+        );
+        assert!(x == y, "{name} differs between two runs with seed 7");
+    }
+    // The pixels are still there and sum: total ≈ Σ bounces + rest.
+    let (w, h, total) = read_exr(&a.join("total.exr"));
+    assert_eq!((w, h), (256, 256));
+    let parts: Vec<_> = ["bounce_0.exr", "bounce_1.exr", "bounce_2.exr", "rest.exr"]
+        .iter()
+        .map(|n| read_exr(&a.join(n)).2)
+        .collect();
+    for (i, t) in total.iter().enumerate() {
+        for c in 0..3 {
+            let s: f64 = parts.iter().map(|p| p[i][c] as f64).sum();
+            // f32 means of the same samples: rounding only.
+            assert!(
+                (t[c] as f64 - s).abs() <= 1e-5 * s.abs() + 1e-6,
+                "pixel {i}"
             );
         }
     }
@@ -726,6 +820,10 @@ fn main_job_writes_the_cornell_bounce_decomposition() {
     }
     let (w, h, px) = read_exr(&out.join("total.exr"));
     assert_eq!((w, h), (256, 256));
+    let a = read_exr_attributes(&out.join("bounce_8.exr"));
+    assert_eq!(a["neumann:bounce"], "8", "{a:?}");
+    assert_eq!(a["neumann:mode"], "operator", "{a:?}");
+    assert_eq!(a["neumann:seed"], seed.to_string(), "{a:?}");
     assert!(
         image_mean(&px).iter().all(|m| *m > 0.0),
         "total image is black"

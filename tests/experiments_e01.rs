@@ -51,6 +51,15 @@ fn e01_shares_agree_and_the_series_converges() {
     ] {
         assert!(tmp.path().join(f).is_file(), "{f} missing");
     }
+    // The EXRs say what they are (CONTRACT.md "EXR metadata").
+    let op = crate::common::read_exr_attributes(&tmp.path().join("operator_bounce_3.exr"));
+    let pt = crate::common::read_exr_attributes(&tmp.path().join("path_tracer_bounce_3.exr"));
+    for (a, mode, spp) in [(&op, "operator", "none"), (&pt, "continuous", "64")] {
+        assert_eq!(a["neumann:bounce"], "3", "{a:?}");
+        assert_eq!(a["neumann:mode"], mode, "{a:?}");
+        assert_eq!(a["neumann:spp"], spp, "{a:?}");
+        assert_eq!(a["neumann:seed"], args.seed.to_string(), "{a:?}");
+    }
     let csv = crate::common::read_run_folder(tmp.path());
     assert!(
         csv.lines().filter(|l| l.contains(",energy_share,")).count() >= 2 * s.operator_share.len()

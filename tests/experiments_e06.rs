@@ -85,6 +85,9 @@ fn e06_mis_and_light_sampling_beat_brdf_sampling_at_equal_spp() {
             "reference.exr",
         ],
     );
+    let a = crate::common::read_exr_attributes(&out.join("direct_mis_equal_spp.exr"));
+    assert_eq!(a["neumann:bounce"], "1", "{a:?}");
+    assert_eq!(a["neumann:method"], "mis", "{a:?}");
     let csv = crate::common::read_run_folder(out);
     for metric in ["rmse_equal_spp", "rmse_equal_time", "seconds_per_sample"] {
         assert!(

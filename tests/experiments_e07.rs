@@ -57,6 +57,15 @@ fn e07_rmse_falls_like_inverse_sqrt_spp() {
             "reference.exr",
         ],
     );
+    // The images say their spp; the reference how it was made.
+    let a = crate::common::read_exr_attributes(&out.join("total_1spp.exr"));
+    assert_eq!(a["neumann:spp"], "1", "{a:?}");
+    assert_eq!(a["neumann:bounce"], "total", "{a:?}");
+    let r = crate::common::read_exr_attributes(&out.join("reference.exr"));
+    assert!(
+        r["neumann:reference"].starts_with("mean of two renders"),
+        "{r:?}"
+    );
     let csv = crate::common::read_run_folder(out);
     assert!(csv.lines().any(|l| l.contains(",rmse,")));
     assert!(csv.lines().any(|l| l.contains(",slope,")));

@@ -39,19 +39,225 @@ pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
     write_atomic(path, text.as_bytes())
 }
 
-/// Writes an RGB f32 OpenEXR image, atomically.
-pub fn write_exr(path: &Path, img: &Image) -> Result<()> {
-    let tmp = tmp_name(path);
+/// What an EXR image says about itself (docs/contract.md "EXR metadata"):
+/// string attributes `neumann:*` in its header, beside the standard
+/// `software`. Built once per render from its configuration
+/// ([`ExrMeta::traced`], [`ExrMeta::operator`]); each image then names its
+/// bounce ([`ExrMeta::bounce`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExrMeta {
+    /// Which image: the bounce k (`0`, `1`, …), `rest`, `total`,
+    /// `stderr_total`, or a name an experiment gives.
+    pub bounce: String,
+    /// Samples per pixel; `None` (written `none`) for images without Monte
+    /// Carlo samples, the operator's camera views.
+    pub spp: Option<usize>,
+    /// The master seed of the run.
+    pub seed: u64,
+    /// The scene's source: a file path or `builtin:NAME`.
+    pub scene: String,
+    /// What a pixel value is ([`EXR_UNITS_TRACED`], …).
+    pub units: String,
+    /// How it was computed: `continuous` or `discrete` (the path tracer's
+    /// modes) or `operator` (the camera view of the operator's solution).
+    pub mode: String,
+    /// Bounces binned separately (path tracer) or terms kept (operator).
+    pub max_bounces: usize,
+    /// Further attributes, full name (`neumann:…`) → value.
+    pub extra: std::collections::BTreeMap<String, String>,
+}
+
+/// `neumann:units` of a path-traced image.
+pub const EXR_UNITS_TRACED: &str =
+    "W/(m^2 sr), linear sRGB primaries, per-pixel radiance (box-filtered mean of the samples)";
+/// `neumann:units` of a path-traced image's standard error.
+pub const EXR_UNITS_STDERR: &str =
+    "W/(m^2 sr), linear sRGB primaries, standard error of the per-pixel radiance mean";
+/// `neumann:units` of an operator camera view.
+pub const EXR_UNITS_OPERATOR: &str =
+    "W/(m^2 sr), linear sRGB primaries, patch-averaged outgoing radiance of the patch seen (2x2 rays per pixel)";
+
+impl ExrMeta {
+    /// A path-traced image of `scene` with the tracer's settings (its mode,
+    /// seed and bounces; the whole configuration as `neumann:trace_config`).
+    pub fn traced(scene: &Scene, cfg: &crate::trace::TraceConfig, spp: usize) -> Self {
+        ExrMeta {
+            bounce: "total".into(),
+            spp: Some(spp),
+            seed: cfg.seed,
+            scene: scene.source.clone(),
+            units: EXR_UNITS_TRACED.into(),
+            mode: cfg.mode.to_string(),
+            max_bounces: cfg.max_bounces,
+            extra: Default::default(),
+        }
+        .with("trace_config", json_text(cfg))
+    }
+
+    /// A camera view of the operator's solution: its seed (visibility
+    /// sampling), the solver, the terms kept, the whole operator
+    /// configuration as `neumann:operator_config`.
+    pub fn operator(
+        scene: &Scene,
+        cfg: &crate::operator::OperatorConfig,
+        solver: crate::solve::Solver,
+        bounces: usize,
+    ) -> Self {
+        ExrMeta {
+            bounce: "total".into(),
+            spp: None,
+            seed: cfg.seed,
+            scene: scene.source.clone(),
+            units: EXR_UNITS_OPERATOR.into(),
+            mode: "operator".into(),
+            max_bounces: bounces,
+            extra: Default::default(),
+        }
+        .with("solver", solver)
+        .with("operator_config", json_text(cfg))
+    }
+
+    /// The same for the image `label` (a bounce k, `rest`, `total`, …).
+    pub fn bounce(&self, label: impl std::fmt::Display) -> Self {
+        ExrMeta {
+            bounce: label.to_string(),
+            ..self.clone()
+        }
+    }
+
+    /// With `neumann:KEY` = value added (or replaced).
+    pub fn with(mut self, key: &str, value: impl std::fmt::Display) -> Self {
+        self.extra
+            .insert(format!("neumann:{key}"), value.to_string());
+        self
+    }
+
+    /// Every `neumann:*` attribute, name → value, in name order.
+    pub fn attributes(&self) -> std::collections::BTreeMap<String, String> {
+        let mut a = self.extra.clone();
+        let spp = self.spp.map_or("none".to_string(), |s| s.to_string());
+        for (k, v) in [
+            ("bounce", self.bounce.clone()),
+            ("spp", spp),
+            ("seed", self.seed.to_string()),
+            ("scene", self.scene.clone()),
+            ("units", self.units.clone()),
+            ("mode", self.mode.clone()),
+            ("max_bounces", self.max_bounces.to_string()),
+            ("version", env!("CARGO_PKG_VERSION").to_string()),
+        ] {
+            a.insert(format!("neumann:{k}"), v);
+        }
+        a
+    }
+}
+
+/// A configuration as one line of JSON (an attribute value).
+fn json_text<T: serde::Serialize>(value: &T) -> String {
+    serde_json::to_string(value).unwrap_or_default()
+}
+
+/// An EXR text (Latin-1 bytes): characters beyond Latin-1 become `?`.
+fn exr_text(s: &str) -> exr::meta::attribute::Text {
+    let latin1: String = s
+        .chars()
+        .map(|c| if (c as u32) < 256 { c } else { '?' })
+        .collect();
+    exr::meta::attribute::Text::new_or_panic(latin1)
+}
+
+/// Writes an RGB f32 OpenEXR image with its metadata, atomically: the one
+/// home of EXR writing. The bytes depend only on the pixels and `meta`:
+/// blocks compressed on this thread and stored in increasing line order,
+/// header attributes in name order ([`sort_exr_header`]).
+pub fn write_exr(path: &Path, img: &Image, meta: &ExrMeta) -> Result<()> {
+    use exr::prelude::*;
+    let exr_err = |message: String| crate::error::Error::Exr {
+        path: path.into(),
+        message,
+    };
     let (w, h) = (img.width as usize, img.height as usize);
-    exr::prelude::write_rgb_file(&tmp, w, h, |x, y| {
+    let mut attributes = LayerAttributes {
+        software_name: Some(exr_text(&format!("neumann {}", env!("CARGO_PKG_VERSION")))),
+        ..LayerAttributes::default()
+    };
+    for (k, v) in meta.attributes() {
+        attributes
+            .other
+            .insert(exr_text(&k), AttributeValue::Text(exr_text(&v)));
+    }
+    let encoding = Encoding {
+        line_order: LineOrder::Increasing,
+        ..Encoding::FAST_LOSSLESS
+    };
+    let channels = SpecificChannels::rgb(|Vec2(x, y): Vec2<usize>| {
         let p = img.data[y * w + x];
         (p[0], p[1], p[2])
-    })
-    .map_err(|e| Error::Exr {
-        path: path.into(),
-        message: e.to_string(),
-    })?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    });
+    let image = exr::image::Image::from_layer(Layer::new((w, h), attributes, encoding, channels));
+    let mut buf = std::io::Cursor::new(Vec::new());
+    image
+        .write()
+        .non_parallel()
+        .to_buffered(&mut buf)
+        .map_err(|e| exr_err(e.to_string()))?;
+    let mut bytes = buf.into_inner();
+    sort_exr_header(&mut bytes)
+        .ok_or_else(|| exr_err("unexpected header layout of a single-part EXR".into()))?;
+    write_atomic(path, &bytes)
+}
+
+/// Puts the header attributes of a single-part EXR file in name order, as
+/// OpenEXR's own library writes them, so the bytes do not depend on the
+/// order of the exr crate's hash map of custom attributes. The header keeps
+/// its length, so the offset table after it stays valid. `None` when the
+/// bytes are not a single-part EXR (nothing is changed then).
+pub fn sort_exr_header(bytes: &mut [u8]) -> Option<()> {
+    let (mut attrs, header_end) = exr_header_attributes(bytes)?;
+    attrs.sort_by(|a, b| bytes[a.0..a.1].cmp(&bytes[b.0..b.1]));
+    let sorted: Vec<u8> = attrs
+        .iter()
+        .flat_map(|&(start, _, end)| bytes[start..end].iter().copied())
+        .collect();
+    bytes[8..header_end].copy_from_slice(&sorted);
+    Some(())
+}
+
+/// Where one header attribute lies in the file: (start, end of its name, end).
+type AttributeSpan = (usize, usize, usize);
+
+/// The attributes of a single-part EXR header as byte ranges, and where the
+/// header's attributes end; `None` for anything else (deep or multi-part
+/// files, other or truncated bytes).
+fn exr_header_attributes(bytes: &[u8]) -> Option<(Vec<AttributeSpan>, usize)> {
+    const MAGIC: [u8; 4] = [0x76, 0x2f, 0x31, 0x01];
+    const DEEP_OR_MULTIPART: u32 = 0x800 | 0x1000;
+    if bytes.get(..4)? != MAGIC {
+        return None;
+    }
+    let flags = u32::from_le_bytes(bytes.get(4..8)?.try_into().ok()?);
+    if flags & DEEP_OR_MULTIPART != 0 {
+        return None;
+    }
+    // Each attribute: name NUL, type NUL, size (i32 LE), value; an empty
+    // name (a lone NUL) ends the header.
+    let nul_after = |from: usize| bytes.get(from..)?.iter().position(|&b| b == 0);
+    let mut attrs = Vec::new();
+    let mut pos = 8;
+    loop {
+        let name_end = pos + nul_after(pos)?;
+        if name_end == pos {
+            return Some((attrs, pos));
+        }
+        let type_end = name_end + 1 + nul_after(name_end + 1)?;
+        let size = i32::from_le_bytes(bytes.get(type_end + 1..type_end + 5)?.try_into().ok()?);
+        let end = type_end + 5 + usize::try_from(size).ok()?;
+        if end > bytes.len() {
+            return None;
+        }
+        attrs.push((pos, name_end, end));
+        pos = end;
+    }
 }
 
 /// Linear → 8-bit sRGB with an exposure scale: x·exposure clamped to
@@ -208,5 +414,104 @@ impl RunRecord {
             },
             timings_s,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn meta() -> ExrMeta {
+        ExrMeta {
+            bounce: "total".into(),
+            spp: Some(16),
+            seed: 3,
+            scene: "scènes/ünïcode→box.toml".into(),
+            units: EXR_UNITS_TRACED.into(),
+            mode: "continuous".into(),
+            max_bounces: 4,
+            extra: Default::default(),
+        }
+        .with("zeta", "last")
+        .with("alpha", "first")
+    }
+
+    #[test]
+    fn exr_header_is_in_name_order_and_reads_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut img = Image::new(70, 5);
+        for (i, p) in img.data.iter_mut().enumerate() {
+            *p = [i as f32, 0.5, -(i as f32)];
+        }
+        let path = dir.path().join("a.exr");
+        write_exr(&path, &img, &meta().bounce(2)).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let (attrs, _) = exr_header_attributes(&bytes).unwrap();
+        let names: Vec<&[u8]> = attrs.iter().map(|a| &bytes[a.0..a.1]).collect();
+        assert!(names.windows(2).all(|w| w[0] < w[1]), "not in name order");
+        // Sorting again changes nothing.
+        let mut again = bytes.clone();
+        sort_exr_header(&mut again).unwrap();
+        assert_eq!(again, bytes);
+        // The exr crate reads it pedantically: attributes and pixels.
+        let m = exr::meta::MetaData::read_from_file(&path, true).unwrap();
+        let other = &m.headers[0].own_attributes.other;
+        let text = |k: &str| match other.get(&exr::meta::attribute::Text::from(k)) {
+            Some(exr::meta::attribute::AttributeValue::Text(t)) => t.to_string(),
+            v => panic!("{k}: {v:?}"),
+        };
+        assert_eq!(text("neumann:bounce"), "2");
+        assert_eq!(text("neumann:spp"), "16");
+        assert_eq!(text("neumann:alpha"), "first");
+        // Latin-1 survives, beyond it becomes '?'.
+        assert_eq!(text("neumann:scene"), "scènes/ünïcode?box.toml");
+        let px = exr::prelude::read_first_rgba_layer_from_file(
+            &path,
+            |res, _| vec![[0.0f32; 3]; res.width() * res.height()],
+            |px: &mut Vec<[f32; 3]>, pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+                px[pos.y() * 70 + pos.x()] = [r, g, b];
+            },
+        )
+        .unwrap()
+        .layer_data
+        .channel_data
+        .pixels;
+        assert_eq!(px, img.data);
+        // Written twice (each write's hash map in its own order): same bytes.
+        write_exr(&path, &img, &meta().bounce(2)).unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), bytes);
+    }
+
+    #[test]
+    fn sort_exr_header_leaves_other_bytes_alone() {
+        let mut png = *b"\x89PNG\r\n\x1a\n rest";
+        assert!(sort_exr_header(&mut png).is_none());
+        let mut truncated = [0x76, 0x2f, 0x31, 0x01, 2, 0, 0, 0, b'a', 0, b't'];
+        let before = truncated;
+        assert!(sort_exr_header(&mut truncated).is_none());
+        assert_eq!(truncated, before);
+    }
+
+    #[test]
+    fn exr_meta_has_the_contract_attributes() {
+        let a = meta().attributes();
+        for k in [
+            "bounce",
+            "spp",
+            "seed",
+            "scene",
+            "units",
+            "mode",
+            "max_bounces",
+            "version",
+        ] {
+            assert!(a.contains_key(&format!("neumann:{k}")), "{k}");
+        }
+        let op = ExrMeta {
+            spp: None,
+            ..meta()
+        }
+        .attributes();
+        assert_eq!(op["neumann:spp"], "none");
     }
 }

@@ -358,6 +358,28 @@ pub fn read_exr(path: &Path) -> (usize, usize, Vec<[f32; 3]>) {
     (size.width(), size.height(), px)
 }
 
+/// The text attributes of an EXR's (first) header, name → value: the
+/// custom `neumann:*` ones and the standard `software`. Read pedantically,
+/// so a malformed header fails here.
+pub fn read_exr_attributes(path: &Path) -> std::collections::BTreeMap<String, String> {
+    use exr::meta::attribute::AttributeValue;
+    let meta = exr::meta::MetaData::read_from_file(path, true)
+        .unwrap_or_else(|e| panic!("reading the header of {}: {e}", path.display()));
+    let layer = &meta.headers[0].own_attributes;
+    let mut out: std::collections::BTreeMap<String, String> = layer
+        .other
+        .iter()
+        .filter_map(|(k, v)| match v {
+            AttributeValue::Text(t) => Some((k.to_string(), t.to_string())),
+            _ => None,
+        })
+        .collect();
+    if let Some(s) = &layer.software_name {
+        out.insert("software".into(), s.to_string());
+    }
+    out
+}
+
 /// A run record (CONTRACT.md "Run records") with plausible build and
 /// machine facts: this crate's version, the compiler, the git commit and
 /// dirty flag (both known or both null), the CPU model, the thread count.
