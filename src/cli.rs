@@ -7,8 +7,8 @@ use neumann::error::{Error, Result};
 use neumann::main_job::{run_main_job, MainJobConfig, MainJobReport};
 use neumann::operator::OperatorConfig;
 use neumann::output::{
-    create_dir, write_exr, write_json, write_matrix_market, write_patches_csv, write_png,
-    RunRecord, RunWithSettings,
+    create_dir, write_exr, write_json, write_matrix_market, write_patches_csv, write_png, ExrMeta,
+    RunRecord, RunWithSettings, EXR_UNITS_STDERR,
 };
 use neumann::patches::Discretisation;
 use neumann::report::write_camera_views;
@@ -266,6 +266,25 @@ pub struct OperatorArgs {
     out: PathBuf,
 }
 
+/// A command's JSON result with its run record added as `run` (CONTRACT.md
+/// "Run records"), for the JSON files that have no run.json beside them.
+fn with_run<T: serde::Serialize>(
+    path: &Path,
+    value: &T,
+    timings_s: BTreeMap<String, f64>,
+) -> Result<serde_json::Value> {
+    let encode = |e: serde_json::Error| Error::Encode {
+        path: path.into(),
+        message: e.to_string(),
+    };
+    let mut v = serde_json::to_value(value).map_err(encode)?;
+    if let Some(map) = v.as_object_mut() {
+        let run = serde_json::to_value(RunRecord::current(timings_s)).map_err(encode)?;
+        map.insert("run".into(), run);
+    }
+    Ok(v)
+}
+
 /// Runs the parsed command line; returns the exit status.
 pub fn run(cli: Cli) -> Result<i32> {
     match cli.command {
@@ -316,12 +335,21 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         if report.converged { "" } else { " (NOT converged: raise --max-iterations)" }
     );
     if let Some(path) = &a.common.json {
-        write_json(path, &json)?;
+        write_json(path, &with_run(path, &json, json.timings_s.clone())?)?;
     }
     if let Some(dir) = &a.out {
         create_dir(dir)?;
         write_json(&dir.join("solve.json"), &json)?;
-        if !write_camera_views(&scene, &prep.patches, &report.bounces, &report.total, dir)? {
+        let meta = ExrMeta::operator(&scene, &op_cfg, solver, cfg.bounces)
+            .with("patches", prep.patches.len());
+        if !write_camera_views(
+            &scene,
+            &prep.patches,
+            &report.bounces,
+            &report.total,
+            dir,
+            &meta,
+        )? {
             eprintln!("note: {} has no [camera]; no images written", scene.source);
         }
         write_json(
@@ -353,7 +381,7 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
     timings.insert("form_factors".to_string(), prep.t_form_factors);
     write_json(
         &a.out.join("run.json"),
-        &serde_json::json!({ "run": RunRecord::current(timings), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len() }),
+        &serde_json::json!({ "run": RunRecord::current(timings.clone()), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len() }),
     )?;
     let (row_min, row_max) = prep.op.row_sum_range();
     println!(
@@ -374,16 +402,14 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
             spectral_radius: f64,
             assembly: neumann::operator::AssemblyStats,
         }
-        write_json(
-            path,
-            &OpJson {
-                patches: prep.patches.len(),
-                row_sum_min: row_min,
-                row_sum_max: row_max,
-                spectral_radius: prep.spectral_radius.max(),
-                assembly: prep.stats,
-            },
-        )?;
+        let op = OpJson {
+            patches: prep.patches.len(),
+            row_sum_min: row_min,
+            row_sum_max: row_max,
+            spectral_radius: prep.spectral_radius.max(),
+            assembly: prep.stats,
+        };
+        write_json(path, &with_run(path, &op, timings)?)?;
     }
     Ok(0)
 }
@@ -466,16 +492,28 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
     let tracer = Tracer::new(&scene, &patches, cfg);
     let r = render(&tracer, &cam, a.spp, !a.common.quiet);
     create_dir(&a.out)?;
-    for (k, img) in r.bounce.iter().enumerate() {
-        let name = if k == a.max_bounces + 1 {
-            "rest.exr".to_string()
-        } else {
-            format!("bounce_{k}.exr")
-        };
-        write_exr(&a.out.join(name), img)?;
+    let mut meta = ExrMeta::traced(&scene, &cfg, a.spp).with("patches", patches.len());
+    if !a.common.set.is_empty() {
+        meta = meta.with("set", a.common.set.join(" "));
     }
-    write_exr(&a.out.join("total.exr"), &r.total)?;
-    write_exr(&a.out.join("stderr_total.exr"), &r.stderr_total)?;
+    for (k, img) in r.bounce.iter().enumerate() {
+        let (name, label) = if k == a.max_bounces + 1 {
+            ("rest.exr".to_string(), "rest".to_string())
+        } else {
+            (format!("bounce_{k}.exr"), k.to_string())
+        };
+        write_exr(&a.out.join(name), img, &meta.bounce(label))?;
+    }
+    write_exr(&a.out.join("total.exr"), &r.total, &meta.bounce("total"))?;
+    let stderr_meta = ExrMeta {
+        units: EXR_UNITS_STDERR.into(),
+        ..meta.bounce("stderr_total")
+    };
+    write_exr(
+        &a.out.join("stderr_total.exr"),
+        &r.stderr_total,
+        &stderr_meta,
+    )?;
     write_png(&a.out.join("preview.png"), &r.total, 1.0)?;
     let info = serde_json::json!({
         "spp": a.spp, "resolution": cam.resolution, "mode": a.trace.mode, "max_bounces": a.max_bounces,
@@ -555,6 +593,7 @@ fn crosscheck_config(
 fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
     use neumann::verify::command::{crosscheck_command, CameraRequest, CrossCheckRequest};
     use neumann::verify::Outcome;
+    let started = std::time::Instant::now();
     let scene = a.common.load()?;
     let request = CrossCheckRequest {
         config: crosscheck_config(&a.common, &a.check)?,
@@ -617,6 +656,18 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
         if let Some(c) = &r.camera {
             v["camera"] = serde_json::to_value(&c.checks).map_err(encode)?;
         }
+        let total = started.elapsed().as_secs_f64();
+        v["run"] = serde_json::to_value(RunRecord::current(BTreeMap::from([(
+            "total".to_string(),
+            total,
+        )])))
+        .map_err(encode)?;
+        let total = started.elapsed().as_secs_f64();
+        v["run"] = serde_json::to_value(RunRecord::current(BTreeMap::from([(
+            "total".to_string(),
+            total,
+        )])))
+        .unwrap_or_default();
         write_json(p, &v)?;
     }
     Ok(r.exit_code())
@@ -708,17 +759,19 @@ fn cmd_calibrate(a: CalibrateArgs) -> Result<i32> {
         "false alarms: {} of {} (rate {:.3}, 95% interval [{:.3}, {:.3}]) against α = {}; untestable: {}",
         r.false_alarms, r.seeds, r.false_alarm_rate, r.ci95[0], r.ci95[1], r.alpha, r.untestable
     );
+    let timings = || BTreeMap::from([("calibrate".to_string(), r.seconds)]);
     if let Some(dir) = &a.out {
         create_dir(dir)?;
         write_qq_plot(&dir.join("qq_p_values"), &r)?;
-        write_json(&dir.join("calibrate.json"), &r)?;
+        let path = dir.join("calibrate.json");
+        write_json(&path, &with_run(&path, &r, timings())?)?;
         println!(
             "wrote {}/qq_p_values.{{svg,png}} and calibrate.json",
             dir.display()
         );
     }
     if let Some(p) = &a.common.json {
-        write_json(p, &r)?;
+        write_json(p, &with_run(p, &r, timings())?)?;
     }
     // A calibration measures; its exit status says whether the rate is
     // consistent with α (the interval's lower end not above it).
