@@ -21,6 +21,9 @@
 //! - `environment`: the sky in the tracer (ρL under a constant sky, a
 //!   closed scene ignores it, the importance-sampled map against BRDF
 //!   sampling);
+//! - `materials`: non-diffuse BSDFs in the tracer (a mirror furnace sees
+//!   Le at every bounce; glass creates no energy) and the operator
+//!   commands refusing them;
 //! - `cli`: CONTRACT.md's JSON, Matrix Market, CSV and EXR outputs,
 //!   determinism, and the main job;
 //! - `verdict`: the cross-check's calibration on coloured scenes (Cornell,
@@ -56,6 +59,7 @@ mod experiments_e08;
 mod form_factors;
 mod furnace;
 mod invariants;
+mod materials;
 mod refusals;
 mod solvers;
 mod spectral;

@@ -22,6 +22,7 @@ pub mod probe;
 pub mod render;
 
 use crate::accel::{offset_point, Accel};
+use crate::bsdf::{Bsdf, Frame};
 use crate::patches::{PatchId, PatchSet};
 use crate::radiance::Rgb;
 use crate::sampling::{
@@ -240,6 +241,44 @@ fn add(bins: &mut [Rgb], k: usize, v: Rgb) {
     bins[k] += v;
 }
 
+/// How a vertex scatters: the diffuse reflector (ρ/π, cosine sampling —
+/// the operator's material) or a BSDF in its local frame with the incoming
+/// direction `wi` (docs/bsdf.md (B1)).
+#[derive(Clone, Copy, Debug)]
+enum Scatter {
+    Diffuse(Rgb),
+    Bsdf { bsdf: Bsdf, frame: Frame, wi: DVec3 },
+}
+
+impl Scatter {
+    /// Whether light sampling can contribute: some lobe is not a delta.
+    fn has_smooth_part(&self) -> bool {
+        match self {
+            Scatter::Diffuse(_) => true,
+            Scatter::Bsdf { bsdf, .. } => !matches!(bsdf, Bsdf::Conductor(_) | Bsdf::Dielectric(_)),
+        }
+    }
+
+    /// f(wi, wo)·cos θo toward the unit world direction `wo` (non-delta
+    /// part) of a BSDF vertex; the diffuse vertex keeps its closed forms
+    /// ((ρ/π) cos θ, written where it is used, bit-identical to before).
+    fn f_cos(&self, wo: DVec3) -> Rgb {
+        match self {
+            Scatter::Diffuse(_) => unreachable!("diffuse light sampling uses (ρ/π) cos θ inline"),
+            Scatter::Bsdf { bsdf, frame, wi } => bsdf.eval(*wi, frame.to_local(wo)),
+        }
+    }
+
+    /// Solid-angle density with which the vertex samples the world
+    /// direction `wo` (`cos` = cos θo, used by the diffuse cosine pdf).
+    fn pdf(&self, wo: DVec3, cos: f64) -> f64 {
+        match self {
+            Scatter::Diffuse(_) => pdf_cosine_hemisphere(cos),
+            Scatter::Bsdf { bsdf, frame, wi } => bsdf.pdf(*wi, frame.to_local(wo)),
+        }
+    }
+}
+
 impl<'a> Tracer<'a> {
     /// A tracer over a scene and its patches.
     pub fn new(scene: &'a Scene, patches: &'a PatchSet, cfg: TraceConfig) -> Self {
@@ -300,16 +339,31 @@ impl<'a> Tracer<'a> {
         bins: &mut [Rgb],
         stats: &mut PathStats,
     ) {
+        self.trace_path(start, None, rng, bins, stats)
+    }
+
+    /// [`Tracer::trace_from`] with the direction the path arrived from:
+    /// `wi` points from `start` back toward the camera (needed where the
+    /// material is not diffuse; `None` from a patch, where only diffuse
+    /// materials have a patch-averaged outgoing radiance).
+    pub fn trace_path(
+        &self,
+        start: Vertex,
+        wi: Option<DVec3>,
+        rng: &mut Pcg32,
+        bins: &mut [Rgb],
+        stats: &mut PathStats,
+    ) {
         let cfg = &self.cfg;
         let rest = bins.len() - 1;
         let mut v = start;
+        let mut wi = wi.unwrap_or(start.n);
         let mut beta = Rgb::ONE;
         // Emission of the first vertex: bounce 0.
-        let le0 = self.patches.patches[v.patch.0 as usize].emission;
-        add(bins, 0, le0);
+        add(bins, 0, self.patches.patches[v.patch.0 as usize].emission);
         let mut depth = 0usize; // scattering events so far
         loop {
-            // Scatter at v: this is event depth+1.
+            // Scatter at v: this is event depth+1 (specular events count too).
             depth += 1;
             stats.vertices += 1;
             let bin = if depth <= cfg.max_bounces {
@@ -317,13 +371,28 @@ impl<'a> Tracer<'a> {
             } else {
                 rest
             };
-            let rho = self.patches.patches[v.patch.0 as usize].albedo;
-            if rho.is_black() {
-                break;
-            }
-            // Direct light by light sampling.
-            if matches!(cfg.strategy, DirectStrategy::Light | DirectStrategy::Mis) {
-                let contrib = self.sample_direct(&v, rho, rng, stats);
+            let scatter = match self.scene.material_of(v.surface).bsdf {
+                None => {
+                    let rho = self.patches.patches[v.patch.0 as usize].albedo;
+                    if rho.is_black() {
+                        break;
+                    }
+                    Scatter::Diffuse(rho)
+                }
+                Some(bsdf) => {
+                    let frame = Frame::from_normal(v.n);
+                    Scatter::Bsdf {
+                        bsdf,
+                        frame,
+                        wi: frame.to_local(wi),
+                    }
+                }
+            };
+            // Direct light by light sampling (not at a purely specular vertex).
+            if matches!(cfg.strategy, DirectStrategy::Light | DirectStrategy::Mis)
+                && scatter.has_smooth_part()
+            {
+                let contrib = self.sample_direct(&v, &scatter, rng, stats);
                 add(bins, bin, beta * contrib);
             }
             // Russian roulette before extending the path.
@@ -344,34 +413,16 @@ impl<'a> Tracer<'a> {
                 break;
             }
             // Sample a direction: throughput f·cos/pdf.
-            let (u1, u2) = (rng.next_f64(), rng.next_f64());
-            let (dir, weight, pdf) = match cfg.strategy {
-                DirectStrategy::UniformHemisphere => {
-                    let d = sample_uniform_hemisphere(v.n, u1, u2);
-                    let cos = d.dot(v.n);
-                    (d, 2.0 * cos, 1.0 / (2.0 * std::f64::consts::PI))
-                }
-                _ => {
-                    let d = sample_cosine_hemisphere(v.n, u1, u2);
-                    let pdf = pdf_cosine_hemisphere(d.dot(v.n));
-                    #[cfg(feature = "faults")]
-                    match cfg.fault {
-                        // cos/π density mistaken for 1/(2π): weight 2 cos.
-                        Some(Fault::WrongPdf) => (d, 2.0 * d.dot(v.n), pdf),
-                        Some(Fault::PdfMix(eps)) => (d, 1.0 - eps + eps * 2.0 * d.dot(v.n), pdf),
-                        _ => (d, 1.0, pdf),
-                    }
-                    #[cfg(not(feature = "faults"))]
-                    (d, 1.0, pdf)
-                }
+            let Some((dir, pdf, delta)) = self.sample_scatter(&v, &scatter, &mut beta, rng) else {
+                break;
             };
-            beta *= rho * weight;
             stats.rays += 1;
             let Some((hit, front, actual)) = self.intersect(&v, dir) else {
                 // The ray leaves the scene: the environment's radiance,
                 // MIS-weighted against its light sample (bounce `depth`).
                 if let Some(env) = &self.scene.environment {
                     let w = match cfg.strategy {
+                        _ if delta => 1.0,
                         DirectStrategy::Light => 0.0,
                         DirectStrategy::Mis => power_heuristic(pdf, env.pdf(dir)),
                         _ => 1.0,
@@ -382,15 +433,16 @@ impl<'a> Tracer<'a> {
                 }
                 break;
             };
-            if !front {
+            if !front && self.scene.material_of(hit.surface).is_diffuse() {
                 // One-sided surfaces: light reaching a back face is absorbed,
-                // and a back face emits nothing.
+                // and a back face emits nothing (only glass is entered).
                 break;
             }
-            // Emission found by the BRDF ray: bounce `depth`.
+            // Emission found by the scattered ray: bounce `depth`.
             let le = self.patches.patches[hit.patch.0 as usize].emission;
-            if !le.is_black() {
+            if front && !le.is_black() {
                 let w = match cfg.strategy {
+                    _ if delta => 1.0, // light sampling cannot find a delta direction
                     DirectStrategy::Light => 0.0,
                     DirectStrategy::Mis => {
                         let p_light = self.lights.pdf_solid_angle(
@@ -408,6 +460,7 @@ impl<'a> Tracer<'a> {
                     add(bins, bin, beta * le * w);
                 }
             }
+            wi = -dir;
             v = match cfg.mode {
                 Mode::Continuous => hit,
                 Mode::Discrete => self.uniform_point_on_patch(hit.patch, rng),
@@ -415,9 +468,61 @@ impl<'a> Tracer<'a> {
         }
     }
 
+    /// The next direction at v and the throughput update β ← β·f·cos/pdf:
+    /// (direction, its solid-angle pdf, whether a delta lobe chose it), or
+    /// `None` when the path ends (the BSDF sampled no direction).
+    fn sample_scatter(
+        &self,
+        v: &Vertex,
+        scatter: &Scatter,
+        beta: &mut Rgb,
+        rng: &mut Pcg32,
+    ) -> Option<(DVec3, f64, bool)> {
+        let cfg = &self.cfg;
+        let rho = match scatter {
+            Scatter::Diffuse(rho) => *rho,
+            Scatter::Bsdf { bsdf, frame, wi } => {
+                // BSDF importance sampling (docs/bsdf.md); delta lobes directly.
+                let u_lobe = rng.next_f64();
+                let s = bsdf.sample(*wi, u_lobe, [rng.next_f64(), rng.next_f64()])?;
+                *beta *= s.weight;
+                return Some((frame.to_world(s.wo), s.pdf, s.delta));
+            }
+        };
+        let (u1, u2) = (rng.next_f64(), rng.next_f64());
+        let (dir, weight, pdf) = match cfg.strategy {
+            DirectStrategy::UniformHemisphere => {
+                let d = sample_uniform_hemisphere(v.n, u1, u2);
+                let cos = d.dot(v.n);
+                (d, 2.0 * cos, 1.0 / (2.0 * std::f64::consts::PI))
+            }
+            _ => {
+                let d = sample_cosine_hemisphere(v.n, u1, u2);
+                let pdf = pdf_cosine_hemisphere(d.dot(v.n));
+                #[cfg(feature = "faults")]
+                match cfg.fault {
+                    // cos/π density mistaken for 1/(2π): weight 2 cos.
+                    Some(Fault::WrongPdf) => (d, 2.0 * d.dot(v.n), pdf),
+                    Some(Fault::PdfMix(eps)) => (d, 1.0 - eps + eps * 2.0 * d.dot(v.n), pdf),
+                    _ => (d, 1.0, pdf),
+                }
+                #[cfg(not(feature = "faults"))]
+                (d, 1.0, pdf)
+            }
+        };
+        *beta *= rho * weight;
+        Some((dir, pdf, false))
+    }
+
     /// Next-event estimate at v of (ρ/π) ∫ Le V cos cos'/r² dA over the
     /// lights, MIS-weighted against cosine sampling when the strategy is Mis.
-    fn sample_direct(&self, v: &Vertex, rho: Rgb, rng: &mut Pcg32, stats: &mut PathStats) -> Rgb {
+    fn sample_direct(
+        &self,
+        v: &Vertex,
+        sc: &Scatter,
+        rng: &mut Pcg32,
+        stats: &mut PathStats,
+    ) -> Rgb {
         let cfg = &self.cfg;
         let mut sum = Rgb::ZERO;
         let m = cfg.light_samples.max(1);
@@ -451,8 +556,13 @@ impl<'a> Tracer<'a> {
                     if cfg.fault == Some(Fault::LightChoiceNoPdf) {
                         choice = 1.0;
                     }
-                    let g = cos_x / (std::f64::consts::PI * r2) / choice / m as f64;
-                    sum += rho * ls.intensity * g;
+                    sum += match sc {
+                        Scatter::Diffuse(rho) => {
+                            let g = cos_x / (std::f64::consts::PI * r2) / choice / m as f64;
+                            *rho * ls.intensity * g
+                        }
+                        _ => sc.f_cos(d / r) * ls.intensity * (1.0 / (r2 * choice * m as f64)),
+                    };
                     continue;
                 }
                 if ls.surface == v.surface {
@@ -484,16 +594,21 @@ impl<'a> Tracer<'a> {
                 }
                 let pdf_sa = pdf_area * r2 / cos_y;
                 let w = if cfg.strategy == DirectStrategy::Mis {
-                    power_heuristic(pdf_sa * m as f64, pdf_cosine_hemisphere(cos_x))
+                    power_heuristic(pdf_sa * m as f64, sc.pdf(dir, cos_x))
                 } else {
                     1.0
                 };
-                let g = cos_x / std::f64::consts::PI / pdf_sa * w / m as f64;
-                sum += rho * le * g;
+                sum += match sc {
+                    Scatter::Diffuse(rho) => {
+                        let g = cos_x / std::f64::consts::PI / pdf_sa * w / m as f64;
+                        *rho * le * g
+                    }
+                    _ => sc.f_cos(dir) * le * (w / (pdf_sa * m as f64)),
+                };
             }
         }
         if let Some(env) = &self.scene.environment {
-            sum += self.sample_environment(env, v, rho, rng, stats);
+            sum += self.sample_environment(env, v, sc, rng, stats);
         }
         sum
     }
@@ -506,7 +621,7 @@ impl<'a> Tracer<'a> {
         &self,
         env: &crate::environment::Environment,
         v: &Vertex,
-        rho: Rgb,
+        sc: &Scatter,
         rng: &mut Pcg32,
         stats: &mut PathStats,
     ) -> Rgb {
@@ -524,10 +639,13 @@ impl<'a> Tracer<'a> {
             return Rgb::ZERO;
         }
         let w = if self.cfg.strategy == DirectStrategy::Mis {
-            power_heuristic(s.pdf, pdf_cosine_hemisphere(cos))
+            power_heuristic(s.pdf, sc.pdf(s.dir, cos))
         } else {
             1.0
         };
-        rho * s.radiance * (cos / std::f64::consts::PI / s.pdf * w)
+        match sc {
+            Scatter::Diffuse(rho) => *rho * s.radiance * (cos / std::f64::consts::PI / s.pdf * w),
+            _ => sc.f_cos(s.dir) * s.radiance * (w / s.pdf),
+        }
     }
 }

@@ -299,10 +299,10 @@ impl PixelRenderer<'_> {
             }
             return None;
         };
-        if !hit.front {
-            return None;
-        }
         let surface = SurfaceId(hit.id);
+        if !hit.front && tracer.scene.material_of(surface).is_diffuse() {
+            return None; // one-sided: a back face is black (glass is entered)
+        }
         let patch = tracer
             .patches
             .locate(surface, hit.s as f64, hit.t_param as f64);
@@ -315,7 +315,7 @@ impl PixelRenderer<'_> {
             },
             Mode::Discrete => tracer.uniform_point_on_patch(patch, rng),
         };
-        tracer.trace_from(v, rng, bins, stats);
+        tracer.trace_path(v, Some(-d), rng, bins, stats);
         Some(patch.0 as usize)
     }
 }
