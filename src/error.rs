@@ -1,4 +1,4 @@
-//! The one error type of the crate: I/O and user input (STYLE B5, tier 3).
+//! The one error type of the crate: I/O and user input.
 //!
 //! Numerical outcomes (a solver that does not converge, a failed statistical
 //! check) are values in report structs, not errors. Every variant's message

@@ -1,4 +1,4 @@
-//! Run plumbing shared by the experiments (STYLE B7): command-line flags,
+//! Run plumbing shared by the experiments: command-line flags,
 //! the results folder, `config.json` (the resolved configuration and seed),
 //! `run.json` (command line, version, commit, threads, timings per stage)
 //! and `results.csv` in long format, one row per observation:

@@ -1,6 +1,6 @@
 //! e04_stability (experiments/e04_stability/) in its `--quick` setting:
 //! the failures it measures are the ones DESIGN promises to show, and the
-//! results folder is complete (STYLE B6 rung 5, B7).
+//! results folder is complete.
 
 #[path = "../experiments/e04_stability/main.rs"]
 #[allow(dead_code)]
@@ -115,7 +115,7 @@ fn e04_stability_quick_measures_the_failures_and_writes_its_folder() {
         s.coarse_row_sum_excess
     );
 
-    // Files (STYLE B7).
+    // Files.
     for f in ["config.json", "run.json", "results.csv", "summary.json"] {
         assert!(out.join(f).is_file(), "{f} missing");
     }

@@ -1,7 +1,7 @@
 //! e05_mesh_refinement (experiments/e05_mesh_refinement.rs) in its
 //! `--quick` setting: the continuous tracer agrees with the operator
 //! exactly where it must (bounces 0 and 1), and the discretisation error of
-//! bounce 2 falls as the mesh is refined (STYLE B6 rung 3: the continuous
+//! bounce 2 falls as the mesh is refined (the continuous
 //! gap is a measured figure, asserted only in direction).
 
 #[path = "../experiments/e05_mesh_refinement.rs"]
@@ -55,7 +55,7 @@ fn e05_mesh_refinement_quick_passes_bounces_0_1_and_bounce_2_converges() {
         s.fitted_order
     );
 
-    // Files (STYLE B7).
+    // Files.
     for f in [
         "config.json",
         "run.json",

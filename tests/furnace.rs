@@ -1,6 +1,6 @@
 //! Rung 1 (closed form): the furnace — a closed cube, uniform albedo ρ and
 //! emission Le — has Lₖ = ρᵏ Le, L = Le/(1 − ρ) and Sₙ = Le(1 − ρⁿ⁺¹)/(1 − ρ)
-//! (CONTRACT.md "Scene files", STYLE B6). That is exact only to the accuracy
+//! (CONTRACT.md "Scene files"). That is exact only to the accuracy
 //! of the row sums of T, so the row sums are asserted first.
 //!
 //! The 1e-6 checks use the tightened quadrature [`TIGHT`]: at default

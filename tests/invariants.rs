@@ -1,6 +1,6 @@
 //! Rung 4 (invariants): `TransportMatrix::validate` and reciprocity on every
 //! built-in scene × every discretisation preset, the way obvhs loops over
-//! its build presets, plus the edge cases of STYLE B6: one patch, a patch
+//! its build presets, plus the edge cases: one patch, a patch
 //! that sees nothing, ρ = 0 and ρ close to 1.
 
 use crate::common::{assemble, scene, Assembled, RECIPROCITY_TOL, U};

@@ -94,7 +94,7 @@ fn glass_furnace_creates_no_energy() {
         );
     }
     let b1 = r.bounce[1].mean()[0];
-    assert!(b1 >= 0.04 && b1 < 1.0, "bounce 1 = {b1}");
+    assert!((0.04..1.0).contains(&b1), "bounce 1 = {b1}");
 }
 
 /// The operator commands refuse a non-diffuse material and an environment

@@ -1,4 +1,4 @@
-//! neumann's integration tests: one test crate (STYLE B6), run with
+//! neumann's integration tests: one test crate, run with
 //! `cargo test --release`. Modules, cheapest rung first:
 //!
 //! - `common`: `assert_close!`, closed-form form factors, shared fixtures

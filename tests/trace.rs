@@ -20,7 +20,7 @@ use std::sync::OnceLock;
 type Fixture = (Scene, neumann::run::Prepared, Vec<Vec<Rgb>>);
 
 /// On failure, the per-patch means, stderrs and operator values go to
-/// target/test-artifacts/<name>.json (STYLE B6); returns the path.
+/// target/test-artifacts/<name>.json; returns the path.
 fn save_artifact(name: &str, report: &CrossCheckReport) -> String {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/test-artifacts");
     let _ = std::fs::create_dir_all(&dir);

@@ -15,7 +15,7 @@
 //! one-sided (zero unless cos θi > 0 and cos θo > 0) except for
 //! `dielectric`, which handles both sides itself; callers flip nothing.
 //!
-//! Everything is f64, like the tracer's accumulation (STYLE B12).
+//! Everything is f64, like the tracer's accumulation.
 //! `roughplastic` is not provided: Mitsuba tabulates its transmittance with
 //! its own quadrature at load time, which we do not reproduce exactly.
 

@@ -182,7 +182,7 @@ impl TransportMatrix {
         worst
     }
 
-    /// Checks the invariants of a form-factor matrix (STYLE B5 tier 1):
+    /// Checks the invariants of a form-factor matrix:
     /// finite, Fᵢⱼ ≥ 0, Fᵢᵢ = 0 (planar patches), row sums ≤ 1 + `tol`,
     /// reciprocity within `tol` relative. Returns a description of the first
     /// violation.

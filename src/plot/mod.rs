@@ -1,5 +1,5 @@
 //! Figures from results: line charts (SVG and PNG) and image contact sheets.
-//! All plotters usage lives here (STYLE B7), so backend and font choices stay
+//! All plotters usage lives here, so backend and font choices stay
 //! local: text is drawn with ab_glyph from the embedded DejaVu Sans
 //! (assets/DejaVuSans.ttf, Bitstream Vera licence), so figures render on a
 //! machine without fontconfig or any installed font. Each function draws one

@@ -1,4 +1,4 @@
-//! The canonical scenes that tests, experiments and notebooks share (STYLE B1),
+//! The canonical scenes that tests, experiments and notebooks share,
 //! named on the command line instead of a path.
 //!
 //! - `cornell`: identical to Mitsuba 3's `mitsuba.cornell_box()` (geometry,

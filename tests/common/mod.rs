@@ -1,4 +1,4 @@
-//! Shared fixtures of the integration tests (STYLE B6): the `assert_close!`
+//! Shared fixtures of the integration tests: the `assert_close!`
 //! macro, the closed-form form factors, operators assembled once and shared
 //! between tests, and a runner for the `neumann` binary.
 
@@ -442,7 +442,7 @@ pub fn decimal_after(text: &str, prefix: &str) -> Option<f64> {
     s.parse().ok()
 }
 
-/// The header of every experiment's results.csv (STYLE B7, long format).
+/// The header of every experiment's results.csv (long format).
 pub const RESULTS_HEADER: &str = "experiment,scene,n_patches,solver,bounce,spp,patch,metric,value";
 
 /// The standard files of an experiment's results folder: config.json,
