@@ -20,7 +20,7 @@ renderers, per bounce k = 0..5 and per image window. Mitsuba's side comes
 from our own translation (scripts/mitsuba_scene.py); its bounce k is
 image(max_depth k+1) - image(max_depth k) within one seed (same random
 numbers, so each difference is exactly that bounce's paths), rr_depth 100.
-neumann's side is `neumann render PATH --spp S --max-bounces 5 --max-depth 5
+neumann's side is `neumann render PATH --spp S --max-bounces 5 --max-depth 6
 --rr-depth 100 --seed s`, bounce_0.exr ... bounce_5.exr. The image is split
 into a 4x4 grid of windows; per window, channel and bounce: the mean over
 pixels for each seed, its mean and standard error over seeds, and
@@ -360,7 +360,11 @@ def neumann_side(binary, scene_path, desc, settings, threads):
         with tempfile.TemporaryDirectory() as tmp:
             for s in range(seeds):
                 out = os.path.join(tmp, f"s{s}")
-                cmd = [binary, "render", path, "--spp", str(spp), "--max-bounces", str(K), "--max-depth", str(K),
+                cmd = [binary, "render", path, "--spp", str(spp), "--max-bounces", str(K),
+                       # K + 1 events: bounce K also needs the ray its vertex
+                       # scatters (the BSDF-sampled half of its MIS); the
+                       # (K+1)th event's light lands in `rest`.
+                       "--max-depth", str(K + 1),
                        "--rr-depth", str(settings["rr_depth"]), "--seed", str(settings["first_seed"] + s + 1),
                        "--out", out, "--quiet"]
                 r = subprocess.run(cmd, capture_output=True, text=True,
