@@ -282,3 +282,34 @@ fn transport_validate_catches_planted_faults() {
         assert!(m.validate(&areas, 1e-3).is_err(), "{what} entry accepted");
     }
 }
+
+/// scenes/cornell.toml (the Mitsuba comparison's copy of the built-in) is
+/// the built-in `cornell`: same surfaces with the same materials in the same order
+/// (its boxes written as center/size/rotate_y_deg reproduce the built-in's
+/// 7-digit matrices to 1e-6), same camera apart from the resolution.
+#[test]
+fn cornell_scene_file_is_the_builtin() {
+    let path = format!("{}/scenes/cornell.toml", env!("CARGO_MANIFEST_DIR"));
+    let file = neumann::scene::load_scene(&path, &[], false).unwrap();
+    let builtin = Builtin::Cornell.build(&[]).unwrap();
+    assert_eq!(file.materials.len(), builtin.materials.len());
+    assert_eq!(file.surfaces.len(), builtin.surfaces.len());
+    for (k, (a, b)) in file.surfaces.iter().zip(&builtin.surfaces).enumerate() {
+        assert_eq!(a.name, b.name);
+        // The file's materials are sorted by name, the built-in's are not.
+        let (ma, mb) = (
+            file.material_of(neumann::scene::SurfaceId(k as u32)),
+            builtin.material_of(neumann::scene::SurfaceId(k as u32)),
+        );
+        assert_eq!(ma, mb, "{}", a.name);
+        for (p, q) in a.shape.corners().iter().zip(b.shape.corners()) {
+            assert!((*p - q).length() < 1e-6, "{}: {p} vs {q}", a.name);
+        }
+    }
+    let (fc, bc) = (file.camera.unwrap(), builtin.camera.unwrap());
+    assert_eq!(fc.resolution, [128, 128]);
+    assert_eq!(
+        (fc.eye, fc.look_at, fc.up, fc.fov_deg),
+        (bc.eye, bc.look_at, bc.up, bc.fov_deg)
+    );
+}

@@ -10,7 +10,8 @@
 //!   with sampled visibility within the samples' noise;
 //! - `invariants`: `validate()` and reciprocity on every built-in scene ×
 //!   discretisation, closed-scene row sums, and the edge cases (one patch,
-//!   patches that see nothing, ρ = 0, ρ = 0.999);
+//!   patches that see nothing, ρ = 0, ρ = 0.999), and scenes/cornell.toml
+//!   (the Mitsuba comparison's copy) = the built-in `cornell`;
 //! - `furnace`: Lₖ = ρᵏ Le, L = Le/(1 − ρ), Sₙ = Le(1 − ρⁿ⁺¹)/(1 − ρ);
 //! - `solvers`: Neumann, Jacobi, Gauss–Seidel, Southwell against LU;
 //! - `spectral`: ρ(K) and its Collatz–Wielandt bracket against an
