@@ -18,7 +18,8 @@ poles) that lies inside the disc, from a 32 x 32 grid uniform in (u, cos
 theta), i.e. in solid angle. So a disc of a few pixels keeps its power.
 
 Usage: python3 scripts/make_env_sun.py [--out scenes/env_sun.exr] [--check]
-  (pip install numpy openexr; --check also prints where the brightest
+  (needs numpy and openexr: .venv-mitsuba/bin/python, which
+  scripts/compare_mitsuba.py creates, has both; --check also prints where the brightest
   pixel's direction is and the sun's solid angle, and exits 1 if the map
   on disk differs from the one this script makes)
 """

@@ -184,6 +184,45 @@ class InMitsuba(unittest.TestCase):
         self.assertTrue({"SmoothConductor", "RoughConductor", "SmoothPlastic", "SmoothDielectric",
                          "SmoothDiffuse"} <= kinds, kinds)
 
+    def test_point_light_and_constant_sky(self):
+        text = """
+[materials.grey]
+albedo = [0.5, 0.25, 0.125]
+[[quad]]
+material = "grey"
+origin = [-1.0, 0.0, 1.0]
+u = [2.0, 0.0, 0.0]
+v = [0.0, 0.0, -2.0]
+[[point_light]]
+position = [0.0, 2.0, 0.0]
+intensity = [4.0, 4.0, 4.0]
+[environment]
+radiance = [0.2, 0.3, 0.5]
+[camera]
+eye = [0.0, 1.0, 0.0]
+look_at = [0.0, 0.0, 0.0]
+up = [0.0, 0.0, -1.0]
+fov_deg = 0.5
+resolution = [4, 4]
+"""
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "s.toml")
+            with open(path, "w") as f:
+                f.write(text)
+            d = ms.describe(path)
+            # Bounce 1 straight below the light: rho / pi * I / h^2 from the
+            # point light plus rho * E_sky / pi from the upper hemisphere of
+            # sky (the plate does not shadow itself): E_sky = pi L.
+            scene = mi.load_dict(ms.to_dict(d, mi, tmp, max_depth=2, spp=256))
+            img = np.array(mi.render(scene, seed=1))
+            rho = np.array([0.5, 0.25, 0.125])
+            want = rho / np.pi * 4.0 / 4.0 + rho * np.array([0.2, 0.3, 0.5])
+            self.assertTrue(np.allclose(img.mean(axis=(0, 1)), want, rtol=0.03), (img.mean(axis=(0, 1)), want))
+            # Looking up: the sky itself (bounce 0).
+            d["camera"].update(look_at=[0.0, 2.0, 0.0], up=[0.0, 0.0, 1.0])
+            scene = mi.load_dict(ms.to_dict(d, mi, tmp, max_depth=1, spp=4))
+            self.assertTrue(np.allclose(np.array(mi.render(scene)).mean(axis=(0, 1)), [0.2, 0.3, 0.5], rtol=1e-5))
+
     def test_envmap_reads_the_sun_where_make_env_sun_put_it(self):
         import make_env_sun as env
         scene, _ = self.load("env_sun.toml", max_depth=1)
