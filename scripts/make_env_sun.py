@@ -19,9 +19,9 @@ theta), i.e. in solid angle. So a disc of a few pixels keeps its power.
 
 Usage: python3 scripts/make_env_sun.py [--out scenes/env_sun.exr] [--check]
   (needs numpy and openexr: .venv-mitsuba/bin/python, which
-  scripts/compare_mitsuba.py creates, has both; --check also prints where the brightest
-  pixel's direction is and the sun's solid angle, and exits 1 if the map
-  on disk differs from the one this script makes)
+  scripts/compare_mitsuba.py creates, has both). --check prints the sun's
+  centroid direction and solid angle as the map holds them and exits 1 if
+  the map on disk differs from the one this script makes.
 """
 import argparse
 import math
