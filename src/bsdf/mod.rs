@@ -201,7 +201,7 @@ impl Bsdf {
                 ))
             }
             other => {
-                let hint = match params::nearest(other, &PLUGINS) {
+                let hint = match crate::error::nearest(other, &PLUGINS) {
                     Some(s) => format!("did you mean \"{s}\"? "),
                     None => String::new(),
                 };

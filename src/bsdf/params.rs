@@ -7,6 +7,7 @@
 //! lists its keys first, so a typo is an error (with the nearest valid key
 //! suggested), never a silently ignored parameter.
 
+use crate::error::nearest;
 use crate::radiance::Rgb;
 use toml::{Table, Value};
 
@@ -233,30 +234,4 @@ fn describe(v: &Value) -> String {
         Value::Array(a) => format!("an array of {} elements", a.len()),
         _ => format!("a {}", v.type_str()),
     }
-}
-
-/// The valid word closest to `word` by edit distance, if reasonably close
-/// (the rule the scene reader uses for its own keys).
-pub fn nearest<'v>(word: &str, valid: &[&'v str]) -> Option<&'v str> {
-    valid
-        .iter()
-        .map(|v| (levenshtein(word, v), *v))
-        .filter(|(d, v)| *d <= 2.max(v.len() / 3))
-        .min_by_key(|(d, _)| *d)
-        .map(|(_, v)| v)
-}
-
-fn levenshtein(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut prev: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut cur = vec![i + 1; b.len() + 1];
-        for (j, cb) in b.iter().enumerate() {
-            cur[j + 1] = (prev[j] + usize::from(ca != *cb))
-                .min(prev[j + 1] + 1)
-                .min(cur[j] + 1);
-        }
-        prev = cur;
-    }
-    prev[b.len()]
 }

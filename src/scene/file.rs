@@ -8,7 +8,7 @@
 use super::{box_matrix, box_quads, Camera, Material, MaterialId, Scene, Shape, Surface};
 use crate::bsdf::Bsdf;
 use crate::environment::{EnvMap, Environment};
-use crate::error::{Error, Result};
+use crate::error::{nearest, Error, Result};
 use crate::radiance::Rgb;
 use glam::DVec3;
 use std::path::Path;
@@ -500,31 +500,6 @@ impl Reader<'_> {
             })
             .transpose()
     }
-}
-
-/// The valid word closest to `word` by edit distance, if reasonably close.
-fn nearest<'a>(word: &str, valid: &[&'a str]) -> Option<&'a str> {
-    valid
-        .iter()
-        .map(|v| (levenshtein(word, v), *v))
-        .filter(|(d, v)| *d <= 2.max(v.len() / 3))
-        .min_by_key(|(d, _)| *d)
-        .map(|(_, v)| v)
-}
-
-fn levenshtein(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut prev: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut cur = vec![i + 1; b.len() + 1];
-        for (j, cb) in b.iter().enumerate() {
-            cur[j + 1] = (prev[j] + usize::from(ca != *cb))
-                .min(prev[j + 1] + 1)
-                .min(cur[j] + 1);
-        }
-        prev = cur;
-    }
-    prev[b.len()]
 }
 
 #[cfg(test)]
