@@ -7,8 +7,8 @@ use neumann::error::{Error, Result};
 use neumann::main_job::{run_main_job, MainJobConfig, MainJobReport};
 use neumann::operator::OperatorConfig;
 use neumann::output::{
-    create_dir, write_exr, write_json, write_matrix_market, write_patches_csv, write_png, ExrMeta,
-    RunRecord, RunWithSettings, EXR_UNITS_STDERR,
+    create_dir, write_json, write_matrix_market, write_patches_csv, ExrMeta, RunRecord,
+    RunWithSettings,
 };
 use neumann::patches::Discretisation;
 use neumann::report::write_camera_views;
@@ -492,37 +492,8 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
     let tracer = Tracer::new(&scene, &patches, cfg);
     let r = render(&tracer, &cam, a.spp, !a.common.quiet);
     create_dir(&a.out)?;
-    let mut meta = ExrMeta::traced(&scene, &cfg, a.spp).with("patches", patches.len());
-    if !a.common.set.is_empty() {
-        meta = meta.with("set", a.common.set.join(" "));
-    }
-    for (k, img) in r.bounce.iter().enumerate() {
-        let (name, label) = if k == a.max_bounces + 1 {
-            ("rest.exr".to_string(), "rest".to_string())
-        } else {
-            (format!("bounce_{k}.exr"), k.to_string())
-        };
-        write_exr(&a.out.join(name), img, &meta.bounce(label))?;
-    }
-    write_exr(&a.out.join("total.exr"), &r.total, &meta.bounce("total"))?;
-    let stderr_meta = ExrMeta {
-        units: EXR_UNITS_STDERR.into(),
-        ..meta.bounce("stderr_total")
-    };
-    write_exr(
-        &a.out.join("stderr_total.exr"),
-        &r.stderr_total,
-        &stderr_meta,
-    )?;
-    write_png(&a.out.join("preview.png"), &r.total, 1.0)?;
-    let info = serde_json::json!({
-        "spp": a.spp, "resolution": cam.resolution, "mode": a.trace.mode, "max_bounces": a.max_bounces,
-        "paths": r.paths, "rays": r.rays, "seconds": r.seconds,
-        "paths_per_s": r.paths as f64 / r.seconds, "rays_per_s": r.rays as f64 / r.seconds,
-        "threads": rayon::current_num_threads(), "config": cfg, "mean_total": r.total.mean(),
-        "run": RunRecord::current(BTreeMap::from([("render".to_string(), r.seconds)])),
-    });
-    write_json(&a.out.join("render.json"), &info)?;
+    let info =
+        neumann::output::write_render(&a.out, &scene, &cfg, &r, patches.len(), &a.common.set)?;
     if let Some(p) = &a.common.json {
         write_json(p, &info)?;
     }

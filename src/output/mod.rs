@@ -417,6 +417,48 @@ impl RunRecord {
     }
 }
 
+/// `render`'s output set in `dir` (CONTRACT.md "Commands", "EXR metadata"):
+/// bounce_0.exr … bounce_K.exr, rest.exr, total.exr, stderr_total.exr with
+/// their metadata, preview.png and render.json; returns render.json's body.
+pub fn write_render(
+    dir: &Path,
+    scene: &Scene,
+    cfg: &crate::trace::TraceConfig,
+    r: &crate::trace::render::RenderResult,
+    patches: usize,
+    set: &[String],
+) -> Result<serde_json::Value> {
+    let mut meta = ExrMeta::traced(scene, cfg, r.spp).with("patches", patches);
+    if !set.is_empty() {
+        meta = meta.with("set", set.join(" "));
+    }
+    for (k, img) in r.bounce.iter().enumerate() {
+        let (name, label) = if k == cfg.max_bounces + 1 {
+            ("rest.exr".to_string(), "rest".to_string())
+        } else {
+            (format!("bounce_{k}.exr"), k.to_string())
+        };
+        write_exr(&dir.join(name), img, &meta.bounce(label))?;
+    }
+    write_exr(&dir.join("total.exr"), &r.total, &meta.bounce("total"))?;
+    let stderr_meta = ExrMeta {
+        units: EXR_UNITS_STDERR.into(),
+        ..meta.bounce("stderr_total")
+    };
+    write_exr(&dir.join("stderr_total.exr"), &r.stderr_total, &stderr_meta)?;
+    write_png(&dir.join("preview.png"), &r.total, 1.0)?;
+    let resolution = [r.total.width, r.total.height];
+    let info = serde_json::json!({
+        "spp": r.spp, "resolution": resolution, "mode": cfg.mode, "max_bounces": cfg.max_bounces,
+        "paths": r.paths, "rays": r.rays, "seconds": r.seconds,
+        "paths_per_s": r.paths as f64 / r.seconds, "rays_per_s": r.rays as f64 / r.seconds,
+        "threads": rayon::current_num_threads(), "config": cfg, "mean_total": r.total.mean(),
+        "run": RunRecord::current(std::collections::BTreeMap::from([("render".to_string(), r.seconds)])),
+    });
+    write_json(&dir.join("render.json"), &info)?;
+    Ok(info)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
