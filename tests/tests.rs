@@ -39,7 +39,8 @@
 //!   against log ρ and solver agreement (e02), a non-empty monotone Pareto
 //!   front (e03), acne, refusals and the point-light zero (e04), bounces 0–1
 //!   passing and k ≥ 2 shrinking under refinement (e05), MIS/light against
-//!   BRDF sampling (e06), RMSE ∝ N^(−1/2) (e07).
+//!   BRDF sampling (e06), RMSE ∝ N^(−1/2) (e07), mirror and glass light
+//!   arriving at higher bounces than diffuse light (e09).
 
 #[macro_use]
 mod common;
@@ -57,6 +58,7 @@ mod experiments_e06;
 mod experiments_e07;
 #[cfg(feature = "faults")]
 mod experiments_e08;
+mod experiments_e09;
 mod form_factors;
 mod furnace;
 mod invariants;
