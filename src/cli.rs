@@ -188,7 +188,19 @@ impl Common {
             .iter()
             .map(|s| parse_key_value(s))
             .collect::<Result<Vec<_>>>()?;
-        load_scene(&self.scene, &params, self.allow_nonphysical)
+        let scene = load_scene(&self.scene, &params, self.allow_nonphysical)?;
+        for p in scene.ambiguous_surfaces() {
+            let name = |s: neumann::scene::SurfaceId| &scene.surfaces[s.0 as usize].name;
+            eprintln!(
+                "warning: {}: surfaces `{}` and `{}` are coincident ({:.3e} units² in one plane, fronts {}): which one a ray meets first is decided by rounding, so results there depend on the renderer; move one off the other (e.g. by 1e-3)",
+                scene.source,
+                name(p.a),
+                name(p.b),
+                p.overlap,
+                if p.same_side { "on the same side" } else { "back to back, one of them transmissive" }
+            );
+        }
+        Ok(scene)
     }
 
     fn discretisation(&self, default: usize) -> Result<Discretisation> {

@@ -148,3 +148,58 @@ fn operator_commands_refuse_what_the_operator_cannot_represent() {
         assert!(r.stderr.contains("camera"), "render: {}", r.stderr);
     }
 }
+
+/// A glass box standing exactly on a floor: coincident faces, where the
+/// first hit is decided by rounding (README "Mitsuba 3" measured 1.3% at
+/// bounce 3): every command warns, naming both surfaces, and still runs.
+#[test]
+fn glass_on_the_floor_is_warned_about() {
+    let dir = temp_dir();
+    let text = "[materials.w]\nalbedo = [0.5, 0.5, 0.5]\n[materials.glass]\nbsdf = \"dielectric\"\n\
+        [[quad]]\nname = \"floor\"\nmaterial = \"w\"\norigin = [-1, 0, 1]\nu = [2, 0, 0]\nv = [0, 0, -2]\n\
+        [[box]]\nname = \"glassbox\"\nmaterial = \"glass\"\ncenter = [0, 0.3, 0]\nsize = [0.6, 0.6, 0.6]\n\
+        [camera]\neye = [0, 1, 3]\nlook_at = [0, 0.3, 0]\nresolution = [8, 8]\n";
+    let path = dir.path().join("glass.toml");
+    std::fs::write(&path, text).unwrap();
+    let out = dir.path().join("r");
+    let r = neumann_in(
+        dir.path(),
+        &[
+            "render",
+            path.to_str().unwrap(),
+            "--spp",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("warning")
+            && r.stderr.contains("`floor`")
+            && r.stderr.contains("`glassbox_bottom`"),
+        "{}",
+        r.stderr
+    );
+    // The same box lifted 5 mm: no warning.
+    std::fs::write(
+        &path,
+        text.replace("center = [0, 0.3, 0]", "center = [0, 0.305, 0]"),
+    )
+    .unwrap();
+    let r = neumann_in(
+        dir.path(),
+        &[
+            "render",
+            path.to_str().unwrap(),
+            "--spp",
+            "1",
+            "--out",
+            dir.path().join("r2").to_str().unwrap(),
+        ],
+        &[],
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(!r.stderr.contains("coincident"), "{}", r.stderr);
+}

@@ -8,6 +8,7 @@
 //! [`Scene::validate`], so every later stage may assume a well-formed scene.
 
 pub mod builtin;
+pub mod coincident;
 pub mod file;
 
 use crate::error::{Error, Result};
