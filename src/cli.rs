@@ -318,6 +318,12 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
             format!("{} must be a positive number", a.tol),
         ));
     }
+    if a.max_iterations == 0 {
+        return Err(Error::config(
+            "--max-iterations",
+            "must be at least 1 (LU ignores it; the iterative solvers need one step)",
+        ));
+    }
     let op_cfg = a.common.operator_config()?;
     let prep = prepare(
         &scene,
@@ -334,6 +340,14 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         ..Default::default()
     };
     let (report, json) = solve_prepared(&scene, &prep, &cfg, &op_cfg)?;
+    if report.bounces.len() < cfg.bounces + 1 {
+        eprintln!(
+            "note: --bounces {} asked for more terms than the Neumann series needed: it reached --tol after {} terms, so `bounces` holds k = 0..={} (later terms are below the tolerance)",
+            cfg.bounces,
+            report.bounces.len(),
+            report.bounces.len().saturating_sub(1)
+        );
+    }
     println!(
         "{}: {} patches, T in {:.2} s, ρ(K) = {:.6}, {} {} iterations in {:.3} s, residual {:.2e}{}",
         scene.source,
@@ -488,15 +502,37 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
     if a.spp == 0 {
         return Err(Error::config("--spp", "must be at least 1"));
     }
+    if a.trace.light_samples == 0 {
+        return Err(Error::config(
+            "--light-samples",
+            "must be at least 1 (light samples per vertex); use --strategy cosine for no light sampling",
+        ));
+    }
+    if a.trace.max_depth == 0 {
+        return Err(Error::config(
+            "--max-depth",
+            "must be at least 1 (scattering events per path); every image past bounce 0 would be black",
+        ));
+    }
+    let cap = neumann::verify::calibrate::MAX_BOUNCES;
+    if a.max_bounces > cap {
+        return Err(Error::config(
+            "--max-bounces",
+            format!(
+                "{} is above {cap}: each bounce is three images per pixel in memory and two EXR files; longer paths are summed in rest.exr anyway",
+                a.max_bounces
+            ),
+        ));
+    }
     let grids = neumann::patches::plan_patches(&scene, a.common.discretisation(1000)?)?;
     let patches = neumann::patches::build_patches(&scene, &grids);
     let cfg = TraceConfig {
         mode: a.trace.mode,
         max_bounces: a.max_bounces,
         rr_depth: a.trace.rr_depth,
-        max_depth: a.trace.max_depth.max(1),
+        max_depth: a.trace.max_depth,
         strategy: a.trace.strategy,
-        light_samples: a.trace.light_samples.max(1),
+        light_samples: a.trace.light_samples,
         all_lights: a.trace.all_lights,
         seed: a.common.seed,
         ..Default::default()

@@ -343,3 +343,53 @@ fn bad_input_command_line_usage_errors_exit_2() {
         r.expect_no_panic().expect_code(2).expect_stderr(&["error"]);
     }
 }
+
+/// Flags that used to be clamped silently are refused, naming the flag,
+/// before any work (exit 2); a `--bounces` beyond what the series needs is
+/// said, not hidden.
+#[test]
+fn bad_input_clamps_are_refusals_or_notes() {
+    let dir = crate::common::temp_dir();
+    let out = dir.path().join("r");
+    let out = out.to_str().unwrap();
+    for (flag, value) in [
+        ("--light-samples", "0"),
+        ("--max-depth", "0"),
+        ("--max-bounces", "100000"),
+    ] {
+        let r = neumann_in(
+            dir.path(),
+            &["render", "cornell", "--spp", "1", flag, value, "--out", out],
+            &[],
+        );
+        expect_bad_input(&r, &[flag]);
+        assert!(
+            !std::path::Path::new(out).exists(),
+            "{flag}: refused after writing output"
+        );
+    }
+    let r = neumann_in(
+        dir.path(),
+        &[
+            "solve",
+            "furnace",
+            "--patches",
+            "6",
+            "--max-iterations",
+            "0",
+        ],
+        &[],
+    );
+    expect_bad_input(&r, &["--max-iterations"]);
+    let r = neumann_in(
+        dir.path(),
+        &["solve", "furnace", "--patches", "6", "--bounces", "100000"],
+        &[],
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("--bounces 100000") && r.stderr.contains("terms"),
+        "{}",
+        r.stderr
+    );
+}
