@@ -97,6 +97,20 @@ fn glass_furnace_creates_no_energy() {
     assert!((0.04..1.0).contains(&b1), "bounce 1 = {b1}");
 }
 
+/// `neumann render PATH --spp 1 --out OUT` in `dir`.
+fn render_one_spp(
+    dir: &tempfile::TempDir,
+    path: &std::path::Path,
+    out: &std::path::Path,
+) -> crate::common::Run {
+    let (path, out) = (path.to_str().unwrap(), out.to_str().unwrap());
+    neumann_in(
+        dir.path(),
+        &["render", path, "--spp", "1", "--out", out],
+        &[],
+    )
+}
+
 /// The operator commands refuse a non-diffuse material and an environment
 /// with exit 2, naming the field and saying that only `render` supports it.
 #[test]
@@ -132,18 +146,7 @@ fn operator_commands_refuse_what_the_operator_cannot_represent() {
             );
         }
         let out = dir.path().join(format!("r{k}"));
-        let r = neumann_in(
-            dir.path(),
-            &[
-                "render",
-                path.to_str().unwrap(),
-                "--spp",
-                "1",
-                "--out",
-                out.to_str().unwrap(),
-            ],
-            &[],
-        );
+        let r = render_one_spp(&dir, &path, &out);
         // No camera in these files: render refuses for that reason, not the material.
         assert!(r.stderr.contains("camera"), "render: {}", r.stderr);
     }
@@ -162,18 +165,7 @@ fn glass_on_the_floor_is_warned_about() {
     let path = dir.path().join("glass.toml");
     std::fs::write(&path, text).unwrap();
     let out = dir.path().join("r");
-    let r = neumann_in(
-        dir.path(),
-        &[
-            "render",
-            path.to_str().unwrap(),
-            "--spp",
-            "1",
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        &[],
-    );
+    let r = render_one_spp(&dir, &path, &out);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     assert!(
         r.stderr.contains("warning")
@@ -188,18 +180,7 @@ fn glass_on_the_floor_is_warned_about() {
         text.replace("center = [0, 0.3, 0]", "center = [0, 0.305, 0]"),
     )
     .unwrap();
-    let r = neumann_in(
-        dir.path(),
-        &[
-            "render",
-            path.to_str().unwrap(),
-            "--spp",
-            "1",
-            "--out",
-            dir.path().join("r2").to_str().unwrap(),
-        ],
-        &[],
-    );
+    let r = render_one_spp(&dir, &path, &dir.path().join("r2"));
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     assert!(!r.stderr.contains("coincident"), "{}", r.stderr);
 }

@@ -433,7 +433,7 @@ impl<'a> Tracer<'a> {
                 }
                 break;
             };
-            if !front && self.scene.material_of(hit.surface).is_diffuse() {
+            if !front && self.absorbs_at_back(hit.surface) {
                 // One-sided surfaces: light reaching a back face is absorbed,
                 // and a back face emits nothing (only glass is entered).
                 break;
@@ -466,6 +466,13 @@ impl<'a> Tracer<'a> {
                 Mode::Discrete => self.uniform_point_on_patch(hit.patch, rng),
             };
         }
+    }
+
+    /// Whether a ray reaching the back of surface `s` ends there: surfaces
+    /// are one-sided (black behind) except where a BSDF handles both sides
+    /// (glass is entered; the others return no scattering from behind).
+    pub fn absorbs_at_back(&self, s: SurfaceId) -> bool {
+        self.scene.material_of(s).is_diffuse()
     }
 
     /// The next direction at v and the throughput update β ← β·f·cos/pdf:

@@ -300,7 +300,7 @@ impl PixelRenderer<'_> {
             return None;
         };
         let surface = SurfaceId(hit.id);
-        if !hit.front && tracer.scene.material_of(surface).is_diffuse() {
+        if !hit.front && tracer.absorbs_at_back(surface) {
             return None; // one-sided: a back face is black (glass is entered)
         }
         let patch = tracer
