@@ -12,7 +12,7 @@ use neumann::output::{
 };
 use neumann::patches::Discretisation;
 use neumann::report::write_camera_views;
-use neumann::run::{parse_key_value, prepare, solve_prepared};
+use neumann::run::{parse_key_value, prepare, run_solve, scene_warnings, SolveRequest, SolveRun};
 use neumann::scene::{load_scene, Scene};
 use neumann::solve::{SolveConfig, Solver};
 use neumann::trace::{DirectStrategy, Mode, TraceConfig};
@@ -189,31 +189,14 @@ impl Common {
             .map(|s| parse_key_value(s))
             .collect::<Result<Vec<_>>>()?;
         let scene = load_scene(&self.scene, &params, self.allow_nonphysical)?;
-        for p in scene.ambiguous_surfaces() {
-            let name = |s: neumann::scene::SurfaceId| &scene.surfaces[s.0 as usize].name;
-            eprintln!(
-                "warning: {}: surfaces `{}` and `{}` are coincident ({:.3e} units² in one plane, fronts {}): which one a ray meets first is decided by rounding, so results there depend on the renderer; move one off the other (e.g. by 1e-3)",
-                scene.source,
-                name(p.a),
-                name(p.b),
-                p.overlap,
-                if p.same_side { "on the same side" } else { "back to back, one of them transmissive" }
-            );
+        for w in scene_warnings(&scene) {
+            eprintln!("warning: {w}");
         }
         Ok(scene)
     }
 
     fn discretisation(&self, default: usize) -> Result<Discretisation> {
-        match (self.patches, self.patch_size) {
-            (_, Some(h)) if !(h.is_finite() && h > 0.0) => Err(Error::config(
-                "--patch-size",
-                format!("{h} is not a positive length"),
-            )),
-            (_, Some(h)) => Ok(Discretisation::Size(h)),
-            (Some(0), _) => Err(Error::config("--patches", "must be at least 1")),
-            (Some(n), _) => Ok(Discretisation::Count(n)),
-            (None, None) => Ok(Discretisation::Count(default)),
-        }
+        neumann::run::discretisation(self.patches, self.patch_size, default)
     }
 
     fn operator_config(&self) -> Result<OperatorConfig> {
@@ -221,28 +204,12 @@ impl Common {
     }
 
     fn operator_config_with(&self, default_rays: usize) -> Result<OperatorConfig> {
-        let rays = self.visibility_rays.unwrap_or(default_rays);
-        if rays == 0 {
-            return Err(Error::config("--visibility-rays", "must be at least 1"));
-        }
-        let mut cfg = OperatorConfig {
-            seed: self.seed,
-            ..Default::default()
-        };
-        cfg.visibility.rays = rays;
-        if let Some(m) = self.exact_occluders {
-            let most = neumann::operator::exact_visibility::MAX_OCCLUDERS;
-            if m > most {
-                return Err(Error::config(
-                    "--exact-occluders",
-                    format!("{m} is more than {most}; use at most {most}, or 0 to sample"),
-                ));
-            }
-            cfg.visibility.exact_max_occluders = m;
-            // Asked for explicitly: at any patch count.
-            cfg.visibility.exact_max_patches = usize::MAX;
-        }
-        Ok(cfg)
+        neumann::run::operator_config(
+            self.seed,
+            self.visibility_rays,
+            self.exact_occluders,
+            default_rays,
+        )
     }
 }
 
@@ -312,41 +279,30 @@ pub fn run(cli: Cli) -> Result<i32> {
 fn cmd_solve(a: SolveArgs) -> Result<i32> {
     let scene = a.common.load()?;
     let solver = a.solver;
-    if !(a.tol > 0.0 && a.tol.is_finite()) {
-        return Err(Error::config(
-            "--tol",
-            format!("{} must be a positive number", a.tol),
-        ));
-    }
-    if a.max_iterations == 0 {
-        return Err(Error::config(
-            "--max-iterations",
-            "must be at least 1 (LU ignores it; the iterative solvers need one step)",
-        ));
-    }
-    let op_cfg = a.common.operator_config()?;
-    let prep = prepare(
-        &scene,
-        a.common.discretisation(1000)?,
-        &op_cfg,
-        solver,
-        !a.common.quiet,
-    )?;
-    let cfg = SolveConfig {
-        solver,
-        bounces: a.bounces,
-        tol: a.tol,
-        max_iterations: a.max_iterations,
-        ..Default::default()
+    let request = SolveRequest {
+        patches: a.common.patches,
+        patch_size: a.common.patch_size,
+        seed: a.common.seed,
+        visibility_rays: a.common.visibility_rays,
+        exact_occluders: a.common.exact_occluders,
+        solve: SolveConfig {
+            solver,
+            bounces: a.bounces,
+            tol: a.tol,
+            max_iterations: a.max_iterations,
+            ..Default::default()
+        },
     };
-    let (report, json) = solve_prepared(&scene, &prep, &cfg, &op_cfg)?;
-    if report.bounces.len() < cfg.bounces + 1 {
-        eprintln!(
-            "note: --bounces {} asked for more terms than the Neumann series needed: it reached --tol after {} terms, so `bounces` holds k = 0..={} (later terms are below the tolerance)",
-            cfg.bounces,
-            report.bounces.len(),
-            report.bounces.len().saturating_sub(1)
-        );
+    let SolveRun {
+        prep,
+        report,
+        json,
+        operator_config: op_cfg,
+        note,
+    } = run_solve(&scene, &request, !a.common.quiet)?;
+    let cfg = request.solve;
+    if let Some(note) = note {
+        eprintln!("note: {note}");
     }
     println!(
         "{}: {} patches, T in {:.2} s, ρ(K) = {:.6}, {} {} iterations in {:.3} s, residual {:.2e}{}",
@@ -490,42 +446,6 @@ fn print_main_job(r: &MainJobReport) {
 fn cmd_render(a: RenderArgs) -> Result<i32> {
     use neumann::trace::{render::render, Tracer};
     let scene = a.common.load()?;
-    let Some(cam) = scene.camera.clone() else {
-        return Err(Error::config(
-            "camera",
-            format!(
-                "{} has no [camera] section; add one to render",
-                scene.source
-            ),
-        ));
-    };
-    if a.spp == 0 {
-        return Err(Error::config("--spp", "must be at least 1"));
-    }
-    if a.trace.light_samples == 0 {
-        return Err(Error::config(
-            "--light-samples",
-            "must be at least 1 (light samples per vertex); use --strategy cosine for no light sampling",
-        ));
-    }
-    if a.trace.max_depth == 0 {
-        return Err(Error::config(
-            "--max-depth",
-            "must be at least 1 (scattering events per path); every image past bounce 0 would be black",
-        ));
-    }
-    let cap = neumann::verify::calibrate::MAX_BOUNCES;
-    if a.max_bounces > cap {
-        return Err(Error::config(
-            "--max-bounces",
-            format!(
-                "{} is above {cap}: each bounce is three images per pixel in memory and two EXR files; longer paths are summed in rest.exr anyway",
-                a.max_bounces
-            ),
-        ));
-    }
-    let grids = neumann::patches::plan_patches(&scene, a.common.discretisation(1000)?)?;
-    let patches = neumann::patches::build_patches(&scene, &grids);
     let cfg = TraceConfig {
         mode: a.trace.mode,
         max_bounces: a.max_bounces,
@@ -537,6 +457,9 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
         seed: a.common.seed,
         ..Default::default()
     };
+    let cam = neumann::run::check_render(&scene, a.spp, &cfg)?;
+    let grids = neumann::patches::plan_patches(&scene, a.common.discretisation(1000)?)?;
+    let patches = neumann::patches::build_patches(&scene, &grids);
     let tracer = Tracer::new(&scene, &patches, cfg);
     let r = render(&tracer, &cam, a.spp, !a.common.quiet);
     create_dir(&a.out)?;
@@ -565,48 +488,20 @@ fn crosscheck_config(
     common: &Common,
     check: &CheckArgs,
 ) -> Result<neumann::verify::calibrate::CrossCheckConfig> {
-    let CheckArgs {
-        ref mode,
-        samples,
-        bounces,
-        alpha,
-    } = *check;
-    use neumann::verify::calibrate::CrossCheckConfig;
-    let d = CrossCheckConfig::default();
-    if samples < 2 {
-        return Err(Error::config(
-            "--samples",
-            "must be at least 2 (a standard error needs two samples)",
-        ));
-    }
-    if !(alpha > 0.0 && alpha < 1.0) {
-        return Err(Error::config(
-            "--alpha",
-            format!("{alpha} is not in (0, 1)"),
-        ));
-    }
-    let tracer = neumann::trace::TraceConfig::default();
-    let cap = neumann::verify::calibrate::MAX_BOUNCES;
-    let bounces = if bounces > cap {
-        eprintln!(
-            "note: --bounces {bounces} capped at {cap}: beyond it Russian roulette leaves too few paths to test any comparison at a practical --samples, and each extra bin costs every path"
-        );
-        cap
-    } else {
-        bounces
-    };
-    let mut verdict = d.verdict;
-    verdict.alpha = alpha;
-    Ok(CrossCheckConfig {
-        mode: mode.parse()?,
-        samples,
-        bounces,
-        discretisation: common.discretisation(200)?,
-        operator: common.operator_config_with(d.operator.visibility.rays)?,
-        tracer,
-        verdict,
-        seed: common.seed,
-    })
+    neumann::verify::command::crosscheck_config(
+        &neumann::verify::command::CheckFlags {
+            mode: &check.mode,
+            samples: check.samples,
+            bounces: check.bounces,
+            alpha: check.alpha,
+            patches: common.patches,
+            patch_size: common.patch_size,
+            seed: common.seed,
+            visibility_rays: common.visibility_rays,
+            exact_occluders: common.exact_occluders,
+        },
+        |note| eprintln!("note: {note}"),
+    )
 }
 
 fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
@@ -669,12 +564,7 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
             path: p.clone(),
             message: e.to_string(),
         };
-        let mut v = serde_json::to_value(r.report()).map_err(encode)?;
-        v["levels"] = serde_json::to_value(&levels).map_err(encode)?;
-        v["config"] = serde_json::to_value(&request.config).map_err(encode)?;
-        if let Some(c) = &r.camera {
-            v["camera"] = serde_json::to_value(&c.checks).map_err(encode)?;
-        }
+        let mut v = r.to_json(&request.config).map_err(encode)?;
         let total = started.elapsed().as_secs_f64();
         v["run"] = serde_json::to_value(RunRecord::current(BTreeMap::from([(
             "total".to_string(),

@@ -245,3 +245,237 @@ pub fn parse_key_value(s: &str) -> Result<(String, String)> {
         )),
     }
 }
+
+/// The warnings a loaded scene deserves before any work (today: coincident
+/// surfaces whose first hit is decided by rounding), one line each, without
+/// the `warning: ` prefix. The command line prints them on stderr; the
+/// Python bindings raise them as Python warnings.
+pub fn scene_warnings(scene: &Scene) -> Vec<String> {
+    let name = |s: crate::scene::SurfaceId| &scene.surfaces[s.0 as usize].name;
+    scene
+        .ambiguous_surfaces()
+        .into_iter()
+        .map(|p| {
+            format!(
+                "{}: surfaces `{}` and `{}` are coincident ({:.3e} units² in one plane, fronts {}): which one a ray meets first is decided by rounding, so results there depend on the renderer; move one off the other (e.g. by 1e-3)",
+                scene.source,
+                name(p.a),
+                name(p.b),
+                p.overlap,
+                if p.same_side { "on the same side" } else { "back to back, one of them transmissive" }
+            )
+        })
+        .collect()
+}
+
+/// The discretisation asked for by `--patches N` or `--patch-size H` (at
+/// most one; `default` patches when neither), or the error naming the flag.
+pub fn discretisation(
+    patches: Option<usize>,
+    patch_size: Option<f64>,
+    default: usize,
+) -> Result<Discretisation> {
+    match (patches, patch_size) {
+        (_, Some(h)) if !(h.is_finite() && h > 0.0) => Err(Error::config(
+            "--patch-size",
+            format!("{h} is not a positive length"),
+        )),
+        (_, Some(h)) => Ok(Discretisation::Size(h)),
+        (Some(0), _) => Err(Error::config("--patches", "must be at least 1")),
+        (Some(n), _) => Ok(Discretisation::Count(n)),
+        (None, None) => Ok(Discretisation::Count(default)),
+    }
+}
+
+/// The operator configuration of `--seed`, `--visibility-rays` (`rays`,
+/// or `default_rays` when absent) and `--exact-occluders`, or the error
+/// naming the flag.
+pub fn operator_config(
+    seed: u64,
+    rays: Option<usize>,
+    exact_occluders: Option<usize>,
+    default_rays: usize,
+) -> Result<OperatorConfig> {
+    let rays = rays.unwrap_or(default_rays);
+    if rays == 0 {
+        return Err(Error::config("--visibility-rays", "must be at least 1"));
+    }
+    let mut cfg = OperatorConfig {
+        seed,
+        ..Default::default()
+    };
+    cfg.visibility.rays = rays;
+    if let Some(m) = exact_occluders {
+        let most = crate::operator::exact_visibility::MAX_OCCLUDERS;
+        if m > most {
+            return Err(Error::config(
+                "--exact-occluders",
+                format!("{m} is more than {most}; use at most {most}, or 0 to sample"),
+            ));
+        }
+        cfg.visibility.exact_max_occluders = m;
+        // Asked for explicitly: at any patch count.
+        cfg.visibility.exact_max_patches = usize::MAX;
+    }
+    Ok(cfg)
+}
+
+/// What `neumann solve` is asked: its flags (the Python bindings'
+/// keywords), unchecked. [`SolveRequest::default`] is the command's
+/// defaults.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolveRequest {
+    /// `--patches`: approximate total number of patches.
+    pub patches: Option<usize>,
+    /// `--patch-size`: largest patch edge, scene units.
+    pub patch_size: Option<f64>,
+    /// `--seed`: master seed of every random stream.
+    pub seed: u64,
+    /// `--visibility-rays`: shadow segments per partly visible pair.
+    pub visibility_rays: Option<usize>,
+    /// `--exact-occluders`: see [`operator_config`].
+    pub exact_occluders: Option<usize>,
+    /// `--bounces`, `--solver`, `--tol`, `--max-iterations`.
+    pub solve: SolveConfig,
+}
+
+impl Default for SolveRequest {
+    fn default() -> Self {
+        SolveRequest {
+            patches: None,
+            patch_size: None,
+            seed: 1,
+            visibility_rays: None,
+            exact_occluders: None,
+            solve: SolveConfig::default(),
+        }
+    }
+}
+
+/// Patches when neither `--patches` nor `--patch-size` is given (solve, operator).
+pub const DEFAULT_PATCHES: usize = 1000;
+
+/// Everything one `neumann solve` computed.
+#[derive(Clone, Debug)]
+pub struct SolveRun {
+    /// Patches and operator.
+    pub prep: Prepared,
+    /// The solve.
+    pub report: SolveReport,
+    /// The contract's JSON (without the run record).
+    pub json: SolveJson,
+    /// The operator configuration used.
+    pub operator_config: OperatorConfig,
+    /// A note when `bounces` holds fewer terms than asked (the series
+    /// reached the tolerance first), for stderr or a Python warning.
+    pub note: Option<String>,
+}
+
+/// `neumann solve` as a library function: checks the request (in the
+/// command's order, so the first error is the command's), builds the
+/// operator and solves. The command line and the Python bindings both call
+/// it, so their numbers are the same bits.
+pub fn run_solve(scene: &Scene, req: &SolveRequest, progress: bool) -> Result<SolveRun> {
+    let cfg = req.solve;
+    check_solve_config(&cfg)?;
+    let op_cfg = operator_config(
+        req.seed,
+        req.visibility_rays,
+        req.exact_occluders,
+        crate::operator::visibility::VisibilityConfig::default().rays,
+    )?;
+    let disc = discretisation(req.patches, req.patch_size, DEFAULT_PATCHES)?;
+    let prep = prepare(scene, disc, &op_cfg, cfg.solver, progress)?;
+    let (report, json) = solve_prepared(scene, &prep, &cfg, &op_cfg)?;
+    let note = bounces_note(&cfg, &report);
+    Ok(SolveRun {
+        prep,
+        report,
+        json,
+        operator_config: op_cfg,
+        note,
+    })
+}
+
+/// The checks of `--tol` and `--max-iterations` that `neumann solve` makes
+/// before any work.
+pub fn check_solve_config(cfg: &SolveConfig) -> Result<()> {
+    if !(cfg.tol > 0.0 && cfg.tol.is_finite()) {
+        return Err(Error::config(
+            "--tol",
+            format!("{} must be a positive number", cfg.tol),
+        ));
+    }
+    if cfg.max_iterations == 0 {
+        return Err(Error::config(
+            "--max-iterations",
+            "must be at least 1 (LU ignores it; the iterative solvers need one step)",
+        ));
+    }
+    Ok(())
+}
+
+/// The note when `report.bounces` holds fewer terms than `cfg` asked for
+/// (the series reached the tolerance first).
+pub fn bounces_note(cfg: &SolveConfig, report: &SolveReport) -> Option<String> {
+    (report.bounces.len() < cfg.bounces + 1).then(|| {
+        format!(
+            "--bounces {} asked for more terms than the Neumann series needed: it reached --tol after {} terms, so `bounces` holds k = 0..={} (later terms are below the tolerance)",
+            cfg.bounces,
+            report.bounces.len(),
+            report.bounces.len().saturating_sub(1)
+        )
+    })
+}
+
+/// The checks `neumann render` makes before any work: the scene's camera
+/// (returned) and `--spp`, then [`check_trace`]; each error names its flag.
+/// The Python bindings make the same.
+pub fn check_render(
+    scene: &Scene,
+    spp: usize,
+    cfg: &crate::trace::TraceConfig,
+) -> Result<crate::scene::Camera> {
+    let Some(cam) = scene.camera.clone() else {
+        return Err(Error::config(
+            "camera",
+            format!(
+                "{} has no [camera] section; add one to render",
+                scene.source
+            ),
+        ));
+    };
+    if spp == 0 {
+        return Err(Error::config("--spp", "must be at least 1"));
+    }
+    check_trace(cfg)?;
+    Ok(cam)
+}
+
+/// The tracer settings' checks (`--light-samples`, `--max-depth`,
+/// `--max-bounces`), each error naming its flag.
+pub fn check_trace(cfg: &crate::trace::TraceConfig) -> Result<()> {
+    if cfg.light_samples == 0 {
+        return Err(Error::config(
+            "--light-samples",
+            "must be at least 1 (light samples per vertex); use --strategy cosine for no light sampling",
+        ));
+    }
+    if cfg.max_depth == 0 {
+        return Err(Error::config(
+            "--max-depth",
+            "must be at least 1 (scattering events per path); every image past bounce 0 would be black",
+        ));
+    }
+    let cap = crate::verify::calibrate::MAX_BOUNCES;
+    if cfg.max_bounces > cap {
+        return Err(Error::config(
+            "--max-bounces",
+            format!(
+                "{} is above {cap}: each bounce is three images per pixel in memory and two EXR files; longer paths are summed in rest.exr anyway",
+                cfg.max_bounces
+            ),
+        ));
+    }
+    Ok(())
+}

@@ -4,7 +4,7 @@
 //! every bounce of every level. The binary parses arguments, calls
 //! [`crosscheck_command`] and prints what it returns.
 
-use super::calibrate::{run_crosscheck, CrossCheckConfig};
+use super::calibrate::{run_crosscheck, CrossCheckConfig, MAX_BOUNCES};
 use super::{overall, BounceCheck, CrossCheckReport, Outcome};
 use crate::error::Error;
 use crate::patches::Discretisation;
@@ -147,10 +147,98 @@ impl CrossCheckCommandReport {
             .collect()
     }
 
+    /// The command's JSON (CONTRACT.md "Commands"), without its run
+    /// record: level 0's report with the overall outcome, `levels`,
+    /// `config`, and `camera` when the camera check ran.
+    pub fn to_json(&self, config: &CrossCheckConfig) -> serde_json::Result<serde_json::Value> {
+        let mut v = serde_json::to_value(self.report())?;
+        v["levels"] = serde_json::to_value(self.level_summaries())?;
+        v["config"] = serde_json::to_value(config)?;
+        if let Some(c) = &self.camera {
+            v["camera"] = serde_json::to_value(&c.checks)?;
+        }
+        Ok(v)
+    }
+
     /// Exit status (CONTRACT.md "Commands"): 0 pass, 1 fail, 3 untestable.
     pub fn exit_code(&self) -> i32 {
         self.report().exit_code()
     }
+}
+
+/// The flags of one cross-check (`crosscheck`, `calibrate`; the Python
+/// bindings' keywords), unchecked.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CheckFlags<'a> {
+    /// `--mode`: `discrete` or `continuous`.
+    pub mode: &'a str,
+    /// `--samples`: paths per patch.
+    pub samples: usize,
+    /// `--bounces`: k = 0..=bounces compared (capped at [`MAX_BOUNCES`]).
+    pub bounces: usize,
+    /// `--alpha`: family-wise false-alarm rate, in (0, 1).
+    pub alpha: f64,
+    /// `--patches` (default 200).
+    pub patches: Option<usize>,
+    /// `--patch-size`.
+    pub patch_size: Option<f64>,
+    /// `--seed`.
+    pub seed: u64,
+    /// `--visibility-rays` (default 4096: the operator must be more
+    /// accurate than the tracer it checks).
+    pub visibility_rays: Option<usize>,
+    /// `--exact-occluders`.
+    pub exact_occluders: Option<usize>,
+}
+
+/// The cross-check's configuration from its flags (library defaults where
+/// one is absent), or the error naming the flag; `note` receives the note
+/// that `bounces` was capped, when it was.
+pub fn crosscheck_config(
+    flags: &CheckFlags,
+    mut note: impl FnMut(&str),
+) -> Result<CrossCheckConfig> {
+    let d = CrossCheckConfig::default();
+    if flags.samples < 2 {
+        return Err(Error::config(
+            "--samples",
+            "must be at least 2 (a standard error needs two samples)",
+        ));
+    }
+    let alpha = flags.alpha;
+    if !(alpha > 0.0 && alpha < 1.0) {
+        return Err(Error::config(
+            "--alpha",
+            format!("{alpha} is not in (0, 1)"),
+        ));
+    }
+    let cap = MAX_BOUNCES;
+    let bounces = if flags.bounces > cap {
+        note(&format!(
+            "--bounces {} capped at {cap}: beyond it Russian roulette leaves too few paths to test any comparison at a practical --samples, and each extra bin costs every path",
+            flags.bounces
+        ));
+        cap
+    } else {
+        flags.bounces
+    };
+    let mut verdict = d.verdict;
+    verdict.alpha = alpha;
+    Ok(CrossCheckConfig {
+        mode: flags.mode.parse()?,
+        samples: flags.samples,
+        bounces,
+        discretisation: crate::run::discretisation(flags.patches, flags.patch_size, 200)?,
+        operator: crate::run::operator_config(
+            flags.seed,
+            flags.visibility_rays,
+            flags.exact_occluders,
+            d.operator.visibility.rays,
+        )?,
+        tracer: crate::trace::TraceConfig::default(),
+        verdict,
+        seed: flags.seed,
+    })
 }
 
 /// `cam` rescaled so that its shorter side has `resolution` pixels.
