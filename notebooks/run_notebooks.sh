@@ -7,6 +7,9 @@
 #   SKIP_EXPERIMENTS=1 notebooks/run_notebooks.sh   # only execute, on the results there are
 #   SKIP_INSTALL=1 ...                              # do not pip install
 #
+# 01-03 read results/; 04 computes live through the Python bindings, which
+# the install step builds and installs (pip install ./python).
+#
 # Executed copies (with outputs) go to results/notebooks/; the notebooks in
 # notebooks/ stay as committed, outputs cleared.
 set -euo pipefail
@@ -18,6 +21,8 @@ python="${PYTHON:-python3}"
 if [[ -z "${SKIP_INSTALL:-}" ]]; then
     echo "== pip install -r notebooks/requirements.txt"
     "$python" -m pip install --quiet -r "$here/requirements.txt"
+    echo "== pip install ./python (the bindings, for 04)"
+    "$python" -m pip install --quiet "$root/python"
 fi
 
 if [[ -z "${SKIP_EXPERIMENTS:-}" ]]; then
