@@ -30,13 +30,27 @@ pub struct Patches {
 
 /// The rejection of `patches` together with `patch_size` (the command's
 /// argument parser refuses the two together).
-fn one_discretisation(patches: Option<usize>, patch_size: Option<f64>) -> PyResult<()> {
+pub fn check_one_discretisation(patches: Option<usize>, patch_size: Option<f64>) -> PyResult<()> {
     if patches.is_some() && patch_size.is_some() {
         return Err(crate::errors::ConfigError::new_err(
             "--patches: cannot be used with --patch-size; give one of them",
         ));
     }
     Ok(())
+}
+
+/// `patches` / `patch_size` checked as the commands check them (default
+/// 1000 patches, as `solve`, `operator` and `render`).
+pub fn discretisation(
+    patches: Option<usize>,
+    patch_size: Option<f64>,
+) -> PyResult<neumann::patches::Discretisation> {
+    check_one_discretisation(patches, patch_size)?;
+    py_result(neumann::run::discretisation(
+        patches,
+        patch_size,
+        neumann::run::DEFAULT_PATCHES,
+    ))
 }
 
 /// Cuts `scene` into patches: `patches` about that many in total, or
@@ -54,12 +68,7 @@ pub fn discretise(
     allow_nonphysical: bool,
 ) -> PyResult<Patches> {
     let scene = resolve(py, scene, set, allow_nonphysical)?;
-    one_discretisation(patches, patch_size)?;
-    let disc = py_result(neumann::run::discretisation(
-        patches,
-        patch_size,
-        neumann::run::DEFAULT_PATCHES,
-    ))?;
+    let disc = discretisation(patches, patch_size)?;
     let s = scene.inner.clone();
     let set = py_result(py.detach(|| neumann::patches::discretise(&s, disc)))?;
     Ok(Patches {
@@ -193,18 +202,14 @@ pub fn build_operator(
     allow_nonphysical: bool,
 ) -> PyResult<Operator> {
     let scene = resolve(py, scene, set, allow_nonphysical)?;
-    one_discretisation(patches, patch_size)?;
+    check_one_discretisation(patches, patch_size)?;
     let op_cfg = py_result(neumann::run::operator_config(
         seed,
         visibility_rays,
         exact_occluders,
         neumann::operator::visibility::VisibilityConfig::default().rays,
     ))?;
-    let disc = py_result(neumann::run::discretisation(
-        patches,
-        patch_size,
-        neumann::run::DEFAULT_PATCHES,
-    ))?;
+    let disc = discretisation(patches, patch_size)?;
     let s = scene.inner.clone();
     let prep =
         py_result(py.detach(|| neumann::run::prepare(&s, disc, &op_cfg, Solver::Neumann, false)))?;
@@ -586,7 +591,7 @@ pub fn solve(
     allow_nonphysical: bool,
 ) -> PyResult<Solution> {
     let scene = resolve(py, scene, set, allow_nonphysical)?;
-    one_discretisation(patches, patch_size)?;
+    check_one_discretisation(patches, patch_size)?;
     let request = SolveRequest {
         patches,
         patch_size,

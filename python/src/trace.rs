@@ -5,6 +5,7 @@
 
 use crate::arrays::{image3, images4, json_to_py, rgb3, to_json};
 use crate::errors::{py_result, warn, ConfigError};
+use crate::operator::{check_one_discretisation, discretisation};
 use crate::scene::resolve;
 use neumann::trace::TraceConfig;
 use numpy::ndarray::Array2;
@@ -107,24 +108,6 @@ pub fn render<'py>(
     out.set_item("mean_total", r.total.mean().to_array())?;
     out.set_item("config", json_to_py(py, &to_json(&cfg)?)?)?;
     Ok(out)
-}
-
-/// `patches` / `patch_size` for the tracer (default 1000 patches, as
-/// `neumann render`).
-fn discretisation(
-    patches: Option<usize>,
-    patch_size: Option<f64>,
-) -> PyResult<neumann::patches::Discretisation> {
-    if patches.is_some() && patch_size.is_some() {
-        return Err(ConfigError::new_err(
-            "--patches: cannot be used with --patch-size; give one of them",
-        ));
-    }
-    py_result(neumann::run::discretisation(
-        patches,
-        patch_size,
-        neumann::run::DEFAULT_PATCHES,
-    ))
 }
 
 /// The patch probe: `samples` independent paths from uniform points of
@@ -244,11 +227,7 @@ pub fn crosscheck<'py>(
         crosscheck_command, crosscheck_config, CameraRequest, CheckFlags, CrossCheckRequest,
     };
     let scene = resolve(py, scene, set, allow_nonphysical)?;
-    if patches.is_some() && patch_size.is_some() {
-        return Err(ConfigError::new_err(
-            "--patches: cannot be used with --patch-size; give one of them",
-        ));
-    }
+    check_one_discretisation(patches, patch_size)?;
     let mut notes = Vec::new();
     let config = py_result(crosscheck_config(
         &CheckFlags {
