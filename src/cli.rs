@@ -41,6 +41,30 @@ pub enum Command {
     Crosscheck(CrosscheckArgs),
     /// Run many independent cross-checks of the correct tracer and count false alarms.
     Calibrate(CalibrateArgs),
+    /// Write the scene for another renderer (Mitsuba 3 XML, pbrt-v4).
+    Export(ExportArgs),
+}
+
+/// `neumann export`.
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    #[command(flatten)]
+    common: Common,
+    /// mitsuba (Mitsuba 3 XML) or pbrt (pbrt-v4).
+    #[arg(long)]
+    format: neumann::export::ExportFormat,
+    /// The scene file to write (triangles go to side files STEM.triK.obj beside it).
+    #[arg(long)]
+    out: PathBuf,
+    /// Scattering events per path K: Mitsuba max_depth K + 1, pbrt maxdepth K.
+    #[arg(long, default_value_t = neumann::export::ExportConfig::default().max_bounces)]
+    max_bounces: usize,
+    /// Samples per pixel of the exported sampler.
+    #[arg(long, default_value_t = neumann::export::ExportConfig::default().spp)]
+    spp: usize,
+    /// Russian roulette start (Mitsuba rr_depth; large = off for the K of interest).
+    #[arg(long, default_value_t = neumann::export::ExportConfig::default().rr_depth)]
+    rr_depth: usize,
 }
 
 /// Path-tracer options shared by render and crosscheck.
@@ -81,8 +105,15 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = TraceConfig::default().max_bounces)]
     max_bounces: usize,
     /// Output folder.
-    #[arg(long)]
-    out: PathBuf,
+    #[arg(long, required_unless_present = "images_protocol")]
+    out: Option<PathBuf>,
+    /// Instead of --out: render --seeds independent images into this folder as
+    /// maxbounces_K_seed_S.exr, K = 0..=--max-bounces (docs/contract.md image protocol).
+    #[arg(long, conflicts_with = "out")]
+    images_protocol: Option<PathBuf>,
+    /// Seeds of --images-protocol (tracer seeds --seed, --seed + 1, …; files S = 1..=N).
+    #[arg(long, default_value_t = 8)]
+    seeds: usize,
 }
 
 /// `neumann crosscheck`.
@@ -108,6 +139,22 @@ pub struct CrosscheckArgs {
     /// discretisation error of bounces k ≥ 2 and its observed order.
     #[arg(long, default_value_t = 1)]
     levels: usize,
+    /// Check another renderer's images in this folder (maxbounces_K_seed_S.exr)
+    /// against the operator's per-pixel reference, bounce by bounce.
+    #[arg(long)]
+    images: Option<PathBuf>,
+    /// --images: tile side in pixels (standard errors per tile from the seeds).
+    #[arg(long, default_value_t = neumann::verify::images::ImageCheckConfig::default().tile)]
+    tile: u32,
+    /// --images: footprint points per pixel axis of the reference's coarse level (fine: 2×).
+    #[arg(long, default_value_t = neumann::verify::pixel_reference::PixelReferenceConfig::default().footprint)]
+    footprint: u32,
+    /// --images: read the reference from this folder (an earlier report) instead of computing it.
+    #[arg(long)]
+    reference: Option<PathBuf>,
+    /// --images: report folder [default: IMAGES/crosscheck].
+    #[arg(long)]
+    report: Option<PathBuf>,
 }
 
 /// What one cross-check compares (crosscheck and calibrate).
@@ -306,6 +353,15 @@ pub fn run(cli: Cli) -> Result<i32> {
         Some(Command::Render(a)) => cmd_render(a),
         Some(Command::Crosscheck(a)) => cmd_crosscheck(a),
         Some(Command::Calibrate(a)) => cmd_calibrate(a),
+        Some(Command::Export(a)) => {
+            let cfg = neumann::export::ExportConfig {
+                max_bounces: a.max_bounces,
+                spp: a.spp,
+                seed: a.common.seed,
+                rr_depth: a.rr_depth,
+            };
+            neumann::export::export_command(&a.common.load()?, a.format, &cfg, &a.out)
+        }
     }
 }
 
@@ -537,11 +593,34 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
         seed: a.common.seed,
         ..Default::default()
     };
+    if let Some(dir) = &a.images_protocol {
+        let s = neumann::verify::images::write_image_protocol(
+            &scene,
+            &patches,
+            &cfg,
+            a.spp,
+            a.seeds,
+            dir,
+            !a.common.quiet,
+        )?;
+        println!(
+            "{}: {} seeds × {} spp, K = 0..={} in {s:.1} s → {}",
+            scene.source,
+            a.seeds,
+            a.spp,
+            a.max_bounces,
+            dir.display()
+        );
+        return Ok(0);
+    }
+    let out = a
+        .out
+        .as_ref()
+        .expect("clap requires --out without --images-protocol");
     let tracer = Tracer::new(&scene, &patches, cfg);
     let r = render(&tracer, &cam, a.spp, !a.common.quiet);
-    create_dir(&a.out)?;
-    let info =
-        neumann::output::write_render(&a.out, &scene, &cfg, &r, patches.len(), &a.common.set)?;
+    create_dir(out)?;
+    let info = neumann::output::write_render(out, &scene, &cfg, &r, patches.len(), &a.common.set)?;
     if let Some(p) = &a.common.json {
         write_json(p, &info)?;
     }
@@ -554,7 +633,7 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
         r.seconds,
         r.paths as f64 / r.seconds / 1e6,
         r.rays as f64 / r.seconds / 1e6,
-        a.out.display()
+        out.display()
     );
     Ok(0)
 }
@@ -614,6 +693,40 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
     use neumann::verify::Outcome;
     let started = std::time::Instant::now();
     let scene = a.common.load()?;
+    if let Some(dir) = &a.images {
+        use neumann::verify::images::{crosscheck_images_command, ImageCheckConfig, ImagesRequest};
+        use neumann::verify::pixel_reference::PixelReferenceConfig;
+        let d = PixelReferenceConfig::default();
+        let req = ImagesRequest {
+            dir: dir.clone(),
+            check: ImageCheckConfig {
+                tile: a.tile,
+                alpha: a.check.alpha,
+                ..Default::default()
+            },
+            reference: PixelReferenceConfig {
+                footprint: a.footprint,
+                patches: a.common.patches.unwrap_or(d.patches),
+                visibility_rays: a.common.visibility_rays.unwrap_or(d.visibility_rays),
+                seed: a.common.seed,
+                ..d
+            },
+            reference_dir: a.reference.clone(),
+            report_dir: a.report.clone().unwrap_or_else(|| dir.join("crosscheck")),
+        };
+        let r = crosscheck_images_command(&scene, &req, !a.common.quiet)?;
+        if let Some(p) = &a.common.json {
+            write_json(
+                p,
+                &with_run(
+                    p,
+                    &r,
+                    BTreeMap::from([("total".to_string(), started.elapsed().as_secs_f64())]),
+                )?,
+            )?;
+        }
+        return Ok(r.exit_code());
+    }
     let request = CrossCheckRequest {
         config: crosscheck_config(&a.common, &a.check)?,
         levels: a.levels,

@@ -46,6 +46,7 @@ pub mod distribution;
 pub mod environment;
 pub mod error;
 pub mod experiment;
+pub mod export;
 pub mod main_job;
 pub mod operator;
 pub mod output;

@@ -22,6 +22,10 @@
 //! - `environment`: the sky in the tracer (ρL under a constant sky, a
 //!   closed scene ignores it, the importance-sampled map against BRDF
 //!   sampling);
+//! - `export`: `neumann export` (the pbrt-v4 file parsed for its
+//!   structure, refusals, the Mitsuba XML balanced) and `crosscheck
+//!   --images` (synthetic images pass and a 2% bias fails; render
+//!   --images-protocol then crosscheck --images through the binary);
 //! - `materials`: non-diffuse BSDFs in the tracer (a mirror furnace sees
 //!   Le at every bounce; glass creates no energy) and the operator
 //!   commands refusing them;
@@ -59,6 +63,7 @@ mod experiments_e07;
 #[cfg(feature = "faults")]
 mod experiments_e08;
 mod experiments_e09;
+mod export;
 mod form_factors;
 mod furnace;
 mod invariants;

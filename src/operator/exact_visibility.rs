@@ -545,6 +545,41 @@ fn visible_factor(
         .sum()
 }
 
+/// Exact point-to-polygon factor past occluders: F(x → the part of the
+/// front of `q` (unit normal `n_q`) that x, with unit normal `n_x`, sees
+/// past `occ`) = (1/π) ∫ V cos θₓ cos θᵧ / r² dy. `q` is clipped to x's
+/// hemisphere first; 0 when x is behind `q` (only fronts radiate). At most
+/// [`MAX_OCCLUDERS`] occluders. The per-pixel reference of
+/// `crosscheck --images` calls it at each visible point (bounce 1: the
+/// emitters; k ≥ 2: the final gather from the patches).
+pub fn point_visible_factor(
+    occ: &[&Occluder],
+    q: &Polygon,
+    n_q: DVec3,
+    x: DVec3,
+    n_x: DVec3,
+) -> f64 {
+    assert!(
+        occ.len() <= MAX_OCCLUDERS,
+        "at most {MAX_OCCLUDERS} occluders"
+    );
+    let scale = q.radius() + (q.vertex_mean() - x).length();
+    let tol = 1e-12 * scale;
+    if n_q.dot(x - q.v[0]) <= tol {
+        return 0.0;
+    }
+    let q = q.clip_front(x, n_x, tol);
+    if q.is_empty() {
+        return 0.0;
+    }
+    let all = if occ.len() == 64 {
+        u64::MAX
+    } else {
+        (1u64 << occ.len()) - 1
+    };
+    visible_factor(occ, all, &q, x, n_x, tol, &mut Scratch::default())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -55,6 +55,8 @@ use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
 pub mod calibrate;
 pub mod command;
+pub mod images;
+pub mod pixel_reference;
 
 /// Fewest contributing samples for a pixel of the camera check (its home is
 /// the renderer that computes the check).
