@@ -3,7 +3,7 @@
 # notebook top to bottom (nbclient, kernel python3, 300 s per cell).
 # Fails (non-zero exit) when an experiment or a notebook fails.
 #
-#   notebooks/run_notebooks.sh                 # install, run e01..e09 --quick, execute
+#   notebooks/run_notebooks.sh                 # install, run e01..e09 and e12 --quick, execute
 #   SKIP_EXPERIMENTS=1 notebooks/run_notebooks.sh   # only execute, on the results there are
 #   SKIP_INSTALL=1 ...                              # do not pip install
 #
@@ -29,6 +29,14 @@ if [[ -z "${SKIP_EXPERIMENTS:-}" ]]; then
     # e08 plants faults: it needs the `faults` feature (never in a default build).
     echo "== cargo run --release --features faults --example e08_verdict_power -- --quick"
     cargo run --release --quiet --features faults --example e08_verdict_power -- --quick
+    # e12 checks Mitsuba 3 against the operator's per-pixel reference; it
+    # skips the Mitsuba part with a message when the package is missing.
+    if [[ -z "${SKIP_INSTALL:-}" ]]; then
+        "$python" -m pip install --quiet "mitsuba>=3.5,<4" \
+            || echo "note: pip could not install mitsuba; e12 checks neumann's tracer only"
+    fi
+    echo "== $python scripts/e12_verify_mitsuba.py --quick"
+    "$python" scripts/e12_verify_mitsuba.py --quick
 fi
 
 echo "== executing notebooks"

@@ -3,6 +3,10 @@
 "Materials and lights (beyond diffuse)") as a Mitsuba 3 scene dictionary.
 
 Our own translation, read with Python's tomllib; nothing here calls neumann.
+The one converter is `neumann export --format mitsuba` (src/export/, the
+same mapping); scripts/test_export_mitsuba.py loads both into Mitsuba and
+checks they are the same scene, shape by shape and parameter by parameter,
+so the two cannot drift apart.
 
   quad          -> `rectangle` whose to_world maps Mitsuba's [-1, 1]^2 (z = 0,
                    normal +z) onto origin + s u + t v, s, t in [0, 1], with the

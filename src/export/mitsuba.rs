@@ -194,55 +194,62 @@ pub fn export(scene: &Scene, cfg: &ExportConfig, stem: &str) -> Result<Exported>
 /// One `<bsdf>` with Mitsuba's parameter names (ratios of indices written
 /// as int_ior = η, ext_ior = 1: Mitsuba uses only their ratio).
 fn write_bsdf(w: &mut String, id: &str, b: &Bsdf) {
-    let (plugin, body): (&str, Vec<String>) = match b {
-        Bsdf::Diffuse(d) => ("diffuse", vec![rgb("reflectance", d.reflectance)]),
+    // Factors at their default 1 are left out, as a scene file leaves them
+    // out: Mitsuba then holds no parameter for them (the same scene as
+    // scripts/mitsuba_scene.py's dictionary, parameter for parameter).
+    let factor = |name: &str, c: Rgb| (c != Rgb::ONE).then(|| rgb(name, c));
+    let (plugin, body): (&str, Vec<Option<String>>) = match b {
+        Bsdf::Diffuse(d) => ("diffuse", vec![Some(rgb("reflectance", d.reflectance))]),
         Bsdf::Conductor(c) => (
             "conductor",
             vec![
-                rgb("eta", c.eta),
-                rgb("k", c.k),
-                rgb("specular_reflectance", c.specular_reflectance),
+                Some(rgb("eta", c.eta)),
+                Some(rgb("k", c.k)),
+                factor("specular_reflectance", c.specular_reflectance),
             ],
         ),
         Bsdf::RoughConductor(c) => (
             "roughconductor",
             vec![
-                format!(
+                Some(format!(
                     "<string name=\"distribution\" value=\"{}\"/>",
                     c.distribution.kind.label()
-                ),
-                float("alpha", c.distribution.alpha),
-                format!(
+                )),
+                Some(float("alpha", c.distribution.alpha)),
+                Some(format!(
                     "<boolean name=\"sample_visible\" value=\"{}\"/>",
                     c.distribution.sample_visible
-                ),
-                rgb("eta", c.eta),
-                rgb("k", c.k),
-                rgb("specular_reflectance", c.specular_reflectance),
+                )),
+                Some(rgb("eta", c.eta)),
+                Some(rgb("k", c.k)),
+                factor("specular_reflectance", c.specular_reflectance),
             ],
         ),
         Bsdf::Plastic(p) => (
             "plastic",
             vec![
-                rgb("diffuse_reflectance", p.diffuse_reflectance),
-                rgb("specular_reflectance", p.specular_reflectance),
-                float("int_ior", p.eta),
-                float("ext_ior", 1.0),
-                format!("<boolean name=\"nonlinear\" value=\"{}\"/>", p.nonlinear),
+                Some(rgb("diffuse_reflectance", p.diffuse_reflectance)),
+                factor("specular_reflectance", p.specular_reflectance),
+                Some(float("int_ior", p.eta)),
+                Some(float("ext_ior", 1.0)),
+                Some(format!(
+                    "<boolean name=\"nonlinear\" value=\"{}\"/>",
+                    p.nonlinear
+                )),
             ],
         ),
         Bsdf::Dielectric(d) => (
             "dielectric",
             vec![
-                float("int_ior", d.eta),
-                float("ext_ior", 1.0),
-                rgb("specular_reflectance", d.specular_reflectance),
-                rgb("specular_transmittance", d.specular_transmittance),
+                Some(float("int_ior", d.eta)),
+                Some(float("ext_ior", 1.0)),
+                factor("specular_reflectance", d.specular_reflectance),
+                factor("specular_transmittance", d.specular_transmittance),
             ],
         ),
     };
     let _ = writeln!(w, "  <bsdf type=\"{plugin}\" id=\"{id}\">");
-    for s in body {
+    for s in body.into_iter().flatten() {
         let _ = writeln!(w, "    {s}");
     }
     let _ = writeln!(w, "  </bsdf>");
