@@ -35,6 +35,8 @@ if [[ -z "${SKIP_EXPERIMENTS:-}" ]]; then
         "$python" -m pip install --quiet "mitsuba>=3.5,<4" \
             || echo "note: pip could not install mitsuba; e12 checks neumann's tracer only"
     fi
+    echo "== $python -m unittest scripts/test_export_mitsuba.py scripts/test_mitsuba_scene.py"
+    "$python" -m unittest scripts/test_export_mitsuba.py scripts/test_mitsuba_scene.py
     echo "== $python scripts/e12_verify_mitsuba.py --quick"
     "$python" scripts/e12_verify_mitsuba.py --quick
 fi

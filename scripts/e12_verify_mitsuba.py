@@ -18,7 +18,7 @@ Steps (every number lands in OUT/e12.json and the table printed at the end):
     α = 0.01; the count of failures is the measured false-alarm rate.
 
 Usage:
-  python3 scripts/e12_verify_mitsuba.py [--quick] [--out DIR] [--fa-sets N] [--mi-fa-sets N]
+  python3 scripts/e12_verify_mitsuba.py [--quick] [--out DIR] [--fa-sets N] [--mi-fa-sets N] [--power-sets N]
 --quick (CI): 64 x 64 pixels, 16 spp, 8 seeds, K = 0..3, 2 false-alarm sets,
 the small box's albedo 10% off (3% is below what 64 x 64 x 16 spp can see);
 full: 256 x 256 (the scene's), 64 spp, 8 seeds, K = 0..5, 4 + 1 sets.
@@ -123,6 +123,8 @@ def main():
     ap.add_argument("--out", default=os.path.join(ROOT, "results", "e12_verify_mitsuba"))
     ap.add_argument("--fa-sets", type=int, default=None)
     ap.add_argument("--mi-fa-sets", type=int, default=None)
+    ap.add_argument("--power-sets", type=int, default=0,
+                    help="further seed sets of neumann's tracer on the planted albedo scene (power over seeds)")
     a = ap.parse_args()
     res, spp, seeds, kmax = (64, 16, 8, 3) if a.quick else (256, 64, 8, 5)
     fa_sets = a.fa_sets if a.fa_sets is not None else (2 if a.quick else 4)
@@ -179,6 +181,14 @@ def main():
                         "--images-protocol", images, "--seeds", str(seeds),
                         "--seed", str(1 + (f + 1) * seeds), "--quiet"], check=True, stdout=subprocess.DEVNULL)
         check("neumann", f"correct (seed set {f + 2})", images)
+
+    albedo_name = [n for n in scenes if n.startswith("albedo")][0]
+    for f in range(a.power_sets):
+        images = os.path.join(out, "neumann", f"albedo_set{f + 2}")
+        subprocess.run([binary, "render", scenes[albedo_name], "--spp", str(spp), "--max-bounces", str(kmax),
+                        "--images-protocol", images, "--seeds", str(seeds),
+                        "--seed", str(1 + (f + 1) * seeds), "--quiet"], check=True, stdout=subprocess.DEVNULL)
+        check("neumann", f"{albedo_name} (seed set {f + 2})", images)
 
     # Verdicts, false alarms, the table
     correct = [r for r in rows if r["variant"].startswith("correct")]

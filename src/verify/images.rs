@@ -152,11 +152,7 @@ pub struct ImagesReport {
 impl ImagesReport {
     /// Exit status: 0 pass, 1 fail, 3 untestable.
     pub fn exit_code(&self) -> i32 {
-        match self.outcome {
-            Outcome::Pass => 0,
-            Outcome::Fail => 1,
-            _ => 3,
-        }
+        self.outcome.exit_code()
     }
 }
 
@@ -442,19 +438,9 @@ pub fn check_images(
     (out, maps)
 }
 
-/// The verdict over bounces: fail when one fails, pass when none fails and
-/// a bounce k ≥ 1 was tested, untestable otherwise.
+/// The verdict over bounces (the rule of [`super::overall`]).
 pub fn overall(bounces: &[ImageBounceCheck]) -> Outcome {
-    if bounces.iter().any(|b| b.outcome == Outcome::Fail) {
-        Outcome::Fail
-    } else if bounces
-        .iter()
-        .any(|b| b.k > 0 && b.outcome == Outcome::Pass)
-    {
-        Outcome::Pass
-    } else {
-        Outcome::Untestable
-    }
+    super::overall_of(bounces.iter().map(|b| (b.k, b.outcome)))
 }
 
 /// A z-map as an RGB image of the camera's size: per tile the signed t of

@@ -109,6 +109,15 @@ pub enum Outcome {
 }
 
 impl Outcome {
+    /// Exit status of a command whose check ended so: 0 pass, 1 fail, 3 otherwise.
+    pub fn exit_code(self) -> i32 {
+        match self {
+            Outcome::Pass => 0,
+            Outcome::Fail => 1,
+            _ => 3,
+        }
+    }
+
     /// Upper-case word for tables.
     pub fn label(self) -> &'static str {
         match self {
@@ -211,11 +220,7 @@ pub struct CrossCheckReport {
 impl CrossCheckReport {
     /// Exit status of a command that ran this check: 0 pass, 1 fail, 3 untestable.
     pub fn exit_code(&self) -> i32 {
-        match self.outcome {
-            Outcome::Pass => 0,
-            Outcome::Fail => 1,
-            _ => 3,
-        }
+        self.outcome.exit_code()
     }
 
     /// Drops the bounces after the first one that no path reached (that one
@@ -526,11 +531,17 @@ fn check_bounce(
 /// The whole check: fail if any bounce failed, pass if one was tested
 /// (bounce 0's exact comparison alone does not count), else untestable.
 pub fn overall(bounces: &[BounceCheck]) -> Outcome {
-    if bounces.iter().any(|b| b.outcome == Outcome::Fail) {
+    overall_of(bounces.iter().map(|b| (b.k, b.outcome)))
+}
+
+/// [`overall`] over (bounce, outcome) pairs: the rule every check's
+/// verdict follows (the patch cross-check and `crosscheck --images`).
+pub fn overall_of(bounces: impl Iterator<Item = (usize, Outcome)> + Clone) -> Outcome {
+    if bounces.clone().any(|(_, o)| o == Outcome::Fail) {
         Outcome::Fail
     } else if bounces
-        .iter()
-        .any(|b| b.outcome == Outcome::Pass && b.k > 0)
+        .into_iter()
+        .any(|(k, o)| o == Outcome::Pass && k > 0)
     {
         Outcome::Pass
     } else {
