@@ -46,6 +46,15 @@ pub enum Error {
         /// The exr crate's message.
         message: String,
     },
+    /// A result about to be written holds NaN or an infinity: a computation
+    /// went out of range although the inputs passed their checks. Exit
+    /// status 1 (a check failed), not 2: the input was accepted.
+    NonFinite {
+        /// The file that would have been written.
+        path: PathBuf,
+        /// What holds the value, e.g. `pixel (3, 7) of bounce_2.exr`.
+        what: String,
+    },
     /// Encoding JSON or PNG failed.
     Encode {
         /// The file involved.
@@ -75,6 +84,16 @@ impl Error {
         }
     }
 
+    /// The exit status of a command that ends with this error: 1 for a
+    /// non-finite result (a check of the output failed), 2 for bad input
+    /// and everything else (CONTRACT.md "Commands").
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::NonFinite { .. } => 1,
+            _ => 2,
+        }
+    }
+
     /// A refusal with its explanation.
     pub fn refused(reason: impl Into<String>) -> Self {
         Error::Refused {
@@ -97,6 +116,11 @@ impl fmt::Display for Error {
             Error::Exr { path, message } => {
                 write!(f, "{}: writing EXR failed: {message}", path.display())
             }
+            Error::NonFinite { path, what } => write!(
+                f,
+                "{}: {what} is not finite (NaN or infinite), so the file was not written; the inputs passed their range checks, so this is a bug: please report the scene and the command",
+                path.display()
+            ),
             Error::Encode { path, message } => {
                 write!(f, "{}: encoding failed: {message}", path.display())
             }

@@ -1,33 +1,25 @@
 //! Last stage: files. EXR images, PNG previews, JSON, Matrix Market, CSV and
 //! run manifests, each written to a temporary name and renamed, so an
-//! interrupted run leaves no half file (DESIGN "Conventions").
+//! interrupted run leaves no half file (DESIGN "Conventions"); output paths
+//! checked before the work, temporaries removed on errors and signals, and
+//! multi-file sets staged and put in place whole ([`safe`]).
 
 use crate::camera::Image;
 use crate::error::{Error, Result};
 use crate::operator::Operator;
 use crate::patches::PatchSet;
 use crate::scene::Scene;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-fn tmp_name(path: &Path) -> PathBuf {
-    let mut name = path
-        .file_name()
-        .map(|n| n.to_os_string())
-        .unwrap_or_default();
-    name.push(format!(".tmp{}", std::process::id()));
-    path.with_file_name(name)
-}
+pub mod safe;
+
+pub use safe::{
+    check_file, owned, remove_temporaries_on_signal, write_atomic, OutputDir, StagedDir, Temporary,
+};
 
 /// Creates `dir` and its parents.
 pub fn create_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))
-}
-
-/// Writes bytes atomically (temporary file + rename).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = tmp_name(path);
-    std::fs::write(&tmp, bytes).map_err(|e| Error::io(path, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
 /// Writes a value as pretty JSON, atomically.
@@ -177,6 +169,7 @@ pub fn write_exr(path: &Path, img: &Image, meta: &ExrMeta) -> Result<()> {
         message,
     };
     let (w, h) = (img.width as usize, img.height as usize);
+    check_finite_image(path, img, &meta.bounce)?;
     let mut attributes = LayerAttributes {
         software_name: Some(exr_text(&format!("neumann {}", env!("CARGO_PKG_VERSION")))),
         ..LayerAttributes::default()
@@ -205,6 +198,41 @@ pub fn write_exr(path: &Path, img: &Image, meta: &ExrMeta) -> Result<()> {
     sort_exr_header(&mut bytes)
         .ok_or_else(|| exr_err("unexpected header layout of a single-part EXR".into()))?;
     write_atomic(path, &bytes)
+}
+
+/// `Err(NonFinite)` naming the first pixel of `img` that holds NaN or an
+/// infinity: no image with such a pixel is written (scene values are
+/// range-checked at load so that none arises; this is the last guard).
+pub fn check_finite_image(path: &Path, img: &Image, label: &str) -> Result<()> {
+    let w = img.width.max(1) as usize;
+    match img
+        .data
+        .iter()
+        .position(|p| !p.iter().all(|x| x.is_finite()))
+    {
+        None => Ok(()),
+        Some(i) => Err(Error::NonFinite {
+            path: path.into(),
+            what: format!(
+                "pixel ({}, {}) of image `{label}` ({:?})",
+                i % w,
+                i / w,
+                img.data[i]
+            ),
+        }),
+    }
+}
+
+/// `Err(NonFinite)` naming the first entry of `values` (per patch, per
+/// channel) that is NaN or infinite; `what` names the list, e.g. `total`.
+pub fn check_finite_values(path: &Path, what: &str, values: &[crate::radiance::Rgb]) -> Result<()> {
+    match values.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
+        None => Ok(()),
+        Some(i) => Err(Error::NonFinite {
+            path: path.into(),
+            what: format!("`{what}` of patch {i} ({:?})", values[i].0),
+        }),
+    }
 }
 
 /// Puts the header attributes of a single-part EXR file in name order, as
