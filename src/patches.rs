@@ -198,13 +198,21 @@ pub fn plan_patches(scene: &Scene, disc: Discretisation) -> Result<Vec<SurfaceGr
         };
         first += g.count() as u64;
         if first > u32::MAX as u64 / 2 {
-            return Err(Error::config(
-                "--patches",
-                format!(
-                    "the discretisation would make more than {} patches; ask for fewer",
-                    u32::MAX / 2
+            let most = u32::MAX / 2;
+            return Err(match disc {
+                Discretisation::Size(h) => Error::config(
+                    "--patch-size",
+                    format!(
+                        "{h:e} would cut the scene (total area {:.3e}) into more than {most} patches (about area/h² ≈ {:.1e}); give a larger --patch-size, or --patches N",
+                        scene.total_area(),
+                        scene.total_area() / (h * h)
+                    ),
                 ),
-            ));
+                Discretisation::Count(_) => Error::config(
+                    "--patches",
+                    format!("the discretisation would make more than {most} patches; ask for fewer"),
+                ),
+            });
         }
         grids.push(g);
     }

@@ -63,6 +63,28 @@ pub fn check_operator_scene(scene: &Scene) -> Result<()> {
     Ok(())
 }
 
+/// The most surfaces an operator for `solver` can take in the memory
+/// available ([`check_memory`]'s budget, 90%): one patch per surface at
+/// least, so a scene file with more is refused while it is read
+/// ([`crate::scene::load_scene_within`]).
+pub fn surface_limit(solver: Solver) -> crate::scene::SurfaceLimit {
+    let available = available_memory();
+    let budget = available / 10 * 9;
+    let max = Operator::max_patches_within(budget, solver.dense_views());
+    let need = Operator::memory_needed(max as usize + 1, solver.dense_views());
+    crate::scene::SurfaceLimit {
+        max: max.min(usize::MAX as u128) as usize,
+        why: format!(
+            "{} patches need {:.1} GiB for {} ({} solver), but only {:.1} GiB is available",
+            max + 1,
+            need.bytes as f64 / (1u128 << 30) as f64,
+            need.describe(),
+            solver.label(),
+            available as f64 / (1u128 << 30) as f64
+        ),
+    }
+}
+
 /// Plans the patches, checks memory for `solver`, builds patches and T,
 /// estimates ρ(K).
 pub fn prepare(
@@ -108,6 +130,26 @@ pub fn prepare(
         t_patches,
         t_form_factors,
     })
+}
+
+/// How far a row sum of T may exceed 1 before it is reported: the
+/// visibility sampling noise of a partly visible row (64 rays per pair: a
+/// few 1e-3; the debug check of assembly uses the same 1e-2) and the
+/// quadrature error (≤ 1e-4), with a margin. A patch cannot see more than
+/// its whole hemisphere, so a row above 1 + this means surfaces that
+/// coincide or overlap.
+pub const ROW_SUM_TOLERANCE: f64 = 1e-2;
+
+/// Rows of T summing above 1 + `tol`: (patch, row sum), largest first.
+pub fn rows_above_one(op: &Operator, tol: f64) -> Vec<(usize, f64)> {
+    let mut rows: Vec<(usize, f64)> = op
+        .row_sums()
+        .into_iter()
+        .enumerate()
+        .filter(|&(_, r)| r > 1.0 + tol)
+        .collect();
+    rows.sort_by(|a, b| b.1.total_cmp(&a.1));
+    rows
 }
 
 /// One patch in the JSON of `solve` (CONTRACT.md).

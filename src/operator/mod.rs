@@ -268,12 +268,53 @@ impl Operator {
         m
     }
 
-    /// ρ(K) by power iteration (on K + I) from the all-ones vector, stopping when the
+    /// Per patch and channel, whether the row stays in S: start from every
+    /// row, drop those whose row of K into the rows still kept is zero,
+    /// repeat until none is dropped. A dropped row has non-zeros only in
+    /// columns dropped before it, so the dropped block is strictly
+    /// triangular (nilpotent) and ρ(K) = ρ(K_SS).
+    pub fn cyclic_rows(&self) -> Vec<[bool; CHANNELS]> {
+        let n = self.len();
+        let mut keep = vec![[true; CHANNELS]; n];
+        let mut x = vec![Rgb::ONE; n];
+        let mut y = vec![Rgb::ZERO; n];
+        for _ in 0..n.max(1) {
+            self.apply_k(&x, &mut y);
+            let mut changed = false;
+            for i in 0..n {
+                for c in 0..CHANNELS {
+                    if keep[i][c] && y[i][c] <= 0.0 {
+                        keep[i][c] = false;
+                        x[i][c] = 0.0;
+                        changed = true;
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        keep
+    }
+
+    /// ρ(K) by power iteration (on K + I) from the indicator of S (below), stopping when the
     /// Collatz–Wielandt bracket is narrower than `rel_tol` of the estimate,
     /// or after `max_iterations`.
+    ///
+    /// Rows that cannot carry light around a cycle (a zero row: albedo 0,
+    /// or a patch that sees nothing; then, repeatedly, a row that sees only
+    /// such rows) are left out ([`Operator::cyclic_rows`]): ordered by
+    /// removal they form a strictly triangular block, so ρ(K) = ρ(K_SS) on
+    /// the rest S, and the iteration runs on vectors supported on S, where
+    /// x > 0 makes the Collatz–Wielandt lower bound rigorous and non-trivial
+    /// (a zero row otherwise pins min (Kx)ᵢ/xᵢ at 0, as it did on cornell).
     pub fn spectral_radius(&self, rel_tol: f64, max_iterations: usize) -> SpectralRadius {
         let n = self.len();
-        let mut x = vec![Rgb::ONE; n];
+        let cyclic = self.cyclic_rows();
+        let mut x: Vec<Rgb> = cyclic
+            .iter()
+            .map(|m| Rgb(m.map(|on| if on { 1.0 } else { 0.0 })))
+            .collect();
         let mut y = vec![Rgb::ZERO; n];
         let mut out = SpectralRadius {
             estimate: Rgb::ZERO,
@@ -281,17 +322,33 @@ impl Operator {
             upper: Rgb::splat(f64::INFINITY),
             iterations: 0,
         };
-        if n == 0 {
-            out.upper = Rgb::ZERO;
+        // Nothing cyclic in a channel (or no patches): K is nilpotent there
+        // and ρ(K) = 0 exactly.
+        let empty: Vec<bool> = (0..CHANNELS)
+            .map(|c| cyclic.iter().all(|m| !m[c]))
+            .collect();
+        for (c, &e) in empty.iter().enumerate() {
+            if e {
+                out.upper[c] = 0.0;
+            }
+        }
+        if empty.iter().all(|&e| e) {
             return out;
         }
         for it in 1..=max_iterations.max(1) {
             self.apply_k(&x, &mut y);
             let mut done = true;
             for c in 0..CHANNELS {
+                if empty[c] {
+                    continue;
+                }
                 let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
                 let (mut num, mut den) = (0.0, 0.0);
                 for i in 0..n {
+                    if !cyclic[i][c] {
+                        // Outside S: (Kx)ᵢ = 0 for x supported on S.
+                        continue;
+                    }
                     if x[i][c] > 0.0 {
                         let r = y[i][c] / x[i][c];
                         lo = lo.min(r);
@@ -304,7 +361,7 @@ impl Operator {
                 }
                 // A vector with zeros gives no valid lower bound (the bound
                 // needs x > 0); the Rayleigh-like quotient is the estimate.
-                if x.iter().any(|v| v[c] <= 0.0) {
+                if (0..n).any(|i| cyclic[i][c] && x[i][c] <= 0.0) {
                     lo = 0.0;
                 }
                 out.lower[c] = out.lower[c].max(lo.min(hi));

@@ -5,7 +5,10 @@
 //! valid, unknown keys get the nearest valid key suggested, and no input can
 //! panic. A file states only what differs from the defaults.
 
-use super::{box_matrix, box_quads, Camera, Material, MaterialId, Scene, Shape, Surface};
+use super::{
+    box_matrix, box_quads, Camera, Material, MaterialId, Scene, Shape, Surface, MAX_COORDINATE,
+    MAX_EMISSION,
+};
 use crate::bsdf::Bsdf;
 use crate::environment::{EnvMap, Environment};
 use crate::error::{nearest, Error, Result};
@@ -16,11 +19,40 @@ use toml::{Table, Value};
 
 /// Reads and checks a scene file (not yet [`Scene::validate`]d).
 pub fn read_scene_file(path: &Path) -> Result<Scene> {
+    read_scene_file_within(path, None)
+}
+
+/// Surfaces declared by `[[quad]]`, `[[triangle]]` and `[[box]]` headers
+/// (a box is six), counted in the text before it is parsed: a file with
+/// far too many is refused in milliseconds, not after seconds of parsing
+/// and gigabytes of TOML tables. Inline arrays of tables are not seen here;
+/// the count after parsing catches them.
+pub fn count_declared_surfaces(text: &str) -> [usize; 3] {
+    let mut n = [0usize; 3];
+    for line in text.lines() {
+        match line.trim_start() {
+            l if l.starts_with("[[quad]]") => n[0] += 1,
+            l if l.starts_with("[[triangle]]") => n[1] += 1,
+            l if l.starts_with("[[box]]") => n[2] += 1,
+            _ => {}
+        }
+    }
+    n
+}
+
+/// [`read_scene_file`] refusing, before and after parsing, a file with more
+/// surfaces than `limit` allows.
+pub fn read_scene_file_within(path: &Path, limit: Option<&super::SurfaceLimit>) -> Result<Scene> {
     let text = std::fs::read_to_string(path).map_err(|e| {
         let hint = if e.kind() == std::io::ErrorKind::NotFound {
+            let names = super::builtin::Builtin::NAMES;
+            let guess = match nearest(&path.display().to_string(), &names) {
+                Some(n) => format!("; did you mean `{n}`?"),
+                None => String::new(),
+            };
             format!(
-                " (not a file, and not a built-in scene: {})",
-                super::builtin::Builtin::NAMES.join(", ")
+                " (not a file, and not a built-in scene: {}{guess})",
+                names.join(", ")
             )
         } else {
             String::new()
@@ -31,7 +63,20 @@ pub fn read_scene_file(path: &Path) -> Result<Scene> {
             reason: format!("cannot read the scene file: {e}{hint}"),
         }
     })?;
-    parse_scene(&text, &path.display().to_string())
+    let file = path.display().to_string();
+    if let Some(limit) = limit {
+        let [q, t, b] = count_declared_surfaces(&text);
+        limit.check(
+            &file,
+            q + t + 6 * b,
+            &format!(" ({q} [[quad]], {t} [[triangle]], {b} [[box]] of six faces)"),
+        )?;
+    }
+    let scene = parse_scene(&text, &file)?;
+    if let Some(limit) = limit {
+        limit.check(&file, scene.surfaces.len(), "")?;
+    }
+    Ok(scene)
 }
 
 /// Parses scene TOML text; `file` names it in messages.
@@ -74,6 +119,11 @@ const QUAD_KEYS: [&str; 5] = ["material", "origin", "u", "v", "name"];
 const TRIANGLE_KEYS: [&str; 3] = ["material", "vertices", "name"];
 const BOX_KEYS: [&str; 5] = ["material", "center", "size", "rotate_y_deg", "name"];
 const CAMERA_KEYS: [&str; 5] = ["eye", "look_at", "up", "fov_deg", "resolution"];
+
+/// Why a coordinate is refused (docs/contract.md "Ranges").
+pub const COORDINATE_RANGE: &str = "coordinates and sizes must lie within ±1e15 scene units (geometry is traced in f32, whose squared lengths and areas must stay finite; docs/contract.md \"Ranges\"); rescale the scene";
+/// Why an emission is refused (docs/contract.md "Ranges").
+pub const EMISSION_RANGE: &str = "emission, intensity and sky radiance must be at most 1e20 per channel (images are f32: radiance up to 1e20/(1 − ρ) and its sums must stay finite; docs/contract.md \"Ranges\"); scale every light down by the same factor, which scales the result alike";
 
 struct Reader<'a> {
     file: &'a str,
@@ -154,10 +204,9 @@ impl Reader<'_> {
             let m = mt[name]
                 .as_table()
                 .ok_or_else(|| self.err(&at, "must be a table with albedo and/or emission"))?;
-            let emission: Rgb = self
-                .opt_vec3(m, "emission", &at)?
-                .unwrap_or([0.0; 3])
-                .into();
+            let emission = self.opt_vec3(m, "emission", &at)?.unwrap_or([0.0; 3]);
+            self.emission(emission, &format!("{at}.emission"))?;
+            let emission: Rgb = emission.into();
             if !m.contains_key("bsdf") {
                 self.check_keys(m, &MATERIAL_KEYS, &at)?;
                 materials.push(Material {
@@ -200,9 +249,9 @@ impl Reader<'_> {
             self.check_keys(q, &QUAD_KEYS, &at)?;
             let material = self.material_ref(q, &at, materials)?;
             let shape = Shape::Quad {
-                origin: self.req_vec3(q, "origin", &at)?.into(),
-                u: self.req_vec3(q, "u", &at)?.into(),
-                v: self.req_vec3(q, "v", &at)?.into(),
+                origin: self.req_coord(q, "origin", &at)?.into(),
+                u: self.req_coord(q, "u", &at)?.into(),
+                v: self.req_coord(q, "v", &at)?.into(),
             };
             let name = self.opt_str(q, "name", &at)?.unwrap_or_else(|| at.clone());
             surfaces.push(self.checked_surface(name, shape, material, &at)?);
@@ -232,7 +281,8 @@ impl Reader<'_> {
                 })?;
             let mut v = [DVec3::ZERO; 3];
             for (i, p) in verts.iter().enumerate() {
-                v[i] = self.vec3_value(p, &format!("{field}[{i}]"))?.into();
+                let f = format!("{field}[{i}]");
+                v[i] = self.coord(self.vec3_value(p, &f)?, &f)?.into();
             }
             let name = self
                 .opt_str(tri, "name", &at)?
@@ -250,8 +300,8 @@ impl Reader<'_> {
             let at = format!("box[{k}]");
             self.check_keys(b, &BOX_KEYS, &at)?;
             let material = self.material_ref(b, &at, materials)?;
-            let center: DVec3 = self.opt_vec3(b, "center", &at)?.unwrap_or([0.0; 3]).into();
-            let size: DVec3 = self.opt_vec3(b, "size", &at)?.unwrap_or([1.0; 3]).into();
+            let center: DVec3 = self.opt_coord(b, "center", &at)?.unwrap_or([0.0; 3]).into();
+            let size: DVec3 = self.opt_coord(b, "size", &at)?.unwrap_or([1.0; 3]).into();
             if size.min_element() <= 0.0 {
                 return Err(self.err(
                     format!("{at}.size"),
@@ -275,6 +325,7 @@ impl Reader<'_> {
             let at = format!("point_light[{k}]");
             self.check_keys(l, &POINT_LIGHT_KEYS, &at)?;
             let intensity = self.req_vec3(l, "intensity", &at)?;
+            self.emission(intensity, &format!("{at}.intensity"))?;
             if intensity.iter().any(|x| *x < 0.0) {
                 return Err(self.err(
                     format!("{at}.intensity"),
@@ -282,7 +333,7 @@ impl Reader<'_> {
                 ));
             }
             point_lights.push(super::PointLight {
-                position: self.req_vec3(l, "position", &at)?.into(),
+                position: self.req_coord(l, "position", &at)?.into(),
                 intensity: intensity.into(),
             });
         }
@@ -319,9 +370,18 @@ impl Reader<'_> {
                 if r.iter().any(|x| *x < 0.0) {
                     return Err(self.err("environment.radiance", "every channel must be ≥ 0"));
                 }
+                self.emission(r, "environment.radiance")?;
                 Ok(Environment::Constant { radiance: r.into() })
             }
             (None, Some(m)) => {
+                if let Some(k) = scale {
+                    if !(0.0..=MAX_EMISSION).contains(&k) {
+                        return Err(self.err(
+                            "environment.scale",
+                            format!("{k} is outside [0, {MAX_EMISSION:e}]: {EMISSION_RANGE}"),
+                        ));
+                    }
+                }
                 let dir = Path::new(self.file).parent().unwrap_or(Path::new("."));
                 let path = dir.join(&m);
                 let map = EnvMap::load(&path, scale.unwrap_or(1.0))
@@ -339,8 +399,8 @@ impl Reader<'_> {
         at: &str,
     ) -> Result<Surface> {
         for p in shape.corners() {
-            if !p.is_finite() {
-                return Err(self.err(at, "coordinates must be finite numbers (no nan or inf)"));
+            if !p.is_finite() || p.abs().max_element() > MAX_COORDINATE {
+                return Err(self.err(at, format!("a corner is at {p}: {COORDINATE_RANGE}")));
             }
         }
         let scale = shape.max_edge();
@@ -388,12 +448,12 @@ impl Reader<'_> {
         };
         Ok(Camera {
             eye: self
-                .opt_vec3(c, "eye", "camera")?
+                .opt_coord(c, "eye", "camera")?
                 .map_or(d.eye, DVec3::from),
             look_at: self
-                .opt_vec3(c, "look_at", "camera")?
+                .opt_coord(c, "look_at", "camera")?
                 .map_or(d.look_at, DVec3::from),
-            up: self.opt_vec3(c, "up", "camera")?.map_or(d.up, DVec3::from),
+            up: self.opt_coord(c, "up", "camera")?.map_or(d.up, DVec3::from),
             fov_deg: self.opt_f64(c, "fov_deg", "camera")?.unwrap_or(d.fov_deg),
             resolution,
         })
@@ -483,6 +543,40 @@ impl Reader<'_> {
                 "missing; give a list of three numbers [x, y, z]",
             )
         })
+    }
+
+    /// A point or a length, within ±[`MAX_COORDINATE`].
+    fn coord(&self, v: [f64; 3], field: &str) -> Result<[f64; 3]> {
+        for (i, x) in v.iter().enumerate() {
+            if x.abs() > MAX_COORDINATE {
+                return Err(self.err(
+                    format!("{field}[{i}]"),
+                    format!("{x:e}: {COORDINATE_RANGE}"),
+                ));
+            }
+        }
+        Ok(v)
+    }
+
+    fn opt_coord(&self, t: &Table, key: &str, at: &str) -> Result<Option<[f64; 3]>> {
+        self.opt_vec3(t, key, at)?
+            .map(|v| self.coord(v, &format!("{at}.{key}")))
+            .transpose()
+    }
+
+    fn req_coord(&self, t: &Table, key: &str, at: &str) -> Result<[f64; 3]> {
+        let v = self.req_vec3(t, key, at)?;
+        self.coord(v, &format!("{at}.{key}"))
+    }
+
+    /// Emitted radiance or intensity, at most [`MAX_EMISSION`] per channel.
+    fn emission(&self, v: [f64; 3], field: &str) -> Result<()> {
+        for (i, x) in v.iter().enumerate() {
+            if *x > MAX_EMISSION {
+                return Err(self.err(format!("{field}[{i}]"), format!("{x:e}: {EMISSION_RANGE}")));
+            }
+        }
+        Ok(())
     }
 
     fn opt_f64(&self, t: &Table, key: &str, at: &str) -> Result<Option<f64>> {

@@ -15,6 +15,23 @@ use crate::error::{Error, Result};
 use crate::radiance::Rgb;
 use glam::DVec3;
 
+/// Largest |coordinate| of a point, edge or size, scene units. Geometry is
+/// traced in f32 (max 3.4e38): with coordinates within ±1e15 the squared
+/// lengths (≤ 3·(2e15)² ≈ 1.2e31), areas, and the BVH's summed surface areas
+/// (≤ 2.4e31 per node, times a million primitives) stay finite in f32 with
+/// a margin of 10; in f64, the form factors' r⁴ (≈ 1.4e62) stays far from
+/// overflow. Beyond it, products overflowed (a plate at y = 1e308 hung the
+/// quadrature on infinities).
+pub const MAX_COORDINATE: f64 = 1e15;
+
+/// Largest emitted radiance, point-light intensity or sky radiance per
+/// channel. Images are f32 (max 3.4e38) and the operator's sums f64:
+/// radiance reaches Le/(1 − ρ(K)), ≤ 1e24 for any ρ(K) ≤ 0.9999 that
+/// converges in practice, and a pixel's second moment (≤ 1e48) is
+/// accumulated in f64, so everything written stays finite with 14 orders to
+/// spare; emission beyond f32 (1e39) made NaN pixels and null residuals.
+pub const MAX_EMISSION: f64 = 1e20;
+
 /// Index of a material in [`Scene::materials`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct MaterialId(pub u32);
@@ -228,6 +245,12 @@ impl Scene {
                         format!("component {c} is {e}; emission must be a finite number ≥ 0"),
                     ));
                 }
+                if e > MAX_EMISSION {
+                    return Err(err(
+                        field("emission"),
+                        format!("component {c} is {e:e}: {}", file::EMISSION_RANGE),
+                    ));
+                }
             }
         }
         for (k, s) in self.surfaces.iter().enumerate() {
@@ -237,6 +260,12 @@ impl Scene {
                     return Err(err(
                         name,
                         format!("a corner is {p}; coordinates must be finite"),
+                    ));
+                }
+                if p.abs().max_element() > MAX_COORDINATE {
+                    return Err(err(
+                        name,
+                        format!("a corner is at {p}: {}", file::COORDINATE_RANGE),
                     ));
                 }
             }
@@ -258,25 +287,39 @@ impl Scene {
             }
         }
         for (k, l) in self.point_lights.iter().enumerate() {
-            if !l.position.is_finite() || l.intensity.iter().any(|x| !x.is_finite() || *x < 0.0) {
+            if !l.position.is_finite()
+                || l.position.abs().max_element() > MAX_COORDINATE
+                || l.intensity
+                    .iter()
+                    .any(|x| !x.is_finite() || *x < 0.0 || *x > MAX_EMISSION)
+            {
                 return Err(err(
                     format!("point_light[{k}]"),
-                    "position must be finite and intensity a finite number ≥ 0 per channel".into(),
+                    format!("position must be within ±{MAX_COORDINATE:e} and intensity in [0, {MAX_EMISSION:e}] per channel"),
                 ));
             }
         }
         if let Some(c) = &self.camera {
             let dir = c.look_at - c.eye;
-            if !(c.eye.is_finite() && c.look_at.is_finite() && c.up.is_finite()) {
+            let bound = MAX_COORDINATE;
+            for (f, p) in [("eye", c.eye), ("look_at", c.look_at), ("up", c.up)] {
+                if !(p.is_finite() && p.abs().max_element() <= bound) {
+                    return Err(err(
+                        format!("camera.{f}"),
+                        format!("{p}: {}", file::COORDINATE_RANGE),
+                    ));
+                }
+            }
+            if dir.length() == 0.0 {
                 return Err(err(
-                    "camera".into(),
-                    "eye, look_at and up must be finite".into(),
+                    "camera.look_at".into(),
+                    format!("equals camera.eye ({}): the camera has no view direction; move look_at to the point the camera should look at", c.eye),
                 ));
             }
-            if dir.length() == 0.0
+            if c.up.length() == 0.0
                 || dir.cross(c.up).length() <= 1e-12 * dir.length() * c.up.length()
             {
-                return Err(err("camera.up".into(), "look_at must differ from eye and up must not be parallel to the view direction".into()));
+                return Err(err("camera.up".into(), format!("{} is zero or parallel to the view direction look_at − eye = {dir}; give an up direction across it, e.g. [0, 1, 0] for a horizontal view", c.up)));
             }
             if !(c.fov_deg > 0.0 && c.fov_deg < 180.0) {
                 return Err(err(
@@ -299,12 +342,52 @@ impl Scene {
     }
 }
 
+/// The most surfaces a command can take, and why: each surface is at least
+/// one patch, so a scene with more surfaces than patches fit in memory is
+/// refused whatever `--patches` says.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SurfaceLimit {
+    /// Surfaces accepted.
+    pub max: usize,
+    /// Why no more, e.g. "51,426 patches need 19.7 GiB …"; ends the message.
+    pub why: String,
+}
+
+impl SurfaceLimit {
+    /// `Err` naming `file` when `count` surfaces (`detail` says of which
+    /// kind) are more than the limit.
+    pub fn check(&self, file: &str, count: usize, detail: &str) -> Result<()> {
+        if count <= self.max {
+            return Ok(());
+        }
+        Err(Error::Scene {
+            file: file.into(),
+            field: "(file)".into(),
+            reason: format!(
+                "refused: {count} surfaces{detail}, and every surface is at least one patch, so --patches cannot bring the count below {count}; {}; at most {} surfaces fit: split the scene or merge surfaces",
+                self.why, self.max
+            ),
+        })
+    }
+}
+
 /// Loads a scene by name: a built-in (`cornell`, `furnace`, `plates`,
 /// `corner`) with `key=value` parameters, or else a TOML file path.
 pub fn load_scene(
     name_or_path: &str,
     params: &[(String, String)],
     allow_nonphysical: bool,
+) -> Result<Scene> {
+    load_scene_within(name_or_path, params, allow_nonphysical, None)
+}
+
+/// [`load_scene`] refusing, early, a scene file with more surfaces than
+/// `limit` (a command's memory) allows.
+pub fn load_scene_within(
+    name_or_path: &str,
+    params: &[(String, String)],
+    allow_nonphysical: bool,
+    limit: Option<&SurfaceLimit>,
 ) -> Result<Scene> {
     let scene = if let Some(b) = builtin::Builtin::from_name(name_or_path) {
         b.build(params)?
@@ -315,7 +398,7 @@ pub fn load_scene(
                 format!("`--set` sets parameters of built-in scenes ({}); `{name_or_path}` is a scene file, edit it instead", builtin::Builtin::NAMES.join(", ")),
             ));
         }
-        file::read_scene_file(std::path::Path::new(name_or_path))?
+        file::read_scene_file_within(std::path::Path::new(name_or_path), limit)?
     };
     scene.validate(allow_nonphysical)?;
     Ok(scene)

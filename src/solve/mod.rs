@@ -177,7 +177,7 @@ pub fn relative_residual(op: &Operator, le: &[Rgb], x: &[Rgb]) -> f64 {
 pub fn check_convergent(sr: &SpectralRadius, closed_unit_albedo: bool) -> Result<()> {
     if closed_unit_albedo {
         return Err(Error::refused(format!(
-            "I − K is singular: the scene is closed and every albedo is 1, so ρ(K) = 1 (estimated {:.9}): light is never absorbed and L = Le + K L has no finite solution. Use an albedo below 1 (e.g. --set albedo=0.999)",
+            "I − K is singular: the scene is closed and every albedo is 1, so ρ(K) = 1 (estimated {:.9}): light is never absorbed and L = Le + K L has no finite solution. Lower some albedo below 1: in a scene file, e.g. albedo = [0.999, 0.999, 0.999] in one [materials.NAME]; for a built-in, --set albedo=0.999",
             sr.max()
         )));
     }

@@ -50,6 +50,50 @@ pub struct ImageCheck {
     pub frac_abs_z_above_3: f64,
 }
 
+/// Bytes per pixel a render with `bins` images (bounces 0..=K and rest)
+/// holds at its peak: each row's results (mean and standard error per bin
+/// as f32, the paired z per bin as f64 with an operator, totals, three Vec
+/// headers), then the images (mean and standard error per bin, total and
+/// its standard error), and one EXR being encoded.
+pub fn render_bytes_per_pixel(bins: usize, with_operator: bool) -> u128 {
+    let bins = bins as u128;
+    let rows = 12 * bins + 12 * bins + if with_operator { 24 * bins } else { 0 } + 24 + 72;
+    let images = 24 * bins + 24;
+    rows + images + 15
+}
+
+/// Refuses, before anything is allocated, a `resolution` whose render does
+/// not fit in 90% of `available` bytes (the budget of
+/// [`crate::solve::check_memory`]); the message gives the largest
+/// resolution of the same aspect that fits, and `field`, what to change.
+pub fn check_render_memory(
+    resolution: [u32; 2],
+    bins: usize,
+    with_operator: bool,
+    available: u128,
+    field: &str,
+) -> crate::error::Result<()> {
+    let [w, h] = resolution;
+    let pixels = w as u128 * h as u128;
+    let per_pixel = render_bytes_per_pixel(bins, with_operator);
+    let budget = available / 10 * 9;
+    if pixels * per_pixel <= budget {
+        return Ok(());
+    }
+    let fit = budget / per_pixel;
+    let scale = (fit as f64 / pixels as f64).sqrt();
+    let (w2, h2) = (
+        ((w as f64 * scale).floor() as u32).max(1),
+        ((h as f64 * scale).floor() as u32).max(1),
+    );
+    let gib = |b: u128| b as f64 / (1u128 << 30) as f64;
+    Err(crate::error::Error::refused(format!(
+        "a {w}×{h} image with {bins} bins needs {:.1} GiB ({per_pixel} bytes per pixel), but only {:.1} GiB is available; at most {fit} pixels fit, e.g. {w2}×{h2} at the same aspect — lower {field} (or the bounces binned)",
+        gib(pixels * per_pixel),
+        gib(available),
+    )))
+}
+
 /// Renders the camera's view with `spp` samples per pixel (stratified on a
 /// √spp × √spp grid when spp is a square, else independent uniform).
 pub fn render(tracer: &Tracer, cam: &Camera, spp: usize, progress: bool) -> RenderResult {
