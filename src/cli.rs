@@ -7,17 +7,38 @@ use neumann::error::{Error, Result};
 use neumann::main_job::{run_main_job, MainJobConfig, MainJobReport};
 use neumann::operator::OperatorConfig;
 use neumann::output::{
-    create_dir, write_json, write_matrix_market, write_patches_csv, ExrMeta, RunRecord,
-    RunWithSettings,
+    check_file, check_finite_values, create_dir, owned, write_json, write_matrix_market,
+    write_patches_csv, ExrMeta, OutputDir, RunRecord, RunWithSettings,
 };
 use neumann::patches::Discretisation;
 use neumann::report::write_camera_views;
-use neumann::run::{parse_key_value, prepare, solve_prepared};
-use neumann::scene::{load_scene, Scene};
+use neumann::run::{
+    parse_key_value, prepare, rows_above_one, solve_prepared, surface_limit, ROW_SUM_TOLERANCE,
+};
+use neumann::scene::{load_scene_within, Scene};
 use neumann::solve::{SolveConfig, Solver};
 use neumann::trace::{DirectStrategy, Mode, TraceConfig};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+
+/// `println!` that ignores a closed standard output (`neumann … | head`):
+/// the command goes on, writes its files and exits with its own status
+/// instead of panicking on the broken pipe.
+/// With `--json -` the JSON owns standard output and the summary lines go
+/// to standard error instead.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if JSON_ON_STDOUT.load(std::sync::atomic::Ordering::Relaxed) {
+            let _ = writeln!(std::io::stderr().lock(), $($arg)*);
+        } else {
+            let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+        }
+    }};
+}
+
+/// Set when `--json -` sends the JSON to standard output.
+static JSON_ON_STDOUT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// neumann: operator-form light transport, bounce by bounce.
 #[derive(Parser, Debug)]
@@ -154,7 +175,9 @@ pub struct Common {
     /// Write the machine-readable result here.
     #[arg(long)]
     pub json: Option<PathBuf>,
-    /// Approximate total number of patches.
+    /// Approximate total number of patches [default: solve: about 1000, render: about 1000,
+    /// operator: about 1000, crosscheck: about 200, calibrate: about 200; at least one per
+    /// surface].
     #[arg(long, conflicts_with = "patch_size")]
     pub patches: Option<usize>,
     /// Largest patch edge length (scene units).
@@ -166,6 +189,10 @@ pub struct Common {
     /// Allow albedo above 1 (divergent scenes, for stability experiments).
     #[arg(long)]
     pub allow_nonphysical: bool,
+    /// Run a scene with coincident surfaces (overlapping in one plane, fronts on the same
+    /// side, or back to back with glass) with a warning, instead of refusing it (exit 2).
+    #[arg(long)]
+    pub allow_coincident: bool,
     /// Shadow segments per partly visible pair of patches [default: 64; 4096 for crosscheck,
     /// whose operator must be more accurate than the tracer it checks].
     #[arg(long)]
@@ -182,25 +209,74 @@ pub struct Common {
 }
 
 impl Common {
-    fn load(&self) -> Result<Scene> {
+    /// Loads the scene. `operator`: the solver of a command that builds the
+    /// dense operator, whose memory bounds the surfaces a scene file may
+    /// have (refused while it is read); `None` for render.
+    fn load(&self, operator: Option<Solver>) -> Result<Scene> {
         let params = self
             .set
             .iter()
             .map(|s| parse_key_value(s))
             .collect::<Result<Vec<_>>>()?;
-        let scene = load_scene(&self.scene, &params, self.allow_nonphysical)?;
-        for p in scene.ambiguous_surfaces() {
-            let name = |s: neumann::scene::SurfaceId| &scene.surfaces[s.0 as usize].name;
-            eprintln!(
-                "warning: {}: surfaces `{}` and `{}` are coincident ({:.3e} units² in one plane, fronts {}): which one a ray meets first is decided by rounding, so results there depend on the renderer; move one off the other (e.g. by 1e-3)",
-                scene.source,
+        let limit = operator.map(surface_limit);
+        let scene =
+            load_scene_within(&self.scene, &params, self.allow_nonphysical, limit.as_ref())?;
+        if let Some(n) = self.patches {
+            let surfaces = scene.surfaces.len();
+            if n < surfaces {
+                eprintln!(
+                    "note: --patches {n} is below the {surfaces} surfaces of {}: every surface is at least one patch, so there are at least {surfaces}",
+                    scene.source
+                );
+            }
+        }
+        let pairs = scene.ambiguous_surfaces();
+        let name = |s: neumann::scene::SurfaceId| &scene.surfaces[s.0 as usize].name;
+        let describe = |p: &neumann::scene::coincident::CoincidentPair| {
+            format!(
+                "surfaces `{}` and `{}` are coincident ({:.3e} units² in one plane, fronts {})",
                 name(p.a),
                 name(p.b),
                 p.overlap,
-                if p.same_side { "on the same side" } else { "back to back, one of them transmissive" }
+                if p.same_side {
+                    "on the same side"
+                } else {
+                    "back to back, one of them transmissive"
+                }
+            )
+        };
+        let why = "which one a ray meets first is decided by rounding, so results there depend on the renderer (and the operator counts the light they see twice)";
+        if let (Some(first), false) = (pairs.first(), self.allow_coincident) {
+            let more = match pairs.len() {
+                1 => String::new(),
+                n => format!(" ({} more pairs)", n - 1),
+            };
+            return Err(Error::Scene {
+                file: scene.source.clone(),
+                field: format!("{} / {}", name(first.a), name(first.b)),
+                reason: format!("{}{more}: {why}; move one off the other (e.g. by 1e-3), or pass --allow-coincident to run anyway", describe(first)),
+            });
+        }
+        for p in &pairs {
+            eprintln!(
+                "warning: {}: {}: {why}; move one off the other (e.g. by 1e-3)",
+                scene.source,
+                describe(p)
             );
         }
         Ok(scene)
+    }
+
+    /// Checks `--json` before any work (CONTRACT.md: `-` is standard output).
+    fn check_json(&self) -> Result<()> {
+        match &self.json {
+            Some(p) if p.as_os_str() == "-" => {
+                JSON_ON_STDOUT.store(true, std::sync::atomic::Ordering::Relaxed);
+                Ok(())
+            }
+            Some(p) => check_file("--json", p),
+            None => Ok(()),
+        }
     }
 
     fn discretisation(&self, default: usize) -> Result<Discretisation> {
@@ -278,6 +354,30 @@ pub struct OperatorArgs {
     out: PathBuf,
 }
 
+/// Warns on stderr about rows of T above 1 + [`ROW_SUM_TOLERANCE`],
+/// naming the first few patches and their surfaces.
+fn warn_row_sums(scene: &Scene, prep: &neumann::run::Prepared) {
+    let rows = rows_above_one(&prep.op, ROW_SUM_TOLERANCE);
+    if rows.is_empty() {
+        return;
+    }
+    let shown: Vec<String> = rows
+        .iter()
+        .take(5)
+        .map(|&(i, r)| {
+            let s = prep.patches.patches[i].surface;
+            format!("patch {i} (`{}`) {r:.4}", scene.surfaces[s.0 as usize].name)
+        })
+        .collect();
+    eprintln!(
+        "warning: {}: {} rows of T sum above 1 + {ROW_SUM_TOLERANCE} ({}{}); a patch cannot see more than its hemisphere, so surfaces there coincide or overlap and the results count some light twice",
+        scene.source,
+        rows.len(),
+        shown.join(", "),
+        if rows.len() > 5 { ", …" } else { "" }
+    );
+}
+
 /// A command's JSON result with its run record added as `run` (CONTRACT.md
 /// "Run records"), for the JSON files that have no run.json beside them.
 fn with_run<T: serde::Serialize>(
@@ -310,8 +410,24 @@ pub fn run(cli: Cli) -> Result<i32> {
 }
 
 fn cmd_solve(a: SolveArgs) -> Result<i32> {
-    let scene = a.common.load()?;
+    a.common.check_json()?;
+    let out = a
+        .out
+        .as_deref()
+        .map(|d| OutputDir::check("--out", d, owned::solve))
+        .transpose()?;
     let solver = a.solver;
+    let scene = a.common.load(Some(solver))?;
+    if let (Some(_), Some(cam)) = (&out, &scene.camera) {
+        // One camera view at a time, as an image and its encodings.
+        neumann::trace::render::check_render_memory(
+            cam.resolution,
+            0,
+            false,
+            neumann::platform::available_memory(),
+            "camera.resolution",
+        )?;
+    }
     if !(a.tol > 0.0 && a.tol.is_finite()) {
         return Err(Error::config(
             "--tol",
@@ -332,6 +448,7 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         solver,
         !a.common.quiet,
     )?;
+    warn_row_sums(&scene, &prep);
     let cfg = SolveConfig {
         solver,
         bounces: a.bounces,
@@ -340,6 +457,23 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         ..Default::default()
     };
     let (report, json) = solve_prepared(&scene, &prep, &cfg, &op_cfg)?;
+    // The last guard: no NaN or infinity reaches a file (exit 1 if one did).
+    let dest = a
+        .common
+        .json
+        .clone()
+        .or(a.out.clone())
+        .unwrap_or_else(|| PathBuf::from("(solve)"));
+    check_finite_values(&dest, "total", &report.total)?;
+    for (k, b) in report.bounces.iter().enumerate() {
+        check_finite_values(&dest, &format!("bounces[{k}]"), b)?;
+    }
+    if let Some(r) = report.residual_history.iter().find(|r| !r.is_finite()) {
+        return Err(Error::NonFinite {
+            path: dest,
+            what: format!("a residual ({r})"),
+        });
+    }
     if report.bounces.len() < cfg.bounces + 1 {
         eprintln!(
             "note: --bounces {} asked for more terms than the Neumann series needed: it reached --tol after {} terms, so `bounces` holds k = 0..={} (later terms are below the tolerance)",
@@ -348,7 +482,7 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
             report.bounces.len().saturating_sub(1)
         );
     }
-    println!(
+    say!(
         "{}: {} patches, T in {:.2} s, ρ(K) = {:.6}, {} {} iterations in {:.3} s, residual {:.2e}{}",
         scene.source,
         prep.patches.len(),
@@ -360,11 +494,9 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         report.residual_history.last().copied().unwrap_or(0.0),
         if report.converged { "" } else { " (NOT converged: raise --max-iterations)" }
     );
-    if let Some(path) = &a.common.json {
-        write_json(path, &with_run(path, &json, json.timings_s.clone())?)?;
-    }
-    if let Some(dir) = &a.out {
-        create_dir(dir)?;
+    if let Some(out) = &out {
+        let staged = out.stage()?;
+        let dir = staged.path();
         write_json(&dir.join("solve.json"), &json)?;
         let meta = ExrMeta::operator(&scene, &op_cfg, solver, cfg.bounces)
             .with("patches", prep.patches.len());
@@ -385,12 +517,18 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
                 settings: serde_json::json!({ "operator_config": op_cfg, "solve_config": cfg }),
             },
         )?;
+        staged.commit()?;
+    }
+    if let Some(path) = &a.common.json {
+        write_json(path, &with_run(path, &json, json.timings_s.clone())?)?;
     }
     Ok(if report.converged { 0 } else { 1 })
 }
 
 fn cmd_operator(a: OperatorArgs) -> Result<i32> {
-    let scene = a.common.load()?;
+    a.common.check_json()?;
+    let out = OutputDir::check("--out", &a.out, owned::operator)?;
+    let scene = a.common.load(Some(Solver::Neumann))?;
     let op_cfg = a.common.operator_config()?;
     let prep = prepare(
         &scene,
@@ -399,18 +537,21 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
         Solver::Neumann,
         !a.common.quiet,
     )?;
-    create_dir(&a.out)?;
-    write_matrix_market(&a.out.join("T.mtx"), &prep.op)?;
-    write_patches_csv(&a.out.join("patches.csv"), &scene, &prep.patches)?;
+    warn_row_sums(&scene, &prep);
+    let staged = out.stage()?;
+    let dir = staged.path();
+    write_matrix_market(&dir.join("T.mtx"), &prep.op)?;
+    write_patches_csv(&dir.join("patches.csv"), &scene, &prep.patches)?;
     let mut timings = BTreeMap::new();
     timings.insert("patches".to_string(), prep.t_patches);
     timings.insert("form_factors".to_string(), prep.t_form_factors);
     write_json(
-        &a.out.join("run.json"),
+        &dir.join("run.json"),
         &serde_json::json!({ "run": RunRecord::current(timings.clone()), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len() }),
     )?;
+    staged.commit()?;
     let (row_min, row_max) = prep.op.row_sum_range();
-    println!(
+    say!(
         "{}: {} patches, T in {:.2} s, row sums in [{:.6}, {:.6}], written to {}",
         scene.source,
         prep.patches.len(),
@@ -448,7 +589,7 @@ pub fn main_job(dir: &Path) -> Result<i32> {
     let r = run_main_job(&MainJobConfig::default(), true)?;
     print_main_job(&r);
     r.write(dir)?;
-    println!("wrote {}/ (report.html)", dir.display());
+    say!("wrote {}/ (report.html)", dir.display());
     Ok(r.crosscheck.exit_code())
 }
 
@@ -456,45 +597,63 @@ pub fn main_job(dir: &Path) -> Result<i32> {
 /// cumulative error, Neumann against LU, the cross-check.
 fn print_main_job(r: &MainJobReport) {
     let prep = &r.decomposition.prep;
-    println!(
+    say!(
         "Cornell box, {} patches, ρ(K) = {:.6} (T in {:.2} s)",
         prep.patches.len(),
         prep.spectral_radius.max(),
         prep.t_form_factors
     );
-    println!(
+    say!(
         "{:>6} {:>14} {:>22}",
-        "bounce", "energy share", "‖Σ_{k≤n} Lk − L‖/‖L‖"
+        "bounce",
+        "energy share",
+        "‖Σ_{k≤n} Lk − L‖/‖L‖"
     );
     for row in &r.table {
-        println!(
+        say!(
             "{:>6} {:>13.4}% {:>22.3e}",
             row.bounce,
             100.0 * row.energy_share,
             row.cumulative_error
         );
     }
-    println!(
+    say!(
         "Neumann to convergence ({} terms) vs LU: {:.2e} relative",
         r.decomposition.solve.iterations + 1,
         r.neumann_vs_lu
     );
-    println!(
+    say!(
         "discrete cross-check, {} patches × {} paths:",
-        r.crosscheck_patches, r.config.crosscheck.samples
+        r.crosscheck_patches,
+        r.config.crosscheck.samples
     );
     print_crosscheck_table(&r.crosscheck);
-    println!("verdict: {}", r.crosscheck.outcome.label().to_uppercase());
+    say!("verdict: {}", r.crosscheck.outcome.label().to_uppercase());
 }
 
 fn cmd_render(a: RenderArgs) -> Result<i32> {
     use neumann::trace::{render::render, Tracer};
-    let scene = a.common.load()?;
+    a.common.check_json()?;
+    let out = OutputDir::check("--out", &a.out, owned::render)?;
+    let scene = a.common.load(None)?;
     let Some(cam) = scene.camera.clone() else {
+        let fix = if scene.source.starts_with("builtin:") {
+            let with: Vec<&str> = neumann::scene::builtin::Builtin::NAMES
+                .into_iter()
+                .filter(|n| {
+                    neumann::scene::builtin::Builtin::from_name(n)
+                        .and_then(|b| b.build(&[]).ok())
+                        .is_some_and(|s| s.camera.is_some())
+                })
+                .collect();
+            format!("the built-ins with a camera are {}; or write a scene file with the same surfaces and a [camera] section (docs/contract.md \"Scene files\")", with.join(", "))
+        } else {
+            "add a [camera] section to the file (docs/contract.md \"Scene files\")".to_string()
+        };
         return Err(Error::config(
             "camera",
             format!(
-                "{} has no [camera] section; add one to render",
+                "{} has no camera, so there is no view to render; {fix}",
                 scene.source
             ),
         ));
@@ -524,6 +683,13 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
             ),
         ));
     }
+    neumann::trace::render::check_render_memory(
+        cam.resolution,
+        a.max_bounces + 2,
+        false,
+        neumann::platform::available_memory(),
+        "camera.resolution",
+    )?;
     let grids = neumann::patches::plan_patches(&scene, a.common.discretisation(1000)?)?;
     let patches = neumann::patches::build_patches(&scene, &grids);
     let cfg = TraceConfig {
@@ -539,13 +705,20 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
     };
     let tracer = Tracer::new(&scene, &patches, cfg);
     let r = render(&tracer, &cam, a.spp, !a.common.quiet);
-    create_dir(&a.out)?;
-    let info =
-        neumann::output::write_render(&a.out, &scene, &cfg, &r, patches.len(), &a.common.set)?;
+    let staged = out.stage()?;
+    let info = neumann::output::write_render(
+        staged.path(),
+        &scene,
+        &cfg,
+        &r,
+        patches.len(),
+        &a.common.set,
+    )?;
+    staged.commit()?;
     if let Some(p) = &a.common.json {
         write_json(p, &info)?;
     }
-    println!(
+    say!(
         "{}: {}×{} at {} spp in {:.2} s: {:.2} M paths/s, {:.2} M rays/s → {}",
         scene.source,
         cam.resolution[0],
@@ -613,7 +786,14 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
     use neumann::verify::command::{crosscheck_command, CameraRequest, CrossCheckRequest};
     use neumann::verify::Outcome;
     let started = std::time::Instant::now();
-    let scene = a.common.load()?;
+    a.common.check_json()?;
+    if a.levels > 1 && a.check.mode != "continuous" {
+        return Err(Error::config(
+            "--levels",
+            format!("{} applies to --mode continuous only (the discretisation error of bounces k ≥ 2 and its order under refinement); --mode {} compares the tracer with the same discretised model, which has no discretisation error to refine", a.levels, a.check.mode),
+        ));
+    }
+    let scene = a.common.load(Some(Solver::Neumann))?;
     let request = CrossCheckRequest {
         config: crosscheck_config(&a.common, &a.check)?,
         levels: a.levels,
@@ -623,6 +803,15 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
         }),
     }
     .checked()?;
+    if let Some(c) = &request.camera {
+        neumann::trace::render::check_render_memory(
+            [c.resolution, c.resolution],
+            request.config.bounces + 2,
+            true,
+            neumann::platform::available_memory(),
+            "--camera-resolution",
+        )?;
+    }
     let r = crosscheck_command(&scene, &request, !a.common.quiet, |level, camera| {
         let kept = level.report.bounces.len();
         if kept < level.bounces_before_trim {
@@ -633,7 +822,7 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
                 a.check.bounces
             );
         }
-        println!(
+        say!(
             "{} crosscheck, {}: {} patches × {} paths ({:.2} s), α = {}",
             a.check.mode,
             scene.source,
@@ -651,7 +840,7 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
     if a.levels > 1 {
         print_levels(&levels, r.levels[0].report.bounces.len());
     }
-    println!(
+    say!(
         "verdict: {} ({} of {} bounces tested)",
         r.outcome.label().to_uppercase(),
         r.bounces_tested,
@@ -659,9 +848,9 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
     );
     if r.outcome == Outcome::Untestable {
         if r.samples_to_test.is_finite() {
-            println!("nothing could be tested: about {:.0} paths per patch (--samples) would make comparisons testable", r.samples_to_test);
+            say!("nothing could be tested: about {:.0} paths per patch (--samples) would make comparisons testable", r.samples_to_test);
         } else {
-            println!("nothing could be tested: no path contributed beyond bounce 0; raise --samples (now {})", a.check.samples);
+            say!("nothing could be tested: no path contributed beyond bounce 0; raise --samples (now {})", a.check.samples);
         }
     }
     if let Some(p) = &a.common.json {
@@ -681,25 +870,23 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
             total,
         )])))
         .map_err(encode)?;
-        let total = started.elapsed().as_secs_f64();
-        v["run"] = serde_json::to_value(RunRecord::current(BTreeMap::from([(
-            "total".to_string(),
-            total,
-        )])))
-        .unwrap_or_default();
         write_json(p, &v)?;
     }
     Ok(r.exit_code())
 }
 
 fn print_camera_check(c: &neumann::verify::command::CameraRun) {
-    println!("camera check ({}×{} at {} spp; reported beside the verdict, not part of it): per bounce, z of (render − operator image) per pixel", c.resolution[0], c.resolution[1], c.spp);
-    println!(
+    say!("camera check ({}×{} at {} spp; reported beside the verdict, not part of it): per bounce, z of (render − operator image) per pixel", c.resolution[0], c.resolution[1], c.spp);
+    say!(
         "{:>3} {:>8} {:>9} {:>9} {:>9}",
-        "k", "pixels", "mean z", "mean z²", "|z|>3"
+        "k",
+        "pixels",
+        "mean z",
+        "mean z²",
+        "|z|>3"
     );
     for c in &c.checks {
-        println!(
+        say!(
             "{:>3} {:>8} {:>9.3} {:>9.3} {:>8.3}%",
             c.k,
             c.pixels,
@@ -709,7 +896,7 @@ fn print_camera_check(c: &neumann::verify::command::CameraRun) {
         );
     }
     if c.checks.iter().all(|c| c.pixels == 0) {
-        println!("camera check: untestable — no pixel had enough contributing paths; raise --spp");
+        say!("camera check: untestable — no pixel had enough contributing paths; raise --spp");
     }
 }
 
@@ -717,7 +904,7 @@ fn print_camera_check(c: &neumann::verify::command::CameraRun) {
 /// its observed order p (error ∝ h^p, h ∝ N^(−1/2): p = log₂(e_l/e_{l+1})).
 fn print_levels(levels: &[neumann::verify::command::LevelSummary], n_bounces: usize) {
     use neumann::stats::fit::log_log_slope;
-    println!("discretisation error of bounce k (noise-debiased relative L2) per mesh level, and observed order p:");
+    say!("discretisation error of bounce k (noise-debiased relative L2) per mesh level, and observed order p:");
     for k in 0..n_bounces {
         let e: Vec<f64> = levels
             .iter()
@@ -735,7 +922,7 @@ fn print_levels(levels: &[neumann::verify::command::LevelSummary], n_bounces: us
                 }
             })
             .collect();
-        println!(
+        say!(
             "  k={k}: {}  p: {}",
             e.iter()
                 .map(|x| format!("{x:.3e}"))
@@ -748,23 +935,39 @@ fn print_levels(levels: &[neumann::verify::command::LevelSummary], n_bounces: us
 
 fn cmd_calibrate(a: CalibrateArgs) -> Result<i32> {
     use neumann::verify::calibrate::{calibrate, write_qq_plot};
-    let scene = a.common.load()?;
+    a.common.check_json()?;
+    let out = a
+        .out
+        .as_deref()
+        .map(|d| OutputDir::check("--out", d, owned::calibrate))
+        .transpose()?;
+    let scene = a.common.load(Some(Solver::Neumann))?;
     let cfg = crosscheck_config(&a.common, &a.check)?;
     if a.seeds == 0 {
         return Err(Error::config("--seeds", "must be at least 1"));
     }
     let r = calibrate(&scene, &cfg, a.seeds, !a.common.quiet)?;
-    println!(
+    say!(
         "calibrate {}, {} mode: {} patches × {} paths, {} independent seeds ({:.1} s)",
-        r.scene, a.check.mode, r.n_patches, a.check.samples, r.seeds, r.seconds
+        r.scene,
+        a.check.mode,
+        r.n_patches,
+        a.check.samples,
+        r.seeds,
+        r.seconds
     );
-    println!(
+    say!(
         "{:>3} {:>9} {:>7} {:>10} {:>8} {:>10}",
-        "k", "failures", "tested", "KS D (sum)", "KS p", "KS D (max)"
+        "k",
+        "failures",
+        "tested",
+        "KS D (sum)",
+        "KS p",
+        "KS D (max)"
     );
     let opt = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
     for b in &r.bounces {
-        println!(
+        say!(
             "{:>3} {:>9} {:>7} {:>10} {:>8} {:>10}",
             b.k,
             b.failures,
@@ -774,19 +977,21 @@ fn cmd_calibrate(a: CalibrateArgs) -> Result<i32> {
             opt(b.ks_d_max)
         );
     }
-    println!(
+    say!(
         "false alarms: {} of {} (rate {:.3}, 95% interval [{:.3}, {:.3}]) against α = {}; untestable: {}",
         r.false_alarms, r.seeds, r.false_alarm_rate, r.ci95[0], r.ci95[1], r.alpha, r.untestable
     );
     let timings = || BTreeMap::from([("calibrate".to_string(), r.seconds)]);
-    if let Some(dir) = &a.out {
-        create_dir(dir)?;
+    if let Some(out) = &out {
+        let staged = out.stage()?;
+        let dir = staged.path();
         write_qq_plot(&dir.join("qq_p_values"), &r)?;
         let path = dir.join("calibrate.json");
         write_json(&path, &with_run(&path, &r, timings())?)?;
-        println!(
+        staged.commit()?;
+        say!(
             "wrote {}/qq_p_values.{{svg,png}} and calibrate.json",
-            dir.display()
+            out.path().display()
         );
     }
     if let Some(p) = &a.common.json {
@@ -802,9 +1007,18 @@ fn fmt_p(p: Option<f64>) -> String {
 }
 
 fn print_crosscheck_table(report: &neumann::verify::CrossCheckReport) {
-    println!(
+    say!(
         "{:>3} {:>11} {:>5} {:>8} {:>8} {:>7} {:>6} {:>6} {:>6} {:>9}  verdict",
-        "k", "chi2", "dof", "p(sum)", "p(max)", "max|t|", "tested", "untest", "unreac", "rel.L2"
+        "k",
+        "chi2",
+        "dof",
+        "p(sum)",
+        "p(max)",
+        "max|t|",
+        "tested",
+        "untest",
+        "unreac",
+        "rel.L2"
     );
     for b in &report.bounces {
         let why = if b.failed_by.is_empty() {
@@ -812,7 +1026,7 @@ fn print_crosscheck_table(report: &neumann::verify::CrossCheckReport) {
         } else {
             format!(" ({})", b.failed_by.join(", "))
         };
-        println!(
+        say!(
             "{:>3} {:>11.2} {:>5} {:>8} {:>8} {:>7.3} {:>6} {:>6} {:>6} {:>9.2e}  {}{why}",
             b.k,
             b.chi2,
@@ -827,5 +1041,5 @@ fn print_crosscheck_table(report: &neumann::verify::CrossCheckReport) {
             b.outcome.label()
         );
     }
-    println!("tested: (patch, channel) comparisons covered; dof: channel directions tested; untest: directions too skewed to test; unreac: parts no path reached (not improbable); rel.L2: noise-debiased relative L2 difference (continuous mode: the discretisation error)");
+    say!("tested: (patch, channel) comparisons covered; dof: channel directions tested; untest: directions too skewed to test; unreac: parts no path reached (not improbable); rel.L2: noise-debiased relative L2 difference (continuous mode: the discretisation error)");
 }

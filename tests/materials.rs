@@ -154,9 +154,10 @@ fn operator_commands_refuse_what_the_operator_cannot_represent() {
 
 /// A glass box standing exactly on a floor: coincident faces, where the
 /// first hit is decided by rounding (README "Mitsuba 3" measured 1.3% at
-/// bounce 3): every command warns, naming both surfaces, and still runs.
+/// bounce 3): every command refuses it (exit 2) naming both surfaces, and
+/// with --allow-coincident warns and runs.
 #[test]
-fn glass_on_the_floor_is_warned_about() {
+fn glass_on_the_floor_is_refused_or_warned_about() {
     let dir = temp_dir();
     let text = "[materials.w]\nalbedo = [0.5, 0.5, 0.5]\n[materials.glass]\nbsdf = \"dielectric\"\n\
         [[quad]]\nname = \"floor\"\nmaterial = \"w\"\norigin = [-1, 0, 1]\nu = [2, 0, 0]\nv = [0, 0, -2]\n\
@@ -166,6 +167,21 @@ fn glass_on_the_floor_is_warned_about() {
     std::fs::write(&path, text).unwrap();
     let out = dir.path().join("r");
     let r = render_one_spp(&dir, &path, &out);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("`floor`")
+            && r.stderr.contains("`glassbox_bottom`")
+            && r.stderr.contains("--allow-coincident"),
+        "{}",
+        r.stderr
+    );
+    assert!(!out.exists(), "a refused render wrote {}", out.display());
+    let (p, o) = (path.to_str().unwrap(), out.to_str().unwrap());
+    let r = neumann_in(
+        dir.path(),
+        &["render", p, "--spp", "1", "--out", o, "--allow-coincident"],
+        &[],
+    );
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     assert!(
         r.stderr.contains("warning")

@@ -119,9 +119,7 @@ fn spectral_radius_cornell_is_bracketed_per_channel() {
             sr.lower[c],
             sr.upper[c]
         );
-        // The estimate meets the tolerance asked for (1e-6 relative), also
-        // when K is reducible (a patch that sees nothing keeps the lower
-        // bound at 0 and the iteration stops on a settled estimate).
+        // The estimate meets the tolerance asked for (1e-6 relative).
         assert_close!(sr.estimate[c], exact, rel <= 1e-6, "channel {c}");
     }
     // ρ(K) ≤ ‖K‖∞ = maxᵢ ρᵢ Σⱼ Fᵢⱼ (any matrix norm bounds ρ).
@@ -136,5 +134,48 @@ fn spectral_radius_cornell_is_bracketed_per_channel() {
         sr.max() <= norm_inf,
         "ρ(K) = {} > ‖K‖∞ = {norm_inf}",
         sr.max()
+    );
+}
+
+/// Cornell has zero rows (its light: albedo 0 or no patch in view): one pinned the Collatz–Wielandt
+/// lower bound at 0, so the "rigorous" bracket said nothing. On the rows
+/// that can carry light around a cycle the bound is rigorous and tight.
+// See: issue 15 (ρ(K) bracket)
+#[test]
+fn r15_spectral_radius_lower_bound_is_meaningful_with_zero_rows() {
+    let a = cornell_300();
+    let op = a.operator();
+    let rows = op.row_sums();
+    let zero = |i: usize, c: usize| op.albedo(i)[c] * rows[i] == 0.0;
+    let zero_rows = (0..op.len())
+        .filter(|&i| (0..3).any(|c| zero(i, c)))
+        .count();
+    assert!(zero_rows > 0, "the fixture lost its zero rows");
+    let cyclic = op.cyclic_rows();
+    assert!(
+        (0..op.len()).all(|i| (0..3).all(|c| !(zero(i, c) && cyclic[i][c]))),
+        "a zero row was kept in S"
+    );
+    let sr = op.spectral_radius(1e-6, 2000);
+    for c in 0..3 {
+        let exact = reference_spectral_radius(&op, c);
+        // Rigorous (slack: eigen-solver rounding, 1e-12) and near ρ(K):
+        // the iteration may stop on a settled estimate before the bracket
+        // is 1e-6 wide (K_SS is reducible: measured 5e-5 relative in the
+        // blue channel on 2026-12-16), so 1e-3 relative.
+        assert!(
+            sr.lower[c] <= exact + 1e-12 && sr.lower[c] >= exact * (1.0 - 1e-3),
+            "channel {c}: lower bound {} for ρ(K) = {exact}",
+            sr.lower[c]
+        );
+        assert!(sr.upper[c] >= exact - 1e-12, "channel {c}: {sr:?}");
+    }
+    // Albedo 0 everywhere: K = 0 is nilpotent, ρ(K) = 0 exactly.
+    let f = scene("furnace", &[("albedo", "0")]);
+    let a0 = assemble(f, Discretisation::Count(24), &OperatorConfig::default());
+    let sr0 = a0.operator().spectral_radius(1e-6, 100);
+    assert_eq!(
+        (sr0.lower.0, sr0.upper.0, sr0.estimate.0),
+        ([0.0; 3], [0.0; 3], [0.0; 3])
     );
 }

@@ -19,6 +19,13 @@
 //! - `refusals`: singular, divergent and too-large-for-memory work;
 //! - `bad_input`: every bad input through the binary (exit 2, the file, the
 //!   field and the fix, no panic);
+//! - `hostile`: issue 15's table, row by row: values beyond the ranges
+//!   (exit 2 naming the field), special files, links and folders as output
+//!   paths, failed and interrupted writes (no temporary, no partial set),
+//!   stale output sets, memory refusals of images and of scene files with
+//!   too many surfaces, rows of T above 1, the messages, a closed stdout;
+//! - `loader_fuzz`: random and mutated scene files through the loader (a
+//!   clean result or error, never a panic or a hang);
 //! - `environment`: the sky in the tracer (ρL under a constant sky, a
 //!   closed scene ignores it, the importance-sampled map against BRDF
 //!   sampling);
@@ -61,7 +68,9 @@ mod experiments_e08;
 mod experiments_e09;
 mod form_factors;
 mod furnace;
+mod hostile;
 mod invariants;
+mod loader_fuzz;
 mod materials;
 mod refusals;
 mod solvers;
