@@ -209,10 +209,15 @@ pub struct Common {
 }
 
 impl Common {
+    /// Loads the scene for a command without a dense operator (render).
+    fn load(&self) -> Result<Scene> {
+        self.load_for(None)
+    }
+
     /// Loads the scene. `operator`: the solver of a command that builds the
     /// dense operator, whose memory bounds the surfaces a scene file may
     /// have (refused while it is read); `None` for render.
-    fn load(&self, operator: Option<Solver>) -> Result<Scene> {
+    fn load_for(&self, operator: Option<Solver>) -> Result<Scene> {
         let params = self
             .set
             .iter()
@@ -354,6 +359,11 @@ pub struct OperatorArgs {
     out: PathBuf,
 }
 
+/// Checks an optional `--out` folder before any work.
+fn check_out(out: Option<&Path>, owns: fn(&str) -> bool) -> Result<Option<OutputDir>> {
+    out.map(|d| OutputDir::check("--out", d, owns)).transpose()
+}
+
 /// Warns on stderr about rows of T above 1 + [`ROW_SUM_TOLERANCE`],
 /// naming the first few patches and their surfaces.
 fn warn_row_sums(scene: &Scene, prep: &neumann::run::Prepared) {
@@ -411,13 +421,9 @@ pub fn run(cli: Cli) -> Result<i32> {
 
 fn cmd_solve(a: SolveArgs) -> Result<i32> {
     a.common.check_json()?;
-    let out = a
-        .out
-        .as_deref()
-        .map(|d| OutputDir::check("--out", d, owned::solve))
-        .transpose()?;
+    let out = check_out(a.out.as_deref(), owned::solve)?;
     let solver = a.solver;
-    let scene = a.common.load(Some(solver))?;
+    let scene = a.common.load_for(Some(solver))?;
     if let (Some(_), Some(cam)) = (&out, &scene.camera) {
         // One camera view at a time, as an image and its encodings.
         neumann::trace::render::check_render_memory(
@@ -528,7 +534,7 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
 fn cmd_operator(a: OperatorArgs) -> Result<i32> {
     a.common.check_json()?;
     let out = OutputDir::check("--out", &a.out, owned::operator)?;
-    let scene = a.common.load(Some(Solver::Neumann))?;
+    let scene = a.common.load_for(Some(Solver::Neumann))?;
     let op_cfg = a.common.operator_config()?;
     let prep = prepare(
         &scene,
@@ -635,7 +641,7 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
     use neumann::trace::{render::render, Tracer};
     a.common.check_json()?;
     let out = OutputDir::check("--out", &a.out, owned::render)?;
-    let scene = a.common.load(None)?;
+    let scene = a.common.load()?;
     let Some(cam) = scene.camera.clone() else {
         let fix = if scene.source.starts_with("builtin:") {
             let with: Vec<&str> = neumann::scene::builtin::Builtin::NAMES
@@ -793,7 +799,7 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
             format!("{} applies to --mode continuous only (the discretisation error of bounces k ≥ 2 and its order under refinement); --mode {} compares the tracer with the same discretised model, which has no discretisation error to refine", a.levels, a.check.mode),
         ));
     }
-    let scene = a.common.load(Some(Solver::Neumann))?;
+    let scene = a.common.load_for(Some(Solver::Neumann))?;
     let request = CrossCheckRequest {
         config: crosscheck_config(&a.common, &a.check)?,
         levels: a.levels,
@@ -936,12 +942,8 @@ fn print_levels(levels: &[neumann::verify::command::LevelSummary], n_bounces: us
 fn cmd_calibrate(a: CalibrateArgs) -> Result<i32> {
     use neumann::verify::calibrate::{calibrate, write_qq_plot};
     a.common.check_json()?;
-    let out = a
-        .out
-        .as_deref()
-        .map(|d| OutputDir::check("--out", d, owned::calibrate))
-        .transpose()?;
-    let scene = a.common.load(Some(Solver::Neumann))?;
+    let out = check_out(a.out.as_deref(), owned::calibrate)?;
+    let scene = a.common.load_for(Some(Solver::Neumann))?;
     let cfg = crosscheck_config(&a.common, &a.check)?;
     if a.seeds == 0 {
         return Err(Error::config("--seeds", "must be at least 1"));

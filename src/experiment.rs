@@ -5,7 +5,7 @@
 //! `experiment,scene,n_patches,solver,bounce,spp,patch,metric,value`.
 
 use crate::error::{Error, Result};
-use crate::output::{create_dir, write_atomic, write_json, RunRecord};
+use crate::output::{owned, write_atomic, write_json, OutputDir, RunRecord, StagedDir};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -115,6 +115,9 @@ pub fn main_with<S>(
             std::process::exit(2);
         }
     };
+    if let Err(e) = crate::output::remove_temporaries_on_signal() {
+        eprintln!("{name}: warning: {e}; an interrupted run may leave temporaries");
+    }
     match run(&args) {
         Ok(s) => {
             print(&s);
@@ -148,10 +151,14 @@ pub struct Row {
     pub value: f64,
 }
 
-/// A results folder being written.
+/// A results folder being written: a staged folder beside `--out`
+/// ([`OutputDir::stage`]) that replaces it whole in [`RunDir::finish`], so
+/// an interrupted or failed run leaves the earlier results as they were
+/// and no stale file of them beside the new ones.
 pub struct RunDir {
-    /// The folder.
+    /// The folder to write into (the staged one until [`RunDir::finish`]).
     pub dir: PathBuf,
+    staged: StagedDir,
     name: String,
     timings: BTreeMap<String, f64>,
     rows: Vec<Row>,
@@ -159,20 +166,22 @@ pub struct RunDir {
 }
 
 impl RunDir {
-    /// Creates the folder and writes `config.json` (the resolved config with
-    /// the flags and seed).
+    /// Checks `--out` (absent, or a folder of an earlier run's files:
+    /// [`owned::experiment`]), stages the new folder and writes
+    /// `config.json` (the resolved config with the flags and seed).
     pub fn create<C: serde::Serialize>(
         name: &str,
         args: &ExperimentArgs,
         config: &C,
     ) -> Result<RunDir> {
-        create_dir(&args.out)?;
+        let staged = OutputDir::check("--out", &args.out, owned::experiment)?.stage()?;
         write_json(
-            &args.out.join("config.json"),
+            &staged.path().join("config.json"),
             &serde_json::json!({ "experiment": name, "args": args, "config": config }),
         )?;
         Ok(RunDir {
-            dir: args.out.clone(),
+            dir: staged.path().to_path_buf(),
+            staged,
             name: name.into(),
             timings: BTreeMap::new(),
             rows: Vec::new(),
@@ -198,7 +207,8 @@ impl RunDir {
         &self.rows
     }
 
-    /// Writes `results.csv` and `run.json`.
+    /// Writes `results.csv` and `run.json` and puts the folder in place;
+    /// returns where it is.
     pub fn finish(mut self) -> Result<PathBuf> {
         self.timings
             .insert("total".into(), self.start.elapsed().as_secs_f64());
@@ -224,7 +234,9 @@ impl RunDir {
             &self.dir.join("run.json"),
             &RunRecord::current(self.timings.clone()),
         )?;
-        Ok(self.dir)
+        let target = self.staged.target().to_path_buf();
+        self.staged.commit()?;
+        Ok(target)
     }
 }
 

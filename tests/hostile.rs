@@ -538,19 +538,12 @@ origin = [-0.05, 0, -0.05]
 u = [0, 0, 0.1]
 v = [0.1, 0, 0]
 name = "lamp"
-[[quad]]
-material = "white"
-origin = [-20, 1, -20]
-u = [40, 0, 0]
-v = [0, 0, 40]
-name = "first"
-[[quad]]
-material = "white"
-origin = [-20, 1, -20]
-u = [40, 0, 0]
-v = [0, 0, 40]
-name = "second"
 "#;
+    let plate = |name: &str| {
+        format!("[[quad]]\nmaterial = \"white\"\norigin = [-20, 1, -20]\nu = [40, 0, 0]\nv = [0, 0, 40]\nname = \"{name}\"\n")
+    };
+    let text = format!("{text}{}{}", plate("first"), plate("second"));
+    let text = text.as_str();
     // Refused by default, naming both surfaces and the flag.
     let r = run_scene(dir.path(), text, &["solve", "scene.toml", "--patches", "3"]);
     expect_refused(

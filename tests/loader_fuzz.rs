@@ -4,7 +4,7 @@
 //! a scene or a clean error naming the file, within a bounded time: never
 //! a panic, an abort or a hang.
 //!
-//! CI runs `NEUMANN_FUZZ_CASES` cases (default 400, a few seconds); a long
+//! CI runs `NEUMANN_FUZZ_CASES` cases (default 2000 mutated and 501 random, about 2 s; 20,000 took 16 s on 2026-12-16); a long
 //! run sets it higher, e.g. `NEUMANN_FUZZ_CASES=100000 cargo test
 //! --release --test tests -- loader_fuzz`.
 
@@ -200,7 +200,7 @@ fn cases() -> u32 {
     std::env::var("NEUMANN_FUZZ_CASES")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(400)
+        .unwrap_or(2000)
 }
 
 fn runner(cases: u32) -> TestRunner {

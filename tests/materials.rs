@@ -167,11 +167,12 @@ fn glass_on_the_floor_is_refused_or_warned_about() {
     std::fs::write(&path, text).unwrap();
     let out = dir.path().join("r");
     let r = render_one_spp(&dir, &path, &out);
+    let names_both = |r: &crate::common::Run| {
+        r.stderr.contains("`floor`") && r.stderr.contains("`glassbox_bottom`")
+    };
     assert_eq!(r.code, Some(2), "{}", r.stderr);
     assert!(
-        r.stderr.contains("`floor`")
-            && r.stderr.contains("`glassbox_bottom`")
-            && r.stderr.contains("--allow-coincident"),
+        names_both(&r) && r.stderr.contains("--allow-coincident"),
         "{}",
         r.stderr
     );
@@ -184,9 +185,7 @@ fn glass_on_the_floor_is_refused_or_warned_about() {
     );
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     assert!(
-        r.stderr.contains("warning")
-            && r.stderr.contains("`floor`")
-            && r.stderr.contains("`glassbox_bottom`"),
+        r.stderr.contains("warning") && names_both(&r),
         "{}",
         r.stderr
     );

@@ -302,6 +302,16 @@ pub mod owned {
         common(name) || ["T.mtx", "patches.csv"].contains(&name)
     }
 
+    /// An experiment's results folder: JSON, CSV, images, plots and pages
+    /// (`src/experiment.rs`); notes a user keeps there (`.md`, `.txt`) are
+    /// not, so such a folder is refused rather than replaced.
+    pub fn experiment(name: &str) -> bool {
+        common(name)
+            || [".csv", ".exr", ".png", ".svg", ".html", ".mtx"]
+                .iter()
+                .any(|ext| name.ends_with(ext))
+    }
+
     /// `calibrate --out`.
     pub fn calibrate(name: &str) -> bool {
         common(name) || ["qq_p_values.svg", "qq_p_values.png"].contains(&name)
