@@ -7,8 +7,8 @@ use neumann::error::{Error, Result};
 use neumann::main_job::{run_main_job, MainJobConfig, MainJobReport};
 use neumann::operator::OperatorConfig;
 use neumann::output::{
-    check_file, check_finite_values, create_dir, owned, write_json, write_matrix_market,
-    write_patches_csv, ExrMeta, OutputDir, RunRecord, RunWithSettings,
+    check_file, check_finite_values, owned, write_json, write_matrix_market, write_patches_csv,
+    ExrMeta, OutputDir, RunRecord, RunWithSettings,
 };
 use neumann::patches::Discretisation;
 use neumann::report::write_camera_views;
@@ -590,11 +590,14 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
 /// The main job ([`neumann::main_job`]): the Cornell box solved bounce by
 /// bounce, its tables printed and its files written to `dir` (report.html).
 pub fn main_job(dir: &Path) -> Result<i32> {
-    // Fail on an unwritable folder before a minute of work.
-    create_dir(dir)?;
+    // Fail on an unwritable or foreign folder before a minute of work; the
+    // files are staged and replace an earlier run's folder whole.
+    let out = OutputDir::check("out/", dir, owned::experiment)?;
     let r = run_main_job(&MainJobConfig::default(), true)?;
     print_main_job(&r);
-    r.write(dir)?;
+    let staged = out.stage()?;
+    r.write(staged.path())?;
+    staged.commit()?;
     say!("wrote {}/ (report.html)", dir.display());
     Ok(r.crosscheck.exit_code())
 }
