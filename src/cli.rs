@@ -7,17 +7,36 @@ use neumann::error::{Error, Result};
 use neumann::main_job::{run_main_job, MainJobConfig, MainJobReport};
 use neumann::operator::OperatorConfig;
 use neumann::output::{
-    create_dir, write_json, write_matrix_market, write_patches_csv, ExrMeta, RunRecord,
-    RunWithSettings,
+    check_file, check_finite_values, owned, write_json, write_matrix_market, write_patches_csv,
+    ExrMeta, OutputDir, RunRecord, RunWithSettings,
 };
 use neumann::patches::Discretisation;
 use neumann::report::write_camera_views;
-use neumann::run::{parse_key_value, prepare, run_solve, scene_warnings, SolveRequest, SolveRun};
-use neumann::scene::{load_scene, Scene};
+use neumann::run::{parse_key_value, prepare, run_solve, surface_limit, SolveRequest, SolveRun};
+use neumann::scene::{load_scene_within, Scene};
 use neumann::solve::{SolveConfig, Solver};
 use neumann::trace::{DirectStrategy, Mode, TraceConfig};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+
+/// `println!` that ignores a closed standard output (`neumann … | head`):
+/// the command goes on, writes its files and exits with its own status
+/// instead of panicking on the broken pipe.
+/// With `--json -` the JSON owns standard output and the summary lines go
+/// to standard error instead.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if JSON_ON_STDOUT.load(std::sync::atomic::Ordering::Relaxed) {
+            let _ = writeln!(std::io::stderr().lock(), $($arg)*);
+        } else {
+            let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+        }
+    }};
+}
+
+/// Set when `--json -` sends the JSON to standard output.
+static JSON_ON_STDOUT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// neumann: operator-form light transport, bounce by bounce.
 #[derive(Parser, Debug)]
@@ -201,7 +220,9 @@ pub struct Common {
     /// Write the machine-readable result here.
     #[arg(long)]
     pub json: Option<PathBuf>,
-    /// Approximate total number of patches.
+    /// Approximate total number of patches [default: solve: about 1000, render: about 1000,
+    /// operator: about 1000, crosscheck: about 200, calibrate: about 200; at least one per
+    /// surface].
     #[arg(long, conflicts_with = "patch_size")]
     pub patches: Option<usize>,
     /// Largest patch edge length (scene units).
@@ -213,6 +234,10 @@ pub struct Common {
     /// Allow albedo above 1 (divergent scenes, for stability experiments).
     #[arg(long)]
     pub allow_nonphysical: bool,
+    /// Run a scene with coincident surfaces (overlapping in one plane, fronts on the same
+    /// side, or back to back with glass) with a warning, instead of refusing it (exit 2).
+    #[arg(long)]
+    pub allow_coincident: bool,
     /// Shadow segments per partly visible pair of patches [default: 64; 4096 for crosscheck,
     /// whose operator must be more accurate than the tracer it checks].
     #[arg(long)]
@@ -229,17 +254,48 @@ pub struct Common {
 }
 
 impl Common {
+    /// Loads the scene for a command without a dense operator (render).
     fn load(&self) -> Result<Scene> {
+        self.load_for(None)
+    }
+
+    /// Loads the scene. `operator`: the solver of a command that builds the
+    /// dense operator, whose memory bounds the surfaces a scene file may
+    /// have (refused while it is read); `None` for render.
+    fn load_for(&self, operator: Option<Solver>) -> Result<Scene> {
         let params = self
             .set
             .iter()
             .map(|s| parse_key_value(s))
             .collect::<Result<Vec<_>>>()?;
-        let scene = load_scene(&self.scene, &params, self.allow_nonphysical)?;
-        for w in scene_warnings(&scene) {
+        let limit = operator.map(surface_limit);
+        let scene =
+            load_scene_within(&self.scene, &params, self.allow_nonphysical, limit.as_ref())?;
+        if let Some(n) = self.patches {
+            let surfaces = scene.surfaces.len();
+            if n < surfaces {
+                eprintln!(
+                    "note: --patches {n} is below the {surfaces} surfaces of {}: every surface is at least one patch, so there are at least {surfaces}",
+                    scene.source
+                );
+            }
+        }
+        for w in neumann::run::coincident_check(&scene, self.allow_coincident)? {
             eprintln!("warning: {w}");
         }
         Ok(scene)
+    }
+
+    /// Checks `--json` before any work (CONTRACT.md: `-` is standard output).
+    fn check_json(&self) -> Result<()> {
+        match &self.json {
+            Some(p) if p.as_os_str() == "-" => {
+                JSON_ON_STDOUT.store(true, std::sync::atomic::Ordering::Relaxed);
+                Ok(())
+            }
+            Some(p) => check_file("--json", p),
+            None => Ok(()),
+        }
     }
 
     fn discretisation(&self, default: usize) -> Result<Discretisation> {
@@ -292,6 +348,11 @@ pub struct OperatorArgs {
     out: PathBuf,
 }
 
+/// Checks an optional `--out` folder before any work.
+fn check_out(out: Option<&Path>, owns: fn(&str) -> bool) -> Result<Option<OutputDir>> {
+    out.map(|d| OutputDir::check("--out", d, owns)).transpose()
+}
+
 /// A command's JSON result with its run record added as `run` (CONTRACT.md
 /// "Run records"), for the JSON files that have no run.json beside them.
 fn with_run<T: serde::Serialize>(
@@ -333,8 +394,20 @@ pub fn run(cli: Cli) -> Result<i32> {
 }
 
 fn cmd_solve(a: SolveArgs) -> Result<i32> {
-    let scene = a.common.load()?;
+    a.common.check_json()?;
+    let out = check_out(a.out.as_deref(), owned::solve)?;
     let solver = a.solver;
+    let scene = a.common.load_for(Some(solver))?;
+    if let (Some(_), Some(cam)) = (&out, &scene.camera) {
+        // One camera view at a time, as an image and its encodings.
+        neumann::trace::render::check_render_memory(
+            cam.resolution,
+            0,
+            false,
+            neumann::platform::available_memory(),
+            "camera.resolution",
+        )?;
+    }
     let request = SolveRequest {
         patches: a.common.patches,
         patch_size: a.common.patch_size,
@@ -356,11 +429,31 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         operator_config: op_cfg,
         note,
     } = run_solve(&scene, &request, !a.common.quiet)?;
+    if let Some(w) = neumann::run::row_sum_warning(&scene, &prep) {
+        eprintln!("warning: {w}");
+    }
+    // The last guard: no NaN or infinity reaches a file (exit 1 if one did).
+    let dest = a
+        .common
+        .json
+        .clone()
+        .or(a.out.clone())
+        .unwrap_or_else(|| PathBuf::from("(solve)"));
+    check_finite_values(&dest, "total", &report.total)?;
+    for (k, b) in report.bounces.iter().enumerate() {
+        check_finite_values(&dest, &format!("bounces[{k}]"), b)?;
+    }
+    if let Some(r) = report.residual_history.iter().find(|r| !r.is_finite()) {
+        return Err(Error::NonFinite {
+            path: dest,
+            what: format!("a residual ({r})"),
+        });
+    }
     let cfg = request.solve;
     if let Some(note) = note {
         eprintln!("note: {note}");
     }
-    println!(
+    say!(
         "{}: {} patches, T in {:.2} s, ρ(K) = {:.6}, {} {} iterations in {:.3} s, residual {:.2e}{}",
         scene.source,
         prep.patches.len(),
@@ -372,11 +465,9 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         report.residual_history.last().copied().unwrap_or(0.0),
         if report.converged { "" } else { " (NOT converged: raise --max-iterations)" }
     );
-    if let Some(path) = &a.common.json {
-        write_json(path, &with_run(path, &json, json.timings_s.clone())?)?;
-    }
-    if let Some(dir) = &a.out {
-        create_dir(dir)?;
+    if let Some(out) = &out {
+        let staged = out.stage()?;
+        let dir = staged.path();
         write_json(&dir.join("solve.json"), &json)?;
         let meta = ExrMeta::operator(&scene, &op_cfg, solver, cfg.bounces)
             .with("patches", prep.patches.len());
@@ -397,12 +488,18 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
                 settings: serde_json::json!({ "operator_config": op_cfg, "solve_config": cfg }),
             },
         )?;
+        staged.commit()?;
+    }
+    if let Some(path) = &a.common.json {
+        write_json(path, &with_run(path, &json, json.timings_s.clone())?)?;
     }
     Ok(if report.converged { 0 } else { 1 })
 }
 
 fn cmd_operator(a: OperatorArgs) -> Result<i32> {
-    let scene = a.common.load()?;
+    a.common.check_json()?;
+    let out = OutputDir::check("--out", &a.out, owned::operator)?;
+    let scene = a.common.load_for(Some(Solver::Neumann))?;
     let op_cfg = a.common.operator_config()?;
     let prep = prepare(
         &scene,
@@ -411,18 +508,23 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
         Solver::Neumann,
         !a.common.quiet,
     )?;
-    create_dir(&a.out)?;
-    write_matrix_market(&a.out.join("T.mtx"), &prep.op)?;
-    write_patches_csv(&a.out.join("patches.csv"), &scene, &prep.patches)?;
+    if let Some(w) = neumann::run::row_sum_warning(&scene, &prep) {
+        eprintln!("warning: {w}");
+    }
+    let staged = out.stage()?;
+    let dir = staged.path();
+    write_matrix_market(&dir.join("T.mtx"), &prep.op)?;
+    write_patches_csv(&dir.join("patches.csv"), &scene, &prep.patches)?;
     let mut timings = BTreeMap::new();
     timings.insert("patches".to_string(), prep.t_patches);
     timings.insert("form_factors".to_string(), prep.t_form_factors);
     write_json(
-        &a.out.join("run.json"),
+        &dir.join("run.json"),
         &serde_json::json!({ "run": RunRecord::current(timings.clone()), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len() }),
     )?;
+    staged.commit()?;
     let (row_min, row_max) = prep.op.row_sum_range();
-    println!(
+    say!(
         "{}: {} patches, T in {:.2} s, row sums in [{:.6}, {:.6}], written to {}",
         scene.source,
         prep.patches.len(),
@@ -455,12 +557,15 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
 /// The main job ([`neumann::main_job`]): the Cornell box solved bounce by
 /// bounce, its tables printed and its files written to `dir` (report.html).
 pub fn main_job(dir: &Path) -> Result<i32> {
-    // Fail on an unwritable folder before a minute of work.
-    create_dir(dir)?;
+    // Fail on an unwritable or foreign folder before a minute of work; the
+    // files are staged and replace an earlier run's folder whole.
+    let out = OutputDir::check("out/", dir, owned::experiment)?;
     let r = run_main_job(&MainJobConfig::default(), true)?;
     print_main_job(&r);
-    r.write(dir)?;
-    println!("wrote {}/ (report.html)", dir.display());
+    let staged = out.stage()?;
+    r.write(staged.path())?;
+    staged.commit()?;
+    say!("wrote {}/ (report.html)", dir.display());
     Ok(r.crosscheck.exit_code())
 }
 
@@ -468,39 +573,44 @@ pub fn main_job(dir: &Path) -> Result<i32> {
 /// cumulative error, Neumann against LU, the cross-check.
 fn print_main_job(r: &MainJobReport) {
     let prep = &r.decomposition.prep;
-    println!(
+    say!(
         "Cornell box, {} patches, ρ(K) = {:.6} (T in {:.2} s)",
         prep.patches.len(),
         prep.spectral_radius.max(),
         prep.t_form_factors
     );
-    println!(
+    say!(
         "{:>6} {:>14} {:>22}",
-        "bounce", "energy share", "‖Σ_{k≤n} Lk − L‖/‖L‖"
+        "bounce",
+        "energy share",
+        "‖Σ_{k≤n} Lk − L‖/‖L‖"
     );
     for row in &r.table {
-        println!(
+        say!(
             "{:>6} {:>13.4}% {:>22.3e}",
             row.bounce,
             100.0 * row.energy_share,
             row.cumulative_error
         );
     }
-    println!(
+    say!(
         "Neumann to convergence ({} terms) vs LU: {:.2e} relative",
         r.decomposition.solve.iterations + 1,
         r.neumann_vs_lu
     );
-    println!(
+    say!(
         "discrete cross-check, {} patches × {} paths:",
-        r.crosscheck_patches, r.config.crosscheck.samples
+        r.crosscheck_patches,
+        r.config.crosscheck.samples
     );
     print_crosscheck_table(&r.crosscheck);
-    println!("verdict: {}", r.crosscheck.outcome.label().to_uppercase());
+    say!("verdict: {}", r.crosscheck.outcome.label().to_uppercase());
 }
 
 fn cmd_render(a: RenderArgs) -> Result<i32> {
     use neumann::trace::{render::render, Tracer};
+    a.common.check_json()?;
+    let out = check_out(a.out.as_deref(), owned::render)?;
     let scene = a.common.load()?;
     let cfg = TraceConfig {
         mode: a.trace.mode,
@@ -536,18 +646,25 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
         );
         return Ok(0);
     }
-    let out = a
-        .out
-        .as_ref()
-        .expect("clap requires --out without --images-protocol");
+    let Some(out) = out else {
+        unreachable!("clap requires --out without --images-protocol")
+    };
     let tracer = Tracer::new(&scene, &patches, cfg);
     let r = render(&tracer, &cam, a.spp, !a.common.quiet);
-    create_dir(out)?;
-    let info = neumann::output::write_render(out, &scene, &cfg, &r, patches.len(), &a.common.set)?;
+    let staged = out.stage()?;
+    let info = neumann::output::write_render(
+        staged.path(),
+        &scene,
+        &cfg,
+        &r,
+        patches.len(),
+        &a.common.set,
+    )?;
+    staged.commit()?;
     if let Some(p) = &a.common.json {
         write_json(p, &info)?;
     }
-    println!(
+    say!(
         "{}: {}×{} at {} spp in {:.2} s: {:.2} M paths/s, {:.2} M rays/s → {}",
         scene.source,
         cam.resolution[0],
@@ -556,7 +673,7 @@ fn cmd_render(a: RenderArgs) -> Result<i32> {
         r.seconds,
         r.paths as f64 / r.seconds / 1e6,
         r.rays as f64 / r.seconds / 1e6,
-        out.display()
+        out.path().display()
     );
     Ok(0)
 }
@@ -587,7 +704,14 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
     use neumann::verify::command::{crosscheck_command, CameraRequest, CrossCheckRequest};
     use neumann::verify::Outcome;
     let started = std::time::Instant::now();
-    let scene = a.common.load()?;
+    a.common.check_json()?;
+    if a.levels > 1 && a.check.mode != "continuous" {
+        return Err(Error::config(
+            "--levels",
+            format!("{} applies to --mode continuous only (the discretisation error of bounces k ≥ 2 and its order under refinement); --mode {} compares the tracer with the same discretised model, which has no discretisation error to refine", a.levels, a.check.mode),
+        ));
+    }
+    let scene = a.common.load_for(Some(Solver::Neumann))?;
     if let Some(dir) = &a.images {
         use neumann::verify::images::{crosscheck_images_command, ImageCheckConfig, ImagesRequest};
         use neumann::verify::pixel_reference::PixelReferenceConfig;
@@ -631,6 +755,15 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
         }),
     }
     .checked()?;
+    if let Some(c) = &request.camera {
+        neumann::trace::render::check_render_memory(
+            [c.resolution, c.resolution],
+            request.config.bounces + 2,
+            true,
+            neumann::platform::available_memory(),
+            "--camera-resolution",
+        )?;
+    }
     let r = crosscheck_command(&scene, &request, !a.common.quiet, |level, camera| {
         let kept = level.report.bounces.len();
         if kept < level.bounces_before_trim {
@@ -641,7 +774,7 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
                 a.check.bounces
             );
         }
-        println!(
+        say!(
             "{} crosscheck, {}: {} patches × {} paths ({:.2} s), α = {}",
             a.check.mode,
             scene.source,
@@ -659,7 +792,7 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
     if a.levels > 1 {
         print_levels(&levels, r.levels[0].report.bounces.len());
     }
-    println!(
+    say!(
         "verdict: {} ({} of {} bounces tested)",
         r.outcome.label().to_uppercase(),
         r.bounces_tested,
@@ -667,9 +800,9 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
     );
     if r.outcome == Outcome::Untestable {
         if r.samples_to_test.is_finite() {
-            println!("nothing could be tested: about {:.0} paths per patch (--samples) would make comparisons testable", r.samples_to_test);
+            say!("nothing could be tested: about {:.0} paths per patch (--samples) would make comparisons testable", r.samples_to_test);
         } else {
-            println!("nothing could be tested: no path contributed beyond bounce 0; raise --samples (now {})", a.check.samples);
+            say!("nothing could be tested: no path contributed beyond bounce 0; raise --samples (now {})", a.check.samples);
         }
     }
     if let Some(p) = &a.common.json {
@@ -690,13 +823,17 @@ fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
 }
 
 fn print_camera_check(c: &neumann::verify::command::CameraRun) {
-    println!("camera check ({}×{} at {} spp; reported beside the verdict, not part of it): per bounce, z of (render − operator image) per pixel", c.resolution[0], c.resolution[1], c.spp);
-    println!(
+    say!("camera check ({}×{} at {} spp; reported beside the verdict, not part of it): per bounce, z of (render − operator image) per pixel", c.resolution[0], c.resolution[1], c.spp);
+    say!(
         "{:>3} {:>8} {:>9} {:>9} {:>9}",
-        "k", "pixels", "mean z", "mean z²", "|z|>3"
+        "k",
+        "pixels",
+        "mean z",
+        "mean z²",
+        "|z|>3"
     );
     for c in &c.checks {
-        println!(
+        say!(
             "{:>3} {:>8} {:>9.3} {:>9.3} {:>8.3}%",
             c.k,
             c.pixels,
@@ -706,7 +843,7 @@ fn print_camera_check(c: &neumann::verify::command::CameraRun) {
         );
     }
     if c.checks.iter().all(|c| c.pixels == 0) {
-        println!("camera check: untestable — no pixel had enough contributing paths; raise --spp");
+        say!("camera check: untestable — no pixel had enough contributing paths; raise --spp");
     }
 }
 
@@ -714,7 +851,7 @@ fn print_camera_check(c: &neumann::verify::command::CameraRun) {
 /// its observed order p (error ∝ h^p, h ∝ N^(−1/2): p = log₂(e_l/e_{l+1})).
 fn print_levels(levels: &[neumann::verify::command::LevelSummary], n_bounces: usize) {
     use neumann::stats::fit::log_log_slope;
-    println!("discretisation error of bounce k (noise-debiased relative L2) per mesh level, and observed order p:");
+    say!("discretisation error of bounce k (noise-debiased relative L2) per mesh level, and observed order p:");
     for k in 0..n_bounces {
         let e: Vec<f64> = levels
             .iter()
@@ -732,7 +869,7 @@ fn print_levels(levels: &[neumann::verify::command::LevelSummary], n_bounces: us
                 }
             })
             .collect();
-        println!(
+        say!(
             "  k={k}: {}  p: {}",
             e.iter()
                 .map(|x| format!("{x:.3e}"))
@@ -745,23 +882,35 @@ fn print_levels(levels: &[neumann::verify::command::LevelSummary], n_bounces: us
 
 fn cmd_calibrate(a: CalibrateArgs) -> Result<i32> {
     use neumann::verify::calibrate::{calibrate, write_qq_plot};
-    let scene = a.common.load()?;
+    a.common.check_json()?;
+    let out = check_out(a.out.as_deref(), owned::calibrate)?;
+    let scene = a.common.load_for(Some(Solver::Neumann))?;
     let cfg = crosscheck_config(&a.common, &a.check)?;
     if a.seeds == 0 {
         return Err(Error::config("--seeds", "must be at least 1"));
     }
     let r = calibrate(&scene, &cfg, a.seeds, !a.common.quiet)?;
-    println!(
+    say!(
         "calibrate {}, {} mode: {} patches × {} paths, {} independent seeds ({:.1} s)",
-        r.scene, a.check.mode, r.n_patches, a.check.samples, r.seeds, r.seconds
+        r.scene,
+        a.check.mode,
+        r.n_patches,
+        a.check.samples,
+        r.seeds,
+        r.seconds
     );
-    println!(
+    say!(
         "{:>3} {:>9} {:>7} {:>10} {:>8} {:>10}",
-        "k", "failures", "tested", "KS D (sum)", "KS p", "KS D (max)"
+        "k",
+        "failures",
+        "tested",
+        "KS D (sum)",
+        "KS p",
+        "KS D (max)"
     );
     let opt = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
     for b in &r.bounces {
-        println!(
+        say!(
             "{:>3} {:>9} {:>7} {:>10} {:>8} {:>10}",
             b.k,
             b.failures,
@@ -771,19 +920,21 @@ fn cmd_calibrate(a: CalibrateArgs) -> Result<i32> {
             opt(b.ks_d_max)
         );
     }
-    println!(
+    say!(
         "false alarms: {} of {} (rate {:.3}, 95% interval [{:.3}, {:.3}]) against α = {}; untestable: {}",
         r.false_alarms, r.seeds, r.false_alarm_rate, r.ci95[0], r.ci95[1], r.alpha, r.untestable
     );
     let timings = || BTreeMap::from([("calibrate".to_string(), r.seconds)]);
-    if let Some(dir) = &a.out {
-        create_dir(dir)?;
+    if let Some(out) = &out {
+        let staged = out.stage()?;
+        let dir = staged.path();
         write_qq_plot(&dir.join("qq_p_values"), &r)?;
         let path = dir.join("calibrate.json");
         write_json(&path, &with_run(&path, &r, timings())?)?;
-        println!(
+        staged.commit()?;
+        say!(
             "wrote {}/qq_p_values.{{svg,png}} and calibrate.json",
-            dir.display()
+            out.path().display()
         );
     }
     if let Some(p) = &a.common.json {
@@ -799,9 +950,18 @@ fn fmt_p(p: Option<f64>) -> String {
 }
 
 fn print_crosscheck_table(report: &neumann::verify::CrossCheckReport) {
-    println!(
+    say!(
         "{:>3} {:>11} {:>5} {:>8} {:>8} {:>7} {:>6} {:>6} {:>6} {:>9}  verdict",
-        "k", "chi2", "dof", "p(sum)", "p(max)", "max|t|", "tested", "untest", "unreac", "rel.L2"
+        "k",
+        "chi2",
+        "dof",
+        "p(sum)",
+        "p(max)",
+        "max|t|",
+        "tested",
+        "untest",
+        "unreac",
+        "rel.L2"
     );
     for b in &report.bounces {
         let why = if b.failed_by.is_empty() {
@@ -809,7 +969,7 @@ fn print_crosscheck_table(report: &neumann::verify::CrossCheckReport) {
         } else {
             format!(" ({})", b.failed_by.join(", "))
         };
-        println!(
+        say!(
             "{:>3} {:>11.2} {:>5} {:>8} {:>8} {:>7.3} {:>6} {:>6} {:>6} {:>9.2e}  {}{why}",
             b.k,
             b.chi2,
@@ -824,5 +984,5 @@ fn print_crosscheck_table(report: &neumann::verify::CrossCheckReport) {
             b.outcome.label()
         );
     }
-    println!("tested: (patch, channel) comparisons covered; dof: channel directions tested; untest: directions too skewed to test; unreac: parts no path reached (not improbable); rel.L2: noise-debiased relative L2 difference (continuous mode: the discretisation error)");
+    say!("tested: (patch, channel) comparisons covered; dof: channel directions tested; untest: directions too skewed to test; unreac: parts no path reached (not improbable); rel.L2: noise-debiased relative L2 difference (continuous mode: the discretisation error)");
 }

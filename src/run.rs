@@ -63,6 +63,28 @@ pub fn check_operator_scene(scene: &Scene) -> Result<()> {
     Ok(())
 }
 
+/// The most surfaces an operator for `solver` can take in the memory
+/// available ([`check_memory`]'s budget, 90%): one patch per surface at
+/// least, so a scene file with more is refused while it is read
+/// ([`crate::scene::load_scene_within`]).
+pub fn surface_limit(solver: Solver) -> crate::scene::SurfaceLimit {
+    let available = available_memory();
+    let budget = available / 10 * 9;
+    let max = Operator::max_patches_within(budget, solver.dense_views());
+    let need = Operator::memory_needed(max as usize + 1, solver.dense_views());
+    crate::scene::SurfaceLimit {
+        max: max.min(usize::MAX as u128) as usize,
+        why: format!(
+            "{} patches need {:.1} GiB for {} ({} solver), but only {:.1} GiB is available",
+            max + 1,
+            need.bytes as f64 / (1u128 << 30) as f64,
+            need.describe(),
+            solver.label(),
+            available as f64 / (1u128 << 30) as f64
+        ),
+    }
+}
+
 /// Plans the patches, checks memory for `solver`, builds patches and T,
 /// estimates ρ(K).
 pub fn prepare(
@@ -108,6 +130,26 @@ pub fn prepare(
         t_patches,
         t_form_factors,
     })
+}
+
+/// How far a row sum of T may exceed 1 before it is reported: the
+/// visibility sampling noise of a partly visible row (64 rays per pair: a
+/// few 1e-3; the debug check of assembly uses the same 1e-2) and the
+/// quadrature error (≤ 1e-4), with a margin. A patch cannot see more than
+/// its whole hemisphere, so a row above 1 + this means surfaces that
+/// coincide or overlap.
+pub const ROW_SUM_TOLERANCE: f64 = 1e-2;
+
+/// Rows of T summing above 1 + `tol`: (patch, row sum), largest first.
+pub fn rows_above_one(op: &Operator, tol: f64) -> Vec<(usize, f64)> {
+    let mut rows: Vec<(usize, f64)> = op
+        .row_sums()
+        .into_iter()
+        .enumerate()
+        .filter(|&(_, r)| r > 1.0 + tol)
+        .collect();
+    rows.sort_by(|a, b| b.1.total_cmp(&a.1));
+    rows
 }
 
 /// One patch in the JSON of `solve` (CONTRACT.md).
@@ -246,26 +288,71 @@ pub fn parse_key_value(s: &str) -> Result<(String, String)> {
     }
 }
 
-/// The warnings a loaded scene deserves before any work (today: coincident
-/// surfaces whose first hit is decided by rounding), one line each, without
-/// the `warning: ` prefix. The command line prints them on stderr; the
-/// Python bindings raise them as Python warnings.
-pub fn scene_warnings(scene: &Scene) -> Vec<String> {
+/// The coincident surfaces of `scene` (`Scene::ambiguous_surfaces`): an
+/// error naming the first pair unless `allow` (`--allow-coincident`), else
+/// one warning line per pair, naming both surfaces.
+pub fn coincident_check(scene: &Scene, allow: bool) -> Result<Vec<String>> {
+    let pairs = scene.ambiguous_surfaces();
     let name = |s: crate::scene::SurfaceId| &scene.surfaces[s.0 as usize].name;
-    scene
-        .ambiguous_surfaces()
-        .into_iter()
+    let describe = |p: &crate::scene::coincident::CoincidentPair| {
+        format!(
+            "surfaces `{}` and `{}` are coincident ({:.3e} units² in one plane, fronts {})",
+            name(p.a),
+            name(p.b),
+            p.overlap,
+            if p.same_side {
+                "on the same side"
+            } else {
+                "back to back, one of them transmissive"
+            }
+        )
+    };
+    let why = "which one a ray meets first is decided by rounding, so results there depend on the renderer (and the operator counts the light they see twice)";
+    if let (Some(first), false) = (pairs.first(), allow) {
+        let more = match pairs.len() {
+            1 => String::new(),
+            n => format!(" ({} more pairs)", n - 1),
+        };
+        return Err(Error::Scene {
+            file: scene.source.clone(),
+            field: format!("{} / {}", name(first.a), name(first.b)),
+            reason: format!("{}{more}: {why}; move one off the other (e.g. by 1e-3), or pass --allow-coincident to run anyway", describe(first)),
+        });
+    }
+    Ok(pairs
+        .iter()
         .map(|p| {
             format!(
-                "{}: surfaces `{}` and `{}` are coincident ({:.3e} units² in one plane, fronts {}): which one a ray meets first is decided by rounding, so results there depend on the renderer; move one off the other (e.g. by 1e-3)",
+                "{}: {}: {why}; move one off the other (e.g. by 1e-3)",
                 scene.source,
-                name(p.a),
-                name(p.b),
-                p.overlap,
-                if p.same_side { "on the same side" } else { "back to back, one of them transmissive" }
+                describe(p)
             )
         })
-        .collect()
+        .collect())
+}
+
+/// The warning for rows of T that sum above 1 + [`ROW_SUM_TOLERANCE`]
+/// ([`rows_above_one`]), naming up to five of them, or `None`.
+pub fn row_sum_warning(scene: &Scene, prep: &Prepared) -> Option<String> {
+    let rows = rows_above_one(&prep.op, ROW_SUM_TOLERANCE);
+    if rows.is_empty() {
+        return None;
+    }
+    let shown: Vec<String> = rows
+        .iter()
+        .take(5)
+        .map(|&(i, r)| {
+            let s = prep.patches.patches[i].surface;
+            format!("patch {i} (`{}`) {r:.4}", scene.surfaces[s.0 as usize].name)
+        })
+        .collect();
+    Some(format!(
+        "{}: {} rows of T sum above 1 + {ROW_SUM_TOLERANCE} ({}{}); a patch cannot see more than its hemisphere, so surfaces there coincide or overlap and the results count some light twice",
+        scene.source,
+        rows.len(),
+        shown.join(", "),
+        if rows.len() > 5 { ", …" } else { "" }
+    ))
 }
 
 /// The discretisation asked for by `--patches N` or `--patch-size H` (at
@@ -429,7 +516,8 @@ pub fn bounces_note(cfg: &SolveConfig, report: &SolveReport) -> Option<String> {
 }
 
 /// The checks `neumann render` makes before any work: the scene's camera
-/// (returned) and `--spp`, then [`check_trace`]; each error names its flag.
+/// (returned) and `--spp`, then [`check_trace`], then the images' memory
+/// (`check_render_memory`); each error names its flag.
 /// The Python bindings make the same.
 pub fn check_render(
     scene: &Scene,
@@ -437,10 +525,23 @@ pub fn check_render(
     cfg: &crate::trace::TraceConfig,
 ) -> Result<crate::scene::Camera> {
     let Some(cam) = scene.camera.clone() else {
+        let fix = if scene.source.starts_with("builtin:") {
+            let with: Vec<&str> = crate::scene::builtin::Builtin::NAMES
+                .into_iter()
+                .filter(|n| {
+                    crate::scene::builtin::Builtin::from_name(n)
+                        .and_then(|b| b.build(&[]).ok())
+                        .is_some_and(|s| s.camera.is_some())
+                })
+                .collect();
+            format!("the built-ins with a camera are {}; or write a scene file with the same surfaces and a [camera] section (docs/contract.md \"Scene files\")", with.join(", "))
+        } else {
+            "add a [camera] section to the file (docs/contract.md \"Scene files\")".to_string()
+        };
         return Err(Error::config(
             "camera",
             format!(
-                "{} has no [camera] section; add one to render",
+                "{} has no camera, so there is no view to render; {fix}",
                 scene.source
             ),
         ));
@@ -449,6 +550,13 @@ pub fn check_render(
         return Err(Error::config("--spp", "must be at least 1"));
     }
     check_trace(cfg)?;
+    crate::trace::render::check_render_memory(
+        cam.resolution,
+        cfg.max_bounces + 2,
+        false,
+        crate::platform::available_memory(),
+        "camera.resolution",
+    )?;
     Ok(cam)
 }
 

@@ -26,7 +26,8 @@ pub struct Scene {
 /// Loads a scene: a built-in name (`cornell`, `furnace`, `plates`,
 /// `corner`) with `set` parameters, a TOML file path, or a dict in the TOML
 /// schema (`{"materials": {...}, "quad": [{...}], ...}`). Coincident
-/// surfaces give a `UserWarning`, as the command's `warning:` line.
+/// surfaces give a `UserWarning` (the command refuses them unless
+/// `--allow-coincident`, then prints the same line as a warning).
 ///
 /// Raises `SceneError` (the command's message) on a bad scene.
 #[pyfunction]
@@ -88,7 +89,9 @@ pub fn resolve(
         )));
     };
     let s = py_result(loaded)?;
-    for w in neumann::run::scene_warnings(&s) {
+    // The command refuses these without --allow-coincident; here they warn
+    // (a notebook may turn `UserWarning` into errors with `warnings`).
+    for w in py_result(neumann::run::coincident_check(&s, true))? {
         warn(py, &w)?;
     }
     Ok(Scene {
