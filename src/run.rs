@@ -20,9 +20,9 @@ pub struct Prepared {
     pub patches: PatchSet,
     /// K = R∘T.
     pub op: Operator,
-    /// Emission Le per patch.
+    /// Emission Le per patch (per cell for the directional operator).
     pub le: Vec<Rgb>,
-    /// First-bounce source E₁ from point lights (zeros without them).
+    /// First-bounce source E₁ from point lights (zeros without them; per cell).
     pub direct: Vec<Rgb>,
     /// Assembly counts.
     pub stats: AssemblyStats,
@@ -30,14 +30,45 @@ pub struct Prepared {
     pub spectral_radius: SpectralRadius,
     /// Seconds: making patches.
     pub t_patches: f64,
-    /// Seconds: form factors.
+    /// Seconds: form factors (and the directional cells, when built).
     pub t_form_factors: f64,
 }
 
+impl Prepared {
+    /// Per-patch values of an operator vector: the vector itself for the
+    /// dense operator, each patch's front-hemisphere average of its cells
+    /// for the directional one (docs/directional.md (D8)).
+    pub fn per_patch(&self, x: &[Rgb]) -> Vec<Rgb> {
+        match self.op.cells() {
+            None => x.to_vec(),
+            Some(c) => c.layout.patch_average(&self.patches, x),
+        }
+    }
+}
+
+/// What the directional operator was built with, in the JSON of `solve`.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DirectionalJson {
+    /// Number of cells (unknowns).
+    pub cells: usize,
+    /// Bins per hemisphere M of each binned material (glass: 2M cells).
+    pub bins: std::collections::BTreeMap<String, usize>,
+    /// Cells of planar mirrors (one per mirror surface and receiving patch).
+    pub mirror_cells: usize,
+    /// Non-zeros of the cell transport T.
+    pub transport_nonzeros: usize,
+    /// Seconds to build the cells' K (inside `form_factors`).
+    pub build_seconds: f64,
+    /// Per cell: owner and total radiance L.
+    pub cell_total: Vec<Rgb>,
+}
+
 /// Refuses what the patch operator K = R∘T cannot represent: a material
-/// with a non-diffuse BSDF on some surface, or an environment light. Only
-/// `render` supports those yet (until the directional operator); a silent
-/// diffuse approximation would make every comparison meaningless.
+/// with a non-diffuse BSDF on some surface, or an environment light.
+/// `solve` and `operator` carry non-diffuse surfaces on the directional
+/// operator ([`check_directional_scene`]); crosscheck and calibrate refuse
+/// them until the discrete chain for cells exists; a silent diffuse
+/// approximation would make every comparison meaningless.
 pub fn check_operator_scene(scene: &Scene) -> Result<()> {
     for s in &scene.surfaces {
         let m = &scene.materials[s.material.0 as usize];
@@ -46,13 +77,31 @@ pub fn check_operator_scene(scene: &Scene) -> Result<()> {
                 file: scene.source.clone(),
                 field: format!("materials.{}.bsdf", m.name),
                 reason: format!(
-                    "\"{}\" (on surface `{}`) is not diffuse: the patch operator K = R∘T represents diffuse reflection only, so solve, operator, crosscheck and calibrate refuse it; only `render` supports it yet",
+                    "\"{}\" (on surface `{}`) is not diffuse: the patch operator K = R∘T represents diffuse reflection only, so crosscheck and calibrate refuse it (their discrete chain for direction cells does not exist yet); `solve`, `operator` and `render` support it",
                     b.plugin_name(),
                     s.name
                 ),
             });
         }
     }
+    check_environment(scene)
+}
+
+/// Refuses what the directional operator (docs/directional.md) cannot
+/// represent yet: the environment light, and point lights together with a
+/// non-diffuse surface (their first-bounce source per cell is not built).
+pub fn check_directional_scene(scene: &Scene) -> Result<()> {
+    if !crate::operator::directional::all_diffuse(scene) && !scene.point_lights.is_empty() {
+        return Err(crate::Error::Scene {
+            file: scene.source.clone(),
+            field: "point_light".into(),
+            reason: "point lights with non-diffuse surfaces: the directional operator has no first-bounce source per direction cell yet; use an emitting quad instead, or only diffuse materials".into(),
+        });
+    }
+    check_environment(scene)
+}
+
+fn check_environment(scene: &Scene) -> Result<()> {
     if scene.environment.is_some() {
         return Err(crate::Error::Scene {
             file: scene.source.clone(),
@@ -73,6 +122,31 @@ pub fn prepare(
     progress: bool,
 ) -> Result<Prepared> {
     check_operator_scene(scene)?;
+    prepare_checked(scene, disc, cfg, solver, progress)
+}
+
+/// [`prepare`] for `solve` and `operator`: a scene with glossy, plastic,
+/// glass or mirror surfaces gets the directional operator over cells
+/// (docs/directional.md); `le` and the solution are then per cell, and an
+/// all-diffuse scene builds exactly [`prepare`]'s operator.
+pub fn prepare_directional(
+    scene: &Scene,
+    disc: Discretisation,
+    cfg: &OperatorConfig,
+    solver: Solver,
+    progress: bool,
+) -> Result<Prepared> {
+    check_directional_scene(scene)?;
+    prepare_checked(scene, disc, cfg, solver, progress)
+}
+
+fn prepare_checked(
+    scene: &Scene,
+    disc: Discretisation,
+    cfg: &OperatorConfig,
+    solver: Solver,
+    progress: bool,
+) -> Result<Prepared> {
     let t0 = Instant::now();
     let grids = plan_patches(scene, disc)?;
     check_memory(planned_count(&grids), solver, available_memory())?;
@@ -88,16 +162,25 @@ pub fn prepare(
             debug_assert!(false, "assembled T is invalid: {e}");
         }
     }
+    let (op, le, direct) = if crate::operator::directional::all_diffuse(scene) {
+        let op = Operator::new(t, &patches);
+        let le = patches.patches.iter().map(|p| p.emission).collect();
+        let direct = crate::operator::point_lights::direct_from_point_lights(
+            scene,
+            &patches,
+            cfg.point_light_samples,
+            cfg.seed,
+        );
+        (op, le, direct)
+    } else {
+        let c = crate::operator::directional::assemble_cells(scene, &patches, &t, cfg)?;
+        check_memory(c.len(), solver, available_memory())?;
+        let le = c.layout.emission(scene, &patches);
+        let direct = vec![Rgb::ZERO; c.len()];
+        (Operator::from_cells(c), le, direct)
+    };
     let t_form_factors = t1.elapsed().as_secs_f64();
-    let op = Operator::new(t, &patches);
     let spectral_radius = op.spectral_radius(cfg.spectral_tol, cfg.spectral_max_iterations);
-    let le = patches.patches.iter().map(|p| p.emission).collect();
-    let direct = crate::operator::point_lights::direct_from_point_lights(
-        scene,
-        &patches,
-        cfg.point_light_samples,
-        cfg.seed,
-    );
     Ok(Prepared {
         patches,
         op,
@@ -180,6 +263,11 @@ pub struct SolveJson {
     pub operator_config: OperatorConfig,
     /// Extension: the solve configuration.
     pub solve_config: SolveConfig,
+    /// Extension: the directional operator (absent for an all-diffuse scene,
+    /// whose `bounces` and `total` are the operator's own vectors; with it,
+    /// they are each patch's front-hemisphere average of its cells).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub directional: Option<DirectionalJson>,
 }
 
 /// Solves a prepared operator and assembles the contract's JSON.
@@ -216,8 +304,8 @@ pub fn solve_json(
     timings.insert("solve".into(), report.seconds);
     SolveJson {
         patches: patches_json(scene, &prep.patches),
-        bounces: report.bounces.clone(),
-        total: report.total.clone(),
+        bounces: report.bounces.iter().map(|b| prep.per_patch(b)).collect(),
+        total: prep.per_patch(&report.total),
         spectral_radius: prep.spectral_radius.max(),
         row_sum_min: lo,
         row_sum_max: hi,
@@ -230,6 +318,19 @@ pub fn solve_json(
         assembly: prep.stats,
         operator_config: *op_cfg,
         solve_config: *cfg,
+        directional: prep.op.cells().map(|c| DirectionalJson {
+            cells: c.len(),
+            bins: c.layout.bins_by_material(scene, &prep.patches),
+            mirror_cells: c
+                .layout
+                .owner
+                .iter()
+                .filter(|o| matches!(o, crate::operator::directional::CellOwner::Mirror { .. }))
+                .count(),
+            transport_nonzeros: c.t_nonzeros().count(),
+            build_seconds: c.seconds,
+            cell_total: report.total.clone(),
+        }),
     }
 }
 

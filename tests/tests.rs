@@ -19,6 +19,10 @@
 //! - `refusals`: singular, divergent and too-large-for-memory work;
 //! - `bad_input`: every bad input through the binary (exit 2, the file, the
 //!   field and the fix, no panic);
+//! - `directional`: the directional operator over (patch, bin) cells: a
+//!   diffuse scene builds today's operator bit for bit, the mirror-image
+//!   closed form of bounce 2, reciprocity and energy balance, every solver
+//!   agreeing on the glossy Cornell box;
 //! - `environment`: the sky in the tracer (ρL under a constant sky, a
 //!   closed scene ignores it, the importance-sampled map against BRDF
 //!   sampling);
@@ -47,6 +51,7 @@ mod common;
 
 mod bad_input;
 mod cli;
+mod directional;
 mod environment;
 mod exact_visibility;
 mod experiments_e01;

@@ -13,7 +13,19 @@
 //! Southwell shot, a dense view, the non-zero entries, the memory estimate),
 //! so another backend (sparse, hierarchical, directional) is a change in this
 //! module and a file beside [`transport`], not in its callers.
+//!
+//! Two backends exist, an enum of storages matched in each operation
+//! (STYLE B12: a closed set is an enum): `Dense`, the patch operator of
+//! DESIGN (3) (one cell per patch, T dense, R = diag(ρ)), built for every
+//! scene whose surfaces are all diffuse; and `Cells`, the directional
+//! operator of [`directional`] over (patch, direction-bin) cells
+//! (docs/directional.md). A hierarchical backend is a third variant. For
+//! the cell backend "patch i" in the operations below reads "cell i" and
+//! the area Aᵢ reads μᵢ/π (the cell's measure over π; Aᵢ for a diffuse
+//! cell).
 
+pub mod cells;
+pub mod directional;
 pub mod exact_visibility;
 pub mod form_factor;
 pub mod point_lights;
@@ -29,12 +41,25 @@ use nalgebra::DMatrix;
 /// K = R∘T for three colour channels.
 #[derive(Clone, Debug)]
 pub struct Operator {
-    /// Transport T, the form factors.
-    t: TransportMatrix,
-    /// Reflection R: albedo ρᵢ per patch and channel.
-    rho: Vec<Rgb>,
-    /// Patch areas Aᵢ (for reciprocity, shooting and area-weighted norms).
+    /// The backend.
+    storage: Storage,
+    /// Patch areas Aᵢ (cells: μᵢ/π), for reciprocity, shooting and
+    /// area-weighted norms.
     area: Vec<f64>,
+}
+
+/// The storage of K, one variant per backend.
+#[derive(Clone, Debug)]
+enum Storage {
+    /// One cell per patch: T the dense form factors, R = diag(ρ).
+    Dense {
+        /// Transport T, the form factors.
+        t: TransportMatrix,
+        /// Reflection R: albedo ρᵢ per patch and channel.
+        rho: Vec<Rgb>,
+    },
+    /// (patch, direction-bin) cells ([`directional`]).
+    Cells(Box<directional::CellOperator>),
 }
 
 /// What an operator of N patches takes in memory, known before it is built
@@ -94,9 +119,39 @@ impl Operator {
     /// K from T and the patches' albedos.
     pub fn new(t: TransportMatrix, patches: &PatchSet) -> Self {
         Operator {
-            t,
-            rho: patches.patches.iter().map(|p| p.albedo).collect(),
+            storage: Storage::Dense {
+                t,
+                rho: patches.patches.iter().map(|p| p.albedo).collect(),
+            },
             area: patches.patches.iter().map(|p| p.area).collect(),
+        }
+    }
+
+    /// The directional operator over cells.
+    pub fn from_cells(c: directional::CellOperator) -> Self {
+        Operator {
+            area: c
+                .measures()
+                .iter()
+                .map(|m| m / std::f64::consts::PI)
+                .collect(),
+            storage: Storage::Cells(Box::new(c)),
+        }
+    }
+
+    /// The cell operator, when this is the directional backend.
+    pub fn cells(&self) -> Option<&directional::CellOperator> {
+        match &self.storage {
+            Storage::Cells(c) => Some(c),
+            Storage::Dense { .. } => None,
+        }
+    }
+
+    /// Which backend: "dense" or "cells".
+    pub fn backend(&self) -> &'static str {
+        match &self.storage {
+            Storage::Dense { .. } => "dense",
+            Storage::Cells(_) => "cells",
         }
     }
 
@@ -108,7 +163,10 @@ impl Operator {
     pub fn from_parts(t: TransportMatrix, rho: Vec<Rgb>, area: Vec<f64>) -> Self {
         assert_eq!(rho.len(), t.len(), "one albedo per patch");
         assert_eq!(area.len(), t.len(), "one area per patch");
-        Operator { t, rho, area }
+        Operator {
+            storage: Storage::Dense { t, rho },
+            area,
+        }
     }
 
     /// Memory of an N-patch operator plus `dense_views` single-channel dense
@@ -131,12 +189,16 @@ impl Operator {
 
     /// N.
     pub fn len(&self) -> usize {
-        self.t.len()
+        self.area.len()
     }
 
-    /// Albedo ρᵢ of patch i, per channel.
+    /// Albedo ρᵢ of patch i, per channel (cells: the row sum of R at i,
+    /// the cell's directional albedo).
     pub fn albedo(&self, i: usize) -> Rgb {
-        self.rho[i]
+        match &self.storage {
+            Storage::Dense { rho, .. } => rho[i],
+            Storage::Cells(c) => (0..c.len()).map(|j| c.r_get(i, j)).sum(),
+        }
     }
 
     /// Patch areas Aᵢ (the measure of area-weighted norms and of power).
@@ -146,13 +208,19 @@ impl Operator {
 
     /// The form factor Fᵢⱼ = Tᵢⱼ.
     pub fn form_factor(&self, i: usize, j: usize) -> f64 {
-        self.t.get(i, j)
+        match &self.storage {
+            Storage::Dense { t, .. } => t.get(i, j),
+            Storage::Cells(c) => c.t_get(i, j),
+        }
     }
 
     /// Row sums of T, Σⱼ Fᵢⱼ: the fraction of light leaving i that lands
     /// anywhere (1 in a closed scene).
     pub fn row_sums(&self) -> Vec<f64> {
-        self.t.row_sums()
+        match &self.storage {
+            Storage::Dense { t, .. } => t.row_sums(),
+            Storage::Cells(c) => c.row_sums(),
+        }
     }
 
     /// The smallest and largest row sum of T ((0, 0) for an empty operator).
@@ -170,28 +238,40 @@ impl Operator {
     /// Multiplies every form factor by `factor` (tests plant over-counting
     /// faults with it).
     pub fn scale_transport(&mut self, factor: f64) {
-        self.t.scale(factor);
+        match &mut self.storage {
+            Storage::Dense { t, .. } => t.scale(factor),
+            Storage::Cells(c) => c.scale(factor),
+        }
     }
 
     /// True when every row of T sums to 1 within `tol` and every albedo is
     /// exactly 1: light is never absorbed and I − K is singular.
     pub fn is_closed_unit_albedo(&self, tol: f64) -> bool {
-        self.rho.iter().all(|r| r.iter().all(|&a| a == 1.0))
-            && self.row_sums().iter().all(|s| (s - 1.0).abs() <= tol)
+        match &self.storage {
+            Storage::Dense { rho, .. } => {
+                rho.iter().all(|r| r.iter().all(|&a| a == 1.0))
+                    && self.row_sums().iter().all(|s| (s - 1.0).abs() <= tol)
+            }
+            Storage::Cells(c) => c.is_closed_unit_albedo(tol),
+        }
     }
 
     /// One Gauss–Seidel sweep in place, patches in index order:
     /// xᵢ ← Leᵢ + ρᵢ Σⱼ Fᵢⱼ xⱼ, each row reading the values already updated.
     pub fn gauss_seidel_sweep(&self, le: &[Rgb], x: &mut [Rgb]) {
+        let (t, rho) = match &self.storage {
+            Storage::Dense { t, rho } => (t, rho),
+            Storage::Cells(c) => return c.gauss_seidel_sweep(le, x),
+        };
         for i in 0..self.len() {
-            let row = self.t.row(i);
+            let row = t.row(i);
             let mut s = Rgb::ZERO;
             for (f, xj) in row.iter().zip(x.iter()) {
                 s[0] += f * xj[0];
                 s[1] += f * xj[1];
                 s[2] += f * xj[2];
             }
-            x[i] = le[i] + self.rho[i] * s;
+            x[i] = le[i] + rho[i] * s;
         }
     }
 
@@ -199,11 +279,15 @@ impl Operator {
     /// radiance `unshot`, adding ρⱼ Fⱼᵢ Uᵢ to both xⱼ and uⱼ. Fⱼᵢ comes from
     /// reciprocity, Fⱼᵢ = Aᵢ Fᵢⱼ / Aⱼ, so the shot reads row i contiguously.
     pub fn shoot(&self, i: usize, unshot: Rgb, x: &mut [Rgb], u: &mut [Rgb]) {
+        let (t, rho) = match &self.storage {
+            Storage::Dense { t, rho } => (t, rho),
+            Storage::Cells(c) => return c.shoot(i, unshot, x, u),
+        };
         let a_i = self.area[i];
-        for (j, &f) in self.t.row(i).iter().enumerate() {
+        for (j, &f) in t.row(i).iter().enumerate() {
             if f != 0.0 {
                 let fji = a_i * f / self.area[j];
-                let d = self.rho[j] * fji * unshot;
+                let d = rho[j] * fji * unshot;
                 x[j] += d;
                 u[j] += d;
             }
@@ -211,15 +295,17 @@ impl Operator {
     }
 
     /// The non-zero form factors (i, j, Fᵢⱼ) in row-major order (export).
-    pub fn transport_nonzeros(&self) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
-        (0..self.len()).flat_map(move |i| {
-            self.t
-                .row(i)
-                .iter()
-                .enumerate()
-                .filter(|(_, &f)| f != 0.0)
-                .map(move |(j, &f)| (i, j, f))
-        })
+    pub fn transport_nonzeros(&self) -> Box<dyn Iterator<Item = (usize, usize, f64)> + '_> {
+        match &self.storage {
+            Storage::Dense { t, .. } => Box::new((0..self.len()).flat_map(move |i| {
+                t.row(i)
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, &f)| f != 0.0)
+                    .map(move |(j, &f)| (i, j, f))
+            })),
+            Storage::Cells(c) => Box::new(c.t_nonzeros()),
+        }
     }
 
     /// Writes T as Matrix Market `coordinate real general` (1-based indices,
@@ -241,21 +327,32 @@ impl Operator {
 
     /// True for an empty operator.
     pub fn is_empty(&self) -> bool {
-        self.t.is_empty()
+        self.area.is_empty()
     }
 
-    /// y = K x = R (T x), DESIGN (3): (K x)ᵢ = ρᵢ Σⱼ Fᵢⱼ xⱼ.
+    /// y = K x = R (T x), DESIGN (3): (K x)ᵢ = ρᵢ Σⱼ Fᵢⱼ xⱼ (cells:
+    /// docs/directional.md (D4)).
     pub fn apply_k(&self, x: &[Rgb], y: &mut [Rgb]) {
-        self.t.apply(x, y);
-        for (yi, r) in y.iter_mut().zip(&self.rho) {
-            *yi *= *r;
+        match &self.storage {
+            Storage::Dense { t, rho } => {
+                t.apply(x, y);
+                for (yi, r) in y.iter_mut().zip(rho) {
+                    *yi *= *r;
+                }
+            }
+            Storage::Cells(c) => c.apply(x, y),
         }
     }
 
     /// The dense matrix of K for one channel.
     pub fn k_matrix(&self, channel: usize) -> DMatrix<f64> {
-        let n = self.len();
-        DMatrix::from_fn(n, n, |i, j| self.rho[i][channel] * self.t.get(i, j))
+        match &self.storage {
+            Storage::Dense { t, rho } => {
+                let n = self.len();
+                DMatrix::from_fn(n, n, |i, j| rho[i][channel] * t.get(i, j))
+            }
+            Storage::Cells(c) => c.k_matrix(channel),
+        }
     }
 
     /// The dense matrix of I − K for one channel (LU, conditioning).

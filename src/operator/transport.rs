@@ -52,6 +52,10 @@ pub struct OperatorConfig {
     /// periodic; typical 100–100 000, default 2000.
     #[serde(default = "default_spectral_max_iterations")]
     pub spectral_max_iterations: usize,
+    /// The directional operator's bins and quadrature (used only when a
+    /// surface is not diffuse; docs/directional.md).
+    #[serde(default)]
+    pub directional: super::directional::DirectionalConfig,
 }
 
 fn default_point_light_samples() -> usize {
@@ -75,6 +79,7 @@ impl Default for OperatorConfig {
             point_light_samples: default_point_light_samples(),
             spectral_tol: default_spectral_tol(),
             spectral_max_iterations: default_spectral_max_iterations(),
+            directional: Default::default(),
         }
     }
 }
