@@ -154,6 +154,69 @@ pub fn view_patch_values(
     img
 }
 
+/// Camera view of per-cell values of the directional operator
+/// (docs/directional.md (D9)): each sample shows the cell of the patch hit
+/// that holds the direction back to the eye; a mirror patch reflects the
+/// ray (times its Fresnel reflectance, at most 8 times) and shows what the
+/// reflected ray meets. Deterministic, like [`view_patch_values`].
+pub fn view_cell_values(
+    scene: &Scene,
+    cam: &Camera,
+    patches: &PatchSet,
+    layout: &crate::operator::directional::CellLayout,
+    values: &[Rgb],
+    sub: u32,
+) -> Image {
+    let accel = scene_accel(scene);
+    let gen = RayGen::new(cam);
+    let (w, h) = (cam.resolution[0], cam.resolution[1]);
+    let mut img = Image::new(w, h);
+    let sub = sub.max(1);
+    let look = |mut o: DVec3, mut d: DVec3| -> Rgb {
+        let (mut weight, mut exclude) = (Rgb::ONE, u32::MAX);
+        for _ in 0..8 {
+            let Some(hit) = accel.closest_hit(o.as_vec3a(), d.as_vec3a(), f32::INFINITY, exclude)
+            else {
+                return Rgb::ZERO;
+            };
+            let p = patches
+                .locate(SurfaceId(hit.id), hit.s as f64, hit.t_param as f64)
+                .0 as usize;
+            let n = patches.patches[p].normal;
+            match &scene.material_of(SurfaceId(hit.id)).bsdf {
+                Some(crate::bsdf::Bsdf::Conductor(c)) if hit.front => {
+                    weight *= c.reflectance(-d.dot(n));
+                    o += d * hit.t as f64;
+                    d -= 2.0 * d.dot(n) * n;
+                    exclude = hit.id;
+                }
+                _ => {
+                    return layout
+                        .cell_towards(p, -d)
+                        .map_or(Rgb::ZERO, |c| values[c] * weight);
+                }
+            }
+        }
+        Rgb::ZERO
+    };
+    img.data.par_iter_mut().enumerate().for_each(|(k, px)| {
+        let (x, y) = ((k as u32 % w) as f64, (k as u32 / w) as f64);
+        let mut acc = Rgb::ZERO;
+        for j in 0..sub {
+            for i in 0..sub {
+                let (o, d) = gen.ray(
+                    x + (i as f64 + 0.5) / sub as f64,
+                    y + (j as f64 + 0.5) / sub as f64,
+                );
+                acc += look(o, d);
+            }
+        }
+        let a = acc * (1.0 / (sub * sub) as f64);
+        *px = [a[0] as f32, a[1] as f32, a[2] as f32];
+    });
+    img
+}
+
 /// Converts a direction to the accelerator's f32 type (the one place
 /// geometry leaves f64 outside [`crate::accel`]).
 pub fn to_f32(v: DVec3) -> Vec3A {

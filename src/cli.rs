@@ -12,7 +12,7 @@ use neumann::output::{
 };
 use neumann::patches::Discretisation;
 use neumann::report::write_camera_views;
-use neumann::run::{parse_key_value, prepare, solve_prepared};
+use neumann::run::{parse_key_value, prepare_directional, solve_prepared};
 use neumann::scene::{load_scene, Scene};
 use neumann::solve::{SolveConfig, Solver};
 use neumann::trace::{DirectStrategy, Mode, TraceConfig};
@@ -176,6 +176,10 @@ pub struct Common {
     /// --visibility-rays; at most 64; given, it holds at any patch count].
     #[arg(long)]
     pub exact_occluders: Option<usize>,
+    /// Direction bins per hemisphere M (a square n², e.g. 16, 25, 64) for every glossy,
+    /// plastic or glass material [default: per material, docs/directional.md (D2)].
+    #[arg(long)]
+    pub bins: Option<usize>,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -230,6 +234,7 @@ impl Common {
             ..Default::default()
         };
         cfg.visibility.rays = rays;
+        cfg.directional.bins = self.bins;
         if let Some(m) = self.exact_occluders {
             let most = neumann::operator::exact_visibility::MAX_OCCLUDERS;
             if m > most {
@@ -325,7 +330,7 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         ));
     }
     let op_cfg = a.common.operator_config()?;
-    let prep = prepare(
+    let prep = prepare_directional(
         &scene,
         a.common.discretisation(1000)?,
         &op_cfg,
@@ -368,14 +373,7 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         write_json(&dir.join("solve.json"), &json)?;
         let meta = ExrMeta::operator(&scene, &op_cfg, solver, cfg.bounces)
             .with("patches", prep.patches.len());
-        if !write_camera_views(
-            &scene,
-            &prep.patches,
-            &report.bounces,
-            &report.total,
-            dir,
-            &meta,
-        )? {
+        if !write_camera_views(&scene, &prep, &report.bounces, &report.total, dir, &meta)? {
             eprintln!("note: {} has no [camera]; no images written", scene.source);
         }
         write_json(
@@ -392,7 +390,7 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
 fn cmd_operator(a: OperatorArgs) -> Result<i32> {
     let scene = a.common.load()?;
     let op_cfg = a.common.operator_config()?;
-    let prep = prepare(
+    let prep = prepare_directional(
         &scene,
         a.common.discretisation(1000)?,
         &op_cfg,
@@ -407,7 +405,7 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
     timings.insert("form_factors".to_string(), prep.t_form_factors);
     write_json(
         &a.out.join("run.json"),
-        &serde_json::json!({ "run": RunRecord::current(timings.clone()), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len() }),
+        &serde_json::json!({ "run": RunRecord::current(timings.clone()), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len(), "cells": prep.op.len(), "backend": prep.op.backend() }),
     )?;
     let (row_min, row_max) = prep.op.row_sum_range();
     println!(

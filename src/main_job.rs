@@ -271,7 +271,7 @@ impl MainJobReport {
         .with("patches", prep.patches.len());
         write_camera_views(
             &self.scene,
-            &prep.patches,
+            prep,
             &report.bounces[..=k_cam.min(k_max)],
             &report.total,
             dir,

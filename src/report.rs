@@ -200,13 +200,15 @@ pub fn bounce_decomposition(
     })
 }
 
-/// The camera view of per-patch values: `bounce_k.exr` for every given term,
+/// The camera view of operator vectors (per patch, or per cell for the
+/// directional operator, where each pixel looks its cell up by the
+/// direction to the eye): `bounce_k.exr` for every given term,
 /// `total.exr` and `preview.png` (exposure 1) in `dir`, the EXRs with `meta`
 /// ([`crate::output::ExrMeta::operator`]) and their bounce. Returns false,
 /// and writes nothing, when the scene has no camera.
 pub fn write_camera_views(
     scene: &Scene,
-    patches: &crate::patches::PatchSet,
+    prep: &Prepared,
     bounces: &[Vec<Rgb>],
     total: &[Rgb],
     dir: &Path,
@@ -215,14 +217,18 @@ pub fn write_camera_views(
     let Some(cam) = &scene.camera else {
         return Ok(false);
     };
+    let view = |x: &[Rgb]| match prep.op.cells() {
+        None => view_patch_values(scene, cam, &prep.patches, x, 2),
+        Some(c) => crate::camera::view_cell_values(scene, cam, &prep.patches, &c.layout, x, 2),
+    };
     for (k, b) in bounces.iter().enumerate() {
         crate::output::write_exr(
             &dir.join(format!("bounce_{k}.exr")),
-            &view_patch_values(scene, cam, patches, b, 2),
+            &view(b),
             &meta.bounce(k),
         )?;
     }
-    let img = view_patch_values(scene, cam, patches, total, 2);
+    let img = view(total);
     crate::output::write_exr(&dir.join("total.exr"), &img, &meta.bounce("total"))?;
     crate::output::write_png(&dir.join("preview.png"), &img, 1.0)?;
     Ok(true)

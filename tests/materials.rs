@@ -111,8 +111,10 @@ fn render_one_spp(
     )
 }
 
-/// The operator commands refuse a non-diffuse material and an environment
-/// with exit 2, naming the field and saying that only `render` supports it.
+/// The operator commands refuse an environment, and crosscheck a non-diffuse
+/// material, with exit 2, naming the field and saying that `render`
+/// supports it; `solve` carries the non-diffuse material on the directional
+/// operator (docs/directional.md).
 #[test]
 fn operator_commands_refuse_what_the_operator_cannot_represent() {
     let dir = temp_dir();
@@ -133,6 +135,15 @@ fn operator_commands_refuse_what_the_operator_cannot_represent() {
         let path = dir.path().join(format!("s{k}.toml"));
         std::fs::write(&path, text).unwrap();
         for cmd in ["solve", "crosscheck"] {
+            if k == 0 && cmd == "solve" {
+                let r = neumann_in(
+                    dir.path(),
+                    &[cmd, path.to_str().unwrap(), "--patches", "4"],
+                    &[],
+                );
+                assert_eq!(r.code, Some(0), "solve gold: {}", r.stderr);
+                continue;
+            }
             let r = neumann_in(
                 dir.path(),
                 &[cmd, path.to_str().unwrap(), "--patches", "4"],
