@@ -3,7 +3,7 @@
 # notebook top to bottom (nbclient, kernel python3, 300 s per cell).
 # Fails (non-zero exit) when an experiment or a notebook fails.
 #
-#   notebooks/run_notebooks.sh                 # install, run e01..e09 --quick, execute
+#   notebooks/run_notebooks.sh                 # install, run e01..e10 --quick, execute
 #   SKIP_EXPERIMENTS=1 notebooks/run_notebooks.sh   # only execute, on the results there are
 #   SKIP_INSTALL=1 ...                              # do not pip install
 #
@@ -22,7 +22,7 @@ fi
 
 if [[ -z "${SKIP_EXPERIMENTS:-}" ]]; then
     for name in e01_bounce_decomposition e02_neumann_convergence e03_speed_vs_accuracy \
-        e04_stability e05_mesh_refinement e06_direct_lighting_strategies e07_spp_convergence e09_materials; do
+        e04_stability e05_mesh_refinement e06_direct_lighting_strategies e07_spp_convergence e09_materials e10_directional; do
         echo "== cargo run --release --example $name -- --quick"
         cargo run --release --quiet --example "$name" -- --quick
     done

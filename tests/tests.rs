@@ -44,7 +44,8 @@
 //!   front (e03), acne, refusals and the point-light zero (e04), bounces 0–1
 //!   passing and k ≥ 2 shrinking under refinement (e05), MIS/light against
 //!   BRDF sampling (e06), RMSE ∝ N^(−1/2) (e07), mirror and glass light
-//!   arriving at higher bounces than diffuse light (e09).
+//!   arriving at higher bounces than diffuse light (e09), the directional
+//!   operator's bounce 0 exact and its per-bounce errors charted (e10).
 
 #[macro_use]
 mod common;
@@ -64,6 +65,7 @@ mod experiments_e07;
 #[cfg(feature = "faults")]
 mod experiments_e08;
 mod experiments_e09;
+mod experiments_e10;
 mod form_factors;
 mod furnace;
 mod invariants;
