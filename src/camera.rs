@@ -122,36 +122,9 @@ pub fn view_patch_values(
     values: &[Rgb],
     sub: u32,
 ) -> Image {
-    let accel = scene_accel(scene);
-    let gen = RayGen::new(cam);
-    let (w, h) = (cam.resolution[0], cam.resolution[1]);
-    let mut img = Image::new(w, h);
-    let sub = sub.max(1);
-    img.data.par_iter_mut().enumerate().for_each(|(k, px)| {
-        let (x, y) = ((k as u32 % w) as f64, (k as u32 / w) as f64);
-        let mut acc = [0.0f64; 3];
-        for j in 0..sub {
-            for i in 0..sub {
-                let (o, d) = gen.ray(
-                    x + (i as f64 + 0.5) / sub as f64,
-                    y + (j as f64 + 0.5) / sub as f64,
-                );
-                if let Some(p) = patch_along(&accel, patches, o, d) {
-                    let v = values[p.0 as usize];
-                    for c in 0..CHANNELS {
-                        acc[c] += v[c];
-                    }
-                }
-            }
-        }
-        let n = (sub * sub) as f64;
-        *px = [
-            (acc[0] / n) as f32,
-            (acc[1] / n) as f32,
-            (acc[2] / n) as f32,
-        ];
-    });
-    img
+    view_by(scene, cam, sub, |accel, o, d| {
+        patch_along(accel, patches, o, d).map(|p| values[p.0 as usize])
+    })
 }
 
 /// Camera view of per-cell values of the directional operator
@@ -167,18 +140,10 @@ pub fn view_cell_values(
     values: &[Rgb],
     sub: u32,
 ) -> Image {
-    let accel = scene_accel(scene);
-    let gen = RayGen::new(cam);
-    let (w, h) = (cam.resolution[0], cam.resolution[1]);
-    let mut img = Image::new(w, h);
-    let sub = sub.max(1);
-    let look = |mut o: DVec3, mut d: DVec3| -> Rgb {
+    view_by(scene, cam, sub, |accel, mut o, mut d| {
         let (mut weight, mut exclude) = (Rgb::ONE, u32::MAX);
         for _ in 0..8 {
-            let Some(hit) = accel.closest_hit(o.as_vec3a(), d.as_vec3a(), f32::INFINITY, exclude)
-            else {
-                return Rgb::ZERO;
-            };
+            let hit = accel.closest_hit(o.as_vec3a(), d.as_vec3a(), f32::INFINITY, exclude)?;
             let p = patches
                 .locate(SurfaceId(hit.id), hit.s as f64, hit.t_param as f64)
                 .0 as usize;
@@ -190,29 +155,48 @@ pub fn view_cell_values(
                     d -= 2.0 * d.dot(n) * n;
                     exclude = hit.id;
                 }
-                _ => {
-                    return layout
-                        .cell_towards(p, -d)
-                        .map_or(Rgb::ZERO, |c| values[c] * weight);
-                }
+                _ => return layout.cell_towards(p, -d).map(|c| values[c] * weight),
             }
         }
-        Rgb::ZERO
-    };
+        None
+    })
+}
+
+/// The box-filtered camera view of `look` (the value seen along a ray, or
+/// nothing): `sub × sub` stratified positions per pixel, cell centres.
+fn view_by(
+    scene: &Scene,
+    cam: &Camera,
+    sub: u32,
+    look: impl Fn(&Accel, DVec3, DVec3) -> Option<Rgb> + Sync,
+) -> Image {
+    let accel = scene_accel(scene);
+    let gen = RayGen::new(cam);
+    let (w, h) = (cam.resolution[0], cam.resolution[1]);
+    let mut img = Image::new(w, h);
+    let sub = sub.max(1);
     img.data.par_iter_mut().enumerate().for_each(|(k, px)| {
         let (x, y) = ((k as u32 % w) as f64, (k as u32 / w) as f64);
-        let mut acc = Rgb::ZERO;
+        let mut acc = [0.0f64; 3];
         for j in 0..sub {
             for i in 0..sub {
                 let (o, d) = gen.ray(
                     x + (i as f64 + 0.5) / sub as f64,
                     y + (j as f64 + 0.5) / sub as f64,
                 );
-                acc += look(o, d);
+                if let Some(v) = look(&accel, o, d) {
+                    for c in 0..CHANNELS {
+                        acc[c] += v[c];
+                    }
+                }
             }
         }
-        let a = acc * (1.0 / (sub * sub) as f64);
-        *px = [a[0] as f32, a[1] as f32, a[2] as f32];
+        let n = (sub * sub) as f64;
+        *px = [
+            (acc[0] / n) as f32,
+            (acc[1] / n) as f32,
+            (acc[2] / n) as f32,
+        ];
     });
     img
 }

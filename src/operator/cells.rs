@@ -268,7 +268,7 @@ mod tests {
         });
         let (bins, q) = (
             Bins {
-                n: 4,
+                n: 8,
                 two_sided: true,
             },
             4,
