@@ -122,6 +122,54 @@ pub fn view_patch_values(
     values: &[Rgb],
     sub: u32,
 ) -> Image {
+    view_by(scene, cam, sub, |accel, o, d| {
+        patch_along(accel, patches, o, d).map(|p| values[p.0 as usize])
+    })
+}
+
+/// Camera view of per-cell values of the directional operator
+/// (docs/directional.md (D9)): each sample shows the cell of the patch hit
+/// that holds the direction back to the eye; a mirror patch reflects the
+/// ray (times its Fresnel reflectance, at most 8 times) and shows what the
+/// reflected ray meets. Deterministic, like [`view_patch_values`].
+pub fn view_cell_values(
+    scene: &Scene,
+    cam: &Camera,
+    patches: &PatchSet,
+    layout: &crate::operator::directional::CellLayout,
+    values: &[Rgb],
+    sub: u32,
+) -> Image {
+    view_by(scene, cam, sub, |accel, mut o, mut d| {
+        let (mut weight, mut exclude) = (Rgb::ONE, u32::MAX);
+        for _ in 0..8 {
+            let hit = accel.closest_hit(o.as_vec3a(), d.as_vec3a(), f32::INFINITY, exclude)?;
+            let p = patches
+                .locate(SurfaceId(hit.id), hit.s as f64, hit.t_param as f64)
+                .0 as usize;
+            let n = patches.patches[p].normal;
+            match &scene.material_of(SurfaceId(hit.id)).bsdf {
+                Some(crate::bsdf::Bsdf::Conductor(c)) if hit.front => {
+                    weight *= c.reflectance(-d.dot(n));
+                    o += d * hit.t as f64;
+                    d -= 2.0 * d.dot(n) * n;
+                    exclude = hit.id;
+                }
+                _ => return layout.cell_towards(p, -d).map(|c| values[c] * weight),
+            }
+        }
+        None
+    })
+}
+
+/// The box-filtered camera view of `look` (the value seen along a ray, or
+/// nothing): `sub × sub` stratified positions per pixel, cell centres.
+fn view_by(
+    scene: &Scene,
+    cam: &Camera,
+    sub: u32,
+    look: impl Fn(&Accel, DVec3, DVec3) -> Option<Rgb> + Sync,
+) -> Image {
     let accel = scene_accel(scene);
     let gen = RayGen::new(cam);
     let (w, h) = (cam.resolution[0], cam.resolution[1]);
@@ -136,8 +184,7 @@ pub fn view_patch_values(
                     x + (i as f64 + 0.5) / sub as f64,
                     y + (j as f64 + 0.5) / sub as f64,
                 );
-                if let Some(p) = patch_along(&accel, patches, o, d) {
-                    let v = values[p.0 as usize];
+                if let Some(v) = look(&accel, o, d) {
                     for c in 0..CHANNELS {
                         acc[c] += v[c];
                     }

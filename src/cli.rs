@@ -12,7 +12,9 @@ use neumann::output::{
 };
 use neumann::patches::Discretisation;
 use neumann::report::write_camera_views;
-use neumann::run::{parse_key_value, prepare, run_solve, surface_limit, SolveRequest, SolveRun};
+use neumann::run::{
+    parse_key_value, prepare_directional, run_solve, surface_limit, SolveRequest, SolveRun,
+};
 use neumann::scene::{load_scene_within, Scene};
 use neumann::solve::{SolveConfig, Solver};
 use neumann::trace::{DirectStrategy, Mode, TraceConfig};
@@ -248,6 +250,10 @@ pub struct Common {
     /// --visibility-rays; at most 64; given, it holds at any patch count].
     #[arg(long)]
     pub exact_occluders: Option<usize>,
+    /// Direction bins per hemisphere M (a square n², e.g. 16, 25, 64) for every glossy,
+    /// plastic or glass material [default: per material, docs/directional.md (D2)].
+    #[arg(long)]
+    pub bins: Option<usize>,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -307,12 +313,14 @@ impl Common {
     }
 
     fn operator_config_with(&self, default_rays: usize) -> Result<OperatorConfig> {
-        neumann::run::operator_config(
+        let mut cfg = neumann::run::operator_config(
             self.seed,
             self.visibility_rays,
             self.exact_occluders,
             default_rays,
-        )
+        )?;
+        cfg.directional.bins = self.bins;
+        Ok(cfg)
     }
 }
 
@@ -414,6 +422,7 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         seed: a.common.seed,
         visibility_rays: a.common.visibility_rays,
         exact_occluders: a.common.exact_occluders,
+        bins: a.common.bins,
         solve: SolveConfig {
             solver,
             bounces: a.bounces,
@@ -471,14 +480,7 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         write_json(&dir.join("solve.json"), &json)?;
         let meta = ExrMeta::operator(&scene, &op_cfg, solver, cfg.bounces)
             .with("patches", prep.patches.len());
-        if !write_camera_views(
-            &scene,
-            &prep.patches,
-            &report.bounces,
-            &report.total,
-            dir,
-            &meta,
-        )? {
+        if !write_camera_views(&scene, &prep, &report.bounces, &report.total, dir, &meta)? {
             eprintln!("note: {} has no [camera]; no images written", scene.source);
         }
         write_json(
@@ -501,7 +503,7 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
     let out = OutputDir::check("--out", &a.out, owned::operator)?;
     let scene = a.common.load_for(Some(Solver::Neumann))?;
     let op_cfg = a.common.operator_config()?;
-    let prep = prepare(
+    let prep = prepare_directional(
         &scene,
         a.common.discretisation(1000)?,
         &op_cfg,
@@ -520,7 +522,7 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
     timings.insert("form_factors".to_string(), prep.t_form_factors);
     write_json(
         &dir.join("run.json"),
-        &serde_json::json!({ "run": RunRecord::current(timings.clone()), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len() }),
+        &serde_json::json!({ "run": RunRecord::current(timings.clone()), "operator_config": op_cfg, "assembly": prep.stats, "patches": prep.patches.len(), "cells": prep.op.len(), "backend": prep.op.backend() }),
     )?;
     staged.commit()?;
     let (row_min, row_max) = prep.op.row_sum_range();

@@ -26,6 +26,10 @@
 //!   too many surfaces, rows of T above 1, the messages, a closed stdout;
 //! - `loader_fuzz`: random and mutated scene files through the loader (a
 //!   clean result or error, never a panic or a hang);
+//! - `directional`: the directional operator over (patch, bin) cells: a
+//!   diffuse scene builds today's operator bit for bit, the mirror-image
+//!   closed form of bounce 2, reciprocity and energy balance, every solver
+//!   agreeing on the glossy Cornell box;
 //! - `environment`: the sky in the tracer (ρL under a constant sky, a
 //!   closed scene ignores it, the importance-sampled map against BRDF
 //!   sampling);
@@ -51,13 +55,15 @@
 //!   front (e03), acne, refusals and the point-light zero (e04), bounces 0–1
 //!   passing and k ≥ 2 shrinking under refinement (e05), MIS/light against
 //!   BRDF sampling (e06), RMSE ∝ N^(−1/2) (e07), mirror and glass light
-//!   arriving at higher bounces than diffuse light (e09).
+//!   arriving at higher bounces than diffuse light (e09), the directional
+//!   operator's bounce 0 exact and its per-bounce errors charted (e10).
 
 #[macro_use]
 mod common;
 
 mod bad_input;
 mod cli;
+mod directional;
 mod environment;
 mod exact_visibility;
 mod experiments_e01;
@@ -70,6 +76,7 @@ mod experiments_e07;
 #[cfg(feature = "faults")]
 mod experiments_e08;
 mod experiments_e09;
+mod experiments_e10;
 mod export;
 mod form_factors;
 mod furnace;

@@ -598,6 +598,7 @@ pub fn solve(
         seed,
         visibility_rays,
         exact_occluders,
+        bins: None,
         solve: SolveConfig {
             solver: py_result(solver.parse())?,
             bounces,
