@@ -233,7 +233,6 @@ pub fn assemble_transport(
         patches,
         cfg,
         pools: surface_pools(scene, &occ),
-        ns: scene.surfaces.len(),
         polys: patches
             .patches
             .iter()
@@ -281,30 +280,27 @@ pub fn assemble_transport(
     (TransportMatrix { n, data }, stats)
 }
 
-/// Candidate occluders per pair of surfaces (the whole surfaces: a
-/// superset of every patch pair's candidates), `ns × ns` row-major.
+/// Candidate occluders per surface: the surfaces with a corner strictly in
+/// front of its plane (a polygon wholly behind it cannot cut a segment
+/// leaving it). Each patch pair's candidates are drawn from the shorter of
+/// its two surfaces' pools: a superset, in ascending order, of what
+/// `candidates` keeps, so the pair's list is the same as from all surfaces.
+/// Per surface rather than per pair of surfaces: O(ns²) time and O(ns·pool)
+/// memory, where pairs cost O(ns³) and ns² lists (1.5 GB and most of the
+/// time for a 2200-triangle mesh, README "Meshes").
 fn surface_pools(scene: &Scene, occ: &[Occluder]) -> Vec<Vec<u32>> {
-    let ns = scene.surfaces.len();
-    let mut pools: Vec<Vec<u32>> = vec![Vec::new(); ns * ns];
-    let all: Vec<u32> = (0..ns as u32).collect();
     let corners: Vec<Vec<glam::DVec3>> = scene.surfaces.iter().map(|s| s.shape.corners()).collect();
-    for a in 0..ns {
-        for b in a..ns {
-            let mut out = Vec::new();
-            candidates(
-                occ,
-                &all,
-                &corners[a],
-                a as u32,
-                &corners[b],
-                b as u32,
-                &mut out,
-            );
-            pools[a * ns + b] = out.clone();
-            pools[b * ns + a] = out;
-        }
-    }
-    pools
+    (0..occ.len())
+        .into_par_iter()
+        .map(|a| {
+            let (n, c) = (occ[a].normal, occ[a].offset);
+            (0..occ.len() as u32)
+                .filter(|&s| {
+                    s as usize != a && corners[s as usize].iter().any(|p| n.dot(*p) - c > 0.0)
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// G = A F stored in the upper triangle → both triangles of T:
@@ -341,7 +337,6 @@ struct PairIntegrator<'a> {
     cfg: &'a OperatorConfig,
     occ: Vec<Occluder>,
     pools: Vec<Vec<u32>>,
-    ns: usize,
     polys: Vec<Polygon>,
     exact_max: usize,
 }
@@ -364,7 +359,8 @@ impl PairIntegrator<'_> {
         }
         c.facing += 1;
         let (sa, sb) = (pi.surface.0, pj.surface.0);
-        let pool = &self.pools[sa as usize * self.ns + sb as usize];
+        let (pa, pb) = (&self.pools[sa as usize], &self.pools[sb as usize]);
+        let pool = if pa.len() <= pb.len() { pa } else { pb };
         if pool.is_empty() {
             return g;
         }
