@@ -25,6 +25,10 @@
 //! - `materials`: non-diffuse BSDFs in the tracer (a mirror furnace sees
 //!   Le at every bounce; glass creates no energy) and the operator
 //!   commands refusing them;
+//! - `mesh`: `[[mesh]]` OBJ scenes: the Cornell box as OBJ triangles gives
+//!   the built-in's per-wall solution and passes the cross-check, the
+//!   furnished room runs through solve, render and crosscheck, coincident
+//!   mesh faces are found, bad meshes are refused naming file and face;
 //! - `cli`: CONTRACT.md's JSON, Matrix Market, CSV and EXR outputs,
 //!   determinism, and the main job;
 //! - `verdict`: the cross-check's calibration on coloured scenes (Cornell,
@@ -63,6 +67,7 @@ mod form_factors;
 mod furnace;
 mod invariants;
 mod materials;
+mod mesh;
 mod refusals;
 mod solvers;
 mod spectral;

@@ -14,6 +14,11 @@ use glam::DVec3;
 use std::path::Path;
 use toml::{Table, Value};
 
+// A child of the reader, so that `[[mesh]]` walks its tables with the
+// reader's own helpers; the file lives beside this one.
+#[path = "mesh.rs"]
+pub mod mesh;
+
 /// Reads and checks a scene file (not yet [`Scene::validate`]d).
 pub fn read_scene_file(path: &Path) -> Result<Scene> {
     let text = std::fs::read_to_string(path).map_err(|e| {
@@ -58,11 +63,12 @@ fn syntax_message(text: &str, e: &toml::de::Error) -> String {
     }
 }
 
-const TOP_KEYS: [&str; 7] = [
+const TOP_KEYS: [&str; 8] = [
     "materials",
     "quad",
     "triangle",
     "box",
+    "mesh",
     "camera",
     "point_light",
     "environment",
@@ -118,10 +124,11 @@ impl Reader<'_> {
         let mut surfaces = self.quads(t, &materials)?;
         surfaces.extend(self.triangles(t, &materials)?);
         surfaces.extend(self.boxes(t, &materials)?);
+        surfaces.extend(self.meshes(t, &materials, surfaces.len())?);
         if surfaces.is_empty() {
             return Err(self.err(
                 "(file)",
-                "the scene has no surfaces; add at least one [[quad]], [[triangle]] or [[box]]",
+                "the scene has no surfaces; add at least one [[quad]], [[triangle]], [[box]] or [[mesh]]",
             ));
         }
         Ok(Scene {
@@ -428,6 +435,16 @@ impl Reader<'_> {
             .ok_or_else(|| self.err(&field, "missing; name one of the [materials.NAME] sections"))?
             .as_str()
             .ok_or_else(|| self.err(&field, "must be a string naming a material"))?;
+        self.material_named(name, &field, materials)
+    }
+
+    /// The material called `name`; `field` is where the name was given.
+    fn material_named(
+        &self,
+        name: &str,
+        field: &str,
+        materials: &[Material],
+    ) -> Result<MaterialId> {
         match materials.iter().position(|m| m.name == name) {
             Some(i) => Ok(MaterialId(i as u32)),
             None => {

@@ -10,6 +10,7 @@
 pub mod builtin;
 pub mod coincident;
 pub mod file;
+pub use file::mesh;
 
 use crate::error::{Error, Result};
 use crate::radiance::Rgb;
@@ -197,8 +198,8 @@ impl Scene {
         };
         if self.surfaces.is_empty() {
             return Err(err(
-                "quad/triangle/box".into(),
-                "the scene has no surfaces; add at least one [[quad]], [[triangle]] or [[box]]"
+                "quad/triangle/box/mesh".into(),
+                "the scene has no surfaces; add at least one [[quad]], [[triangle]], [[box]] or [[mesh]]"
                     .into(),
             ));
         }

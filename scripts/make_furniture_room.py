@@ -1,0 +1,250 @@
+#!/usr/bin/env python3
+"""Writes scenes/furniture_room/room.obj: a closed room with a table, four
+chairs, a bookshelf with books, a sofa, a round rug, a floor lamp and a
+ceiling light panel — the project's own small OBJ test scene
+(scenes/furniture_room.toml; README "Meshes").
+
+Procedural and seeded, so the file is reproducible byte for byte. Boxes
+are written as quads, round things as n-gons (the loader fans both into
+triangles); every face is counter-clockwise seen from its front, the side
+that reflects (walls face into the room, furniture faces out). Faces
+resting on the floor, a shelf or the table are left out (no ray reaches
+them), and objects keep 2 mm gaps, so no two faces are coincident.
+
+Groups (`g`) name the pieces, `usemtl` names the finishes; the scene file
+maps the usemtl names to its materials.
+
+Standard library only. Usage: python3 scripts/make_furniture_room.py [OUT]
+"""
+
+import math
+import os
+import random
+import sys
+
+# The room: x in [-W, W], y in [0, H], z in [-D, D] (metres).
+W, H, D = 2.0, 2.5, 2.5
+
+
+class Obj:
+    def __init__(self):
+        self.lines = []
+        self.nv = 0
+        self.faces = 0
+        self.triangles = 0
+        self.group = None
+        self.mtl = None
+
+    def use(self, group, mtl):
+        if group != self.group:
+            self.lines.append(f"g {group}")
+            self.group = group
+        if mtl != self.mtl:
+            self.lines.append(f"usemtl {mtl}")
+            self.mtl = mtl
+
+    def face(self, pts):
+        """A convex planar polygon, counter-clockwise seen from its front."""
+        for p in pts:
+            self.lines.append("v %.6f %.6f %.6f" % p)
+        idx = " ".join(str(self.nv + 1 + k) for k in range(len(pts)))
+        self.lines.append(f"f {idx}")
+        self.nv += len(pts)
+        self.faces += 1
+        self.triangles += len(pts) - 2
+
+
+def add(a, b):
+    return tuple(x + y for x, y in zip(a, b))
+
+
+def scale(a, s):
+    return tuple(x * s for x in a)
+
+
+def rot_y(p, c, deg):
+    """p rotated by `deg` about the vertical axis through c."""
+    t = math.radians(deg)
+    x, z = p[0] - c[0], p[2] - c[2]
+    return (c[0] + math.cos(t) * x + math.sin(t) * z, p[1], c[2] - math.sin(t) * x + math.cos(t) * z)
+
+
+def quad(o, u, v):
+    """Corners o, o+u, o+u+v, o+v: front u × v."""
+    return [o, add(o, u), add(add(o, u), v), add(o, v)]
+
+
+def box(obj, lo, hi, skip=(), turn=None):
+    """An axis-aligned box [lo, hi] with outward faces, optionally turned
+    about the vertical axis (`turn` = (centre, degrees)); faces named in
+    `skip` (bottom, top, ...) are left out."""
+    (x0, y0, z0), (x1, y1, z1) = lo, hi
+    dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
+    faces = {
+        "front": quad((x0, y0, z1), (dx, 0, 0), (0, dy, 0)),
+        "back": quad((x1, y0, z0), (-dx, 0, 0), (0, dy, 0)),
+        "right": quad((x1, y0, z1), (0, 0, -dz), (0, dy, 0)),
+        "left": quad((x0, y0, z0), (0, 0, dz), (0, dy, 0)),
+        "top": quad((x0, y1, z1), (dx, 0, 0), (0, 0, -dz)),
+        "bottom": quad((x0, y0, z0), (dx, 0, 0), (0, 0, dz)),
+    }
+    for name, pts in faces.items():
+        if name in skip:
+            continue
+        if turn:
+            pts = [rot_y(p, *turn) for p in pts]
+        obj.face(pts)
+
+
+def cylinder(obj, c, r, y0, y1, n, top=True, bottom=False, r_top=None):
+    """A vertical (truncated) cone: side quads, n-gon caps."""
+    r_top = r if r_top is None else r_top
+    ring = lambda y, rr: [(c[0] + rr * math.cos(2 * math.pi * k / n), y, c[2] - rr * math.sin(2 * math.pi * k / n)) for k in range(n)]
+    lo, hi = ring(y0, r), ring(y1, r_top)
+    for k in range(n):
+        j = (k + 1) % n
+        obj.face([lo[k], lo[j], hi[j], hi[k]])
+    if top:
+        obj.face(hi)
+    if bottom:
+        obj.face(lo[::-1])
+
+
+def room(obj):
+    obj.use("walls", "wall")
+    # Inward faces (front = into the room).
+    obj.face(quad((-W, 0, -D), (0, 0, 2 * D), (0, H, 0)))  # left wall, faces +x
+    obj.face(quad((W, 0, D), (0, 0, -2 * D), (0, H, 0)))  # right wall, faces -x
+    obj.face(quad((W, 0, -D), (-2 * W, 0, 0), (0, H, 0)))  # back wall, faces +z
+    obj.face(quad((-W, 0, D), (2 * W, 0, 0), (0, H, 0)))  # front wall, faces -z
+    obj.use("ceiling", "wall")
+    obj.face(quad((-W, H, -D), (2 * W, 0, 0), (0, 0, 2 * D)))  # faces -y
+    obj.use("floor", "floor")
+    obj.face(quad((-W, 0, D), (2 * W, 0, 0), (0, 0, -2 * D)))  # faces +y
+    # The light panel, 1 cm below the ceiling, facing down.
+    obj.use("light_panel", "lamp")
+    obj.face(quad((-0.5, H - 0.01, -0.6), (1.0, 0, 0), (0, 0, 0.8)))
+    obj.use("light_frame", "metal")
+    box(obj, (-0.53, H - 0.008, -0.63), (0.53, H - 0.002, 0.23), skip=("top",))
+
+
+def table(obj, cx, cz):
+    obj.use("table", "wood")
+    top_y, thick, hw, hd, leg = 0.74, 0.04, 0.7, 0.45, 0.05
+    box(obj, (cx - hw, top_y - thick, cz - hd), (cx + hw, top_y, cz + hd))
+    for sx in (-1, 1):
+        for sz in (-1, 1):
+            x = cx + sx * (hw - 0.08)
+            z = cz + sz * (hd - 0.08)
+            box(obj, (x - leg / 2, 0, z - leg / 2), (x + leg / 2, top_y - thick - 0.002, z + leg / 2), skip=("bottom",))
+    # A bowl (cone) standing on the table.
+    obj.use("bowl", "fabric_blue")
+    cylinder(obj, (cx + 0.25, 0, cz - 0.05), 0.07, top_y + 0.002, top_y + 0.09, 24, top=True, r_top=0.13)
+
+
+def chair(obj, name, c, deg):
+    obj.use(name, "fabric_red")
+    seat_y, hs, leg = 0.45, 0.21, 0.04
+    turn = (c, deg)
+    box(obj, (c[0] - hs, seat_y - 0.05, c[2] - hs), (c[0] + hs, seat_y, c[2] + hs), turn=turn)
+    obj.use(name, "wood")
+    for sx in (-1, 1):
+        for sz in (-1, 1):
+            x, z = c[0] + sx * (hs - 0.04), c[2] + sz * (hs - 0.04)
+            box(obj, (x - leg / 2, 0, z - leg / 2), (x + leg / 2, seat_y - 0.052, z + leg / 2), skip=("bottom",), turn=turn)
+    # The back: two posts and four slats, on the chair's -z side.
+    z0 = c[2] - hs
+    for sx in (-1, 1):
+        x = c[0] + sx * (hs - 0.02)
+        box(obj, (x - 0.02, seat_y + 0.002, z0), (x + 0.02, seat_y + 0.45, z0 + 0.04), turn=turn)
+    for k in range(4):
+        y = seat_y + 0.08 + 0.09 * k
+        box(obj, (c[0] - hs + 0.042, y, z0 + 0.01), (c[0] + hs - 0.042, y + 0.04, z0 + 0.03), turn=turn)
+
+
+def shelf(obj, rng):
+    # Against the back wall (z = -D), 5 cm off it.
+    x0, x1, z0, z1, top = -1.9, -0.7, -D + 0.05, -D + 0.40, 1.9
+    obj.use("shelf", "wood")
+    for x in (x0, x1 - 0.03):
+        box(obj, (x, 0, z0), (x + 0.03, top, z1), skip=("bottom",))
+    box(obj, (x0 + 0.032, 0.002, z0 - 0.01), (x1 - 0.032, top, z0 - 0.002), skip=("bottom",))  # back panel
+    boards = [0.05, 0.45, 0.85, 1.25, 1.65]
+    for y in boards:
+        box(obj, (x0 + 0.032, y, z0), (x1 - 0.032, y + 0.025, z1))
+    # Books on the four lower boards.
+    colours = ["fabric_red", "fabric_blue", "paper", "fabric_green"]
+    for b, y in enumerate(boards[:4]):
+        x = x0 + 0.04
+        k = 0
+        while True:
+            w = rng.uniform(0.025, 0.05)
+            h = rng.uniform(0.2, 0.33)
+            d = rng.uniform(0.2, 0.3)
+            if x + w > x1 - 0.05:
+                break
+            obj.use(f"books_{b + 1}", colours[(b + k) % 4])
+            box(obj, (x, y + 0.027, z1 - d), (x + w, y + 0.027 + h, z1 - 0.01), skip=("bottom",))
+            x += w + 0.004
+            k += 1
+
+
+def sofa(obj):
+    # Along the right wall, facing -x.
+    x0, x1, z0, z1 = 1.05, 1.9, -1.2, 1.2
+    obj.use("sofa", "fabric_green")
+    box(obj, (x0, 0.0, z0), (x1, 0.42, z1), skip=("bottom",))  # base
+    box(obj, (x1 - 0.22, 0.422, z0), (x1, 0.85, z1))  # back
+    for z in (z0, z1 - 0.2):
+        box(obj, (x0, 0.422, z), (x1 - 0.222, 0.62, z + 0.2))  # arms
+    for k in range(3):
+        za = z0 + 0.202 + k * 0.666
+        box(obj, (x0 + 0.02, 0.422, za), (x1 - 0.224, 0.52, za + 0.662))  # cushions
+
+
+def rug(obj):
+    obj.use("rug", "fabric_blue")
+    cylinder(obj, (0.2, 0, 0.4), 1.1, 0.0, 0.008, 48, top=True)
+
+
+def lamp(obj):
+    c = (-1.5, 0, 1.6)
+    obj.use("floor_lamp", "metal")
+    cylinder(obj, c, 0.16, 0.0, 0.03, 24, top=True)  # foot
+    cylinder(obj, c, 0.015, 0.032, 1.45, 12, top=False)  # pole
+    obj.use("floor_lamp", "paper")
+    cylinder(obj, c, 0.22, 1.45, 1.75, 24, top=True, r_top=0.13)  # shade
+
+
+def build(seed=14):
+    rng = random.Random(seed)
+    obj = Obj()
+    room(obj)
+    table(obj, 0.0, 0.2)
+    for k, (c, deg) in enumerate(
+        [((-0.45, 0, -0.45), 0.0), ((0.45, 0, -0.45), 6.0), ((-0.45, 0, 0.85), 180.0), ((0.45, 0, 0.85), 172.0)]
+    ):
+        chair(obj, f"chair_{k + 1}", c, deg)
+    shelf(obj, rng)
+    sofa(obj)
+    rug(obj)
+    lamp(obj)
+    return obj
+
+
+def write(path):
+    obj = build()
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    head = [
+        "# A furnished room for neumann's mesh support (README \"Meshes\").",
+        "# Written by scripts/make_furniture_room.py (seed 14); do not edit by hand.",
+        f"# {obj.faces} faces, {obj.triangles} triangles once fanned.",
+    ]
+    with open(path, "w") as f:
+        f.write("\n".join(head + obj.lines) + "\n")
+    print(f"{path}: {obj.faces} faces, {obj.triangles} triangles")
+
+
+if __name__ == "__main__":
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    write(sys.argv[1] if len(sys.argv) > 1 else os.path.join(root, "scenes", "furniture_room", "room.obj"))

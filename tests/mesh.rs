@@ -1,0 +1,452 @@
+//! `[[mesh]]` scenes (OBJ files, docs/contract.md "Meshes"): the Cornell box
+//! written as OBJ triangles gives the built-in's solution, both shipped
+//! mesh scenes run through the commands, coincident mesh faces are found,
+//! and every bad mesh is refused with exit 2 naming the file, the face and
+//! the fix.
+
+use crate::common::{neumann_in, read_json, temp_dir, Run};
+use neumann::operator::OperatorConfig;
+use neumann::patches::Discretisation;
+use neumann::radiance::Rgb;
+use neumann::run::{prepare, solve_prepared};
+use neumann::scene::{load_scene, Scene};
+use neumann::solve::{solve_with_direct, SolveConfig, Solver};
+use neumann::verify::calibrate::{crosscheck_prepared, CrossCheckConfig};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+fn scene_path(name: &str) -> String {
+    format!("{}/scenes/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The built-in surface a surface stands for: the built-in's own name, or
+/// the OBJ group of a mesh triangle (`white/floor/f1` → `floor`).
+fn wall_of(surface: &str) -> String {
+    surface.split('/').nth(1).unwrap_or(surface).to_string()
+}
+
+/// Per built-in surface (area, area average of bounce 1, of the total),
+/// and the patch count.
+fn wall_averages(scene: &Scene, h: f64) -> (BTreeMap<String, (f64, Rgb, Rgb)>, usize) {
+    // Bounce 1 comes from the pairs with an emitting patch alone: 64× the
+    // default shadow segments there (4096) make its visibility noise far
+    // smaller than the 1e-3 compared, at a small cost (few light patches).
+    let mut cfg = OperatorConfig::default();
+    cfg.visibility.emitter_boost = 64;
+    let prep =
+        prepare(scene, Discretisation::Size(h), &cfg, Solver::Neumann, false).expect("prepare");
+    let r = solve_with_direct(
+        &prep.op,
+        &prep.le,
+        &prep.direct,
+        &prep.spectral_radius,
+        &SolveConfig::default(),
+    )
+    .expect("solve");
+    let per_patch = prep.patches.patches.iter().enumerate().map(|(i, p)| {
+        let wall = wall_of(&scene.surfaces[p.surface.0 as usize].name);
+        (wall, (p.area, r.bounces[1][i], r.total[i]))
+    });
+    (average_by(per_patch, |w| w.to_string()), prep.patches.len())
+}
+
+/// What the issue's 1% on totals is asked of: the five walls and the light
+/// as they are, each box as a whole (`small_box_left` → `small_box`).
+fn wall_or_box(surface: &str) -> String {
+    for b in ["small_box", "large_box"] {
+        if surface.starts_with(b) {
+            return b.to_string();
+        }
+    }
+    surface.to_string()
+}
+
+/// Area averages of (area, bounce 1, total) items grouped by `key`.
+fn average_by(
+    items: impl IntoIterator<Item = (String, (f64, Rgb, Rgb))>,
+    key: impl Fn(&str) -> String,
+) -> BTreeMap<String, (f64, Rgb, Rgb)> {
+    let mut out: BTreeMap<String, (f64, Rgb, Rgb)> = BTreeMap::new();
+    for (s, (a, b1, t)) in items {
+        let e = out.entry(key(&s)).or_insert((0.0, Rgb::ZERO, Rgb::ZERO));
+        e.0 += a;
+        e.1 += b1 * a;
+        e.2 += t * a;
+    }
+    for e in out.values_mut() {
+        e.1 *= 1.0 / e.0;
+        e.2 *= 1.0 / e.0;
+    }
+    out
+}
+
+#[test]
+fn mesh_cornell_obj_gives_the_builtin_solution_per_wall() {
+    let obj = load_scene(&scene_path("cornell_obj.toml"), &[], false).expect("cornell_obj");
+    let builtin = load_scene("cornell", &[], false).expect("cornell");
+    assert_eq!(
+        obj.surfaces.len(),
+        2 * builtin.surfaces.len(),
+        "two triangles per quad"
+    );
+    assert!((obj.total_area() - builtin.total_area()).abs() < 1e-12 * builtin.total_area());
+    // Equal patch size: the built-in's quads cut into cells of edge ≤ h,
+    // the OBJ's triangles (half quads) split at midpoints until their legs
+    // are ≤ h, i.e. their longest edge, the diagonal, ≤ h·√2 (--patch-size
+    // is a triangle's longest edge): on the walls the same grid, each cell
+    // cut in two. Measured on 2026-12-16: 1032 and 396 patches, 9 s.
+    let h = 0.25;
+    let (a, na) = wall_averages(&obj, h * std::f64::consts::SQRT_2 * (1.0 + 1e-9));
+    let (b, nb) = wall_averages(&builtin, h);
+    assert_eq!((na, nb), (1032, 396));
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    // Bounce 1 on every surface: its area average is ρ/A · Σᵢ Aᵢ Fᵢ,light Le,
+    // the same integral however the surface is cut, so only quadrature and
+    // visibility sampling differ (measured: at most 3.7e-4; the issue's 1e-3).
+    for (s, (_, b1, _)) in &b {
+        let a1 = a[s].1;
+        for c in 0..3 {
+            if b1[c] == 0.0 {
+                // Seeing no emitter (the light, faces in the boxes' shadow).
+                assert_eq!(a1[c], 0.0, "{s} bounce 1, channel {c}");
+            } else {
+                assert_close!(a1[c], b1[c], rel <= 1e-3, "{s} bounce 1, channel {c}");
+            }
+        }
+    }
+    // The total adds bounces ≥ 2, which differ by the discretisation error:
+    // walls within 0.33%, each box as a whole within 1% (the issue's 1%);
+    // single box faces, 4 built-in patches each, differ by up to 4%
+    // (measured, printed below, not asserted).
+    let (ga, gb) = (
+        average_by(a.clone(), wall_or_box),
+        average_by(b.clone(), wall_or_box),
+    );
+    for (g, (_, _, bt)) in &gb {
+        let at = ga[g].2;
+        for c in 0..3 {
+            eprintln!(
+                "{g:>10} ch{c}: total {:.3e} relative",
+                (at[c] - bt[c]).abs() / bt[c]
+            );
+            assert_close!(at[c], bt[c], rel <= 1e-2, "{g} total, channel {c}");
+        }
+    }
+    for (s, (_, b1, bt)) in &b {
+        let (_, a1, at) = a[s];
+        let rel = |x: f64, y: f64| if y == 0.0 { 0.0 } else { (x - y).abs() / y };
+        let (d1, dt) = (0..3).fold((0.0f64, 0.0f64), |(m1, mt), c| {
+            (m1.max(rel(a1[c], b1[c])), mt.max(rel(at[c], bt[c])))
+        });
+        eprintln!("{s:>18}: bounce 1 {d1:.2e}, total {dt:.2e} (worst channel)");
+    }
+}
+
+/// `neumann ARGS` in `dir`, which must succeed.
+fn ok(dir: &Path, args: &[&str]) -> Run {
+    let r = neumann_in(dir, args, &[]);
+    r.expect_no_panic().expect_code(0);
+    r
+}
+
+#[test]
+fn mesh_cornell_obj_crosscheck_passes() {
+    let dir = temp_dir();
+    let s = scene_path("cornell_obj.toml");
+    let r = ok(
+        dir.path(),
+        &[
+            "crosscheck",
+            &s,
+            "--patches",
+            "200",
+            "--samples",
+            "8000",
+            "--bounces",
+            "4",
+            "--json",
+            "c.json",
+            "--quiet",
+        ],
+    );
+    assert!(r.stdout.contains("verdict: PASS"), "{}", r.stdout);
+    let c = read_json(&dir.path().join("c.json"));
+    assert_eq!(c["outcome"].as_str(), Some("pass"), "{c}");
+}
+
+#[test]
+fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
+    let s = scene_path("furniture_room.toml");
+    let t0 = std::time::Instant::now();
+    let room = load_scene(&s, &[], false).expect("the room loads");
+    let load_s = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
+    let ambiguous = room.ambiguous_surfaces();
+    eprintln!(
+        "furniture room: {} triangles, load {load_s:.3} s, coincident check {:.3} s",
+        room.surfaces.len(),
+        t1.elapsed().as_secs_f64()
+    );
+    assert_eq!(
+        room.surfaces.len(),
+        2200,
+        "scripts/make_furniture_room.py's count"
+    );
+    assert!(ambiguous.is_empty(), "{ambiguous:?}");
+    // One patch per triangle (the fewest), 16 shadow segments per partly
+    // visible pair: T once, for the solve and the cross-check (what the
+    // commands call; README's figures were made by the commands).
+    // 2000 paths per patch make bounces 1 and 2 testable (measured: about
+    // 240 and 1150 needed).
+    let mut cfg = CrossCheckConfig {
+        samples: 2000,
+        bounces: 2,
+        discretisation: Discretisation::Count(1),
+        ..Default::default()
+    };
+    cfg.operator.visibility.rays = 16;
+    let prep = prepare(
+        &room,
+        cfg.discretisation,
+        &cfg.operator,
+        Solver::Neumann,
+        false,
+    )
+    .expect("prepare");
+    assert_eq!(prep.patches.len(), 2200, "one patch per triangle");
+    let (report, _) =
+        solve_prepared(&room, &prep, &SolveConfig::default(), &cfg.operator).expect("solve");
+    assert!(report.converged);
+    // The lamp is the only emitter, and its light reaches every floor patch.
+    let lamp = |i: usize| room.material_of(prep.patches.patches[i].surface).name == "lamp";
+    assert!((0..prep.patches.len()).all(|i| lamp(i) == (prep.le[i][0] > 0.0)));
+    let floor: Vec<usize> = (0..prep.patches.len())
+        .filter(|&i| {
+            room.surfaces[prep.patches.patches[i].surface.0 as usize]
+                .name
+                .starts_with("room/floor/")
+        })
+        .collect();
+    assert_eq!(floor.len(), 2, "the floor is one quad, two triangles");
+    assert!(floor.iter().all(|&i| report.bounces[1][i][0] > 0.0));
+    let check = crosscheck_prepared(&room, &cfg, prep, false);
+    assert!(check.report.pass, "{:#?}", check.report.bounces);
+    // The command line renders it (the tracer needs no operator).
+    let dir = temp_dir();
+    ok(
+        dir.path(),
+        &[
+            "render",
+            &s,
+            "--spp",
+            "1",
+            "--max-bounces",
+            "2",
+            "--patches",
+            "1",
+            "--out",
+            "r",
+            "--quiet",
+        ],
+    );
+    assert!(dir.path().join("r/render.json").exists());
+}
+
+#[test]
+fn mesh_duplicated_faces_are_found_coincident() {
+    // white.obj read twice: each of its 30 triangles lies on its copy
+    // (same side: ambiguous); triangles of one quad share only an edge.
+    let dir = temp_dir();
+    let text = std::fs::read_to_string(scene_path("cornell_obj.toml")).unwrap();
+    let text = text.replace("cornell_obj/", &format!("{}/", scene_path("cornell_obj")));
+    let twice = format!(
+        "{text}\n[[mesh]]\nname = \"copy\"\nfile = \"{}/cornell_obj/white.obj\"\nmaterial = \"white\"\n",
+        scene_path("")
+    );
+    std::fs::write(dir.path().join("twice.toml"), twice).unwrap();
+    let s = load_scene(dir.path().join("twice.toml").to_str().unwrap(), &[], false).unwrap();
+    let amb = s.ambiguous_surfaces();
+    assert_eq!(
+        amb.len(),
+        30,
+        "white.obj's 30 triangles each on its copy: {amb:?}"
+    );
+    for p in &amb {
+        let (a, b) = (
+            &s.surfaces[p.a.0 as usize].name,
+            &s.surfaces[p.b.0 as usize].name,
+        );
+        assert_eq!(
+            a.strip_prefix("white/"),
+            b.strip_prefix("copy/"),
+            "{a} vs {b}"
+        );
+    }
+}
+
+/// A scene with one `[[mesh]]` of `obj` (written as m.obj) and `extra` keys.
+fn solve_mesh(obj: &str, extra: &str, env: &[(&str, &str)]) -> Run {
+    let dir = temp_dir();
+    std::fs::write(dir.path().join("m.obj"), obj).unwrap();
+    let scene = format!("[materials.white]\nalbedo = [0.5, 0.5, 0.5]\n[materials.lamp]\nemission = [1, 1, 1]\n[[mesh]]\nfile = \"m.obj\"\n{extra}\n");
+    std::fs::write(dir.path().join("scene.toml"), scene).unwrap();
+    neumann_in(dir.path(), &["solve", "scene.toml", "--patches", "20"], env)
+}
+
+/// Exit 2, no panic, nothing on stdout, every needle on stderr.
+fn expect_refused(r: &Run, needles: &[&str]) {
+    r.expect_no_panic().expect_code(2).expect_stderr(needles);
+    assert!(r.stdout.trim().is_empty(), "{}", r.stdout);
+}
+
+/// A closed tetrahedron, faces counter-clockwise from outside, so its
+/// front sides face out; the `lamp` group emits.
+const TETRA: &str =
+    "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\ng base\nf 1 3 2\nf 1 2 4\nf 1 4 3\ng lamp\nf 2 3 4\n";
+
+#[test]
+fn mesh_good_tetrahedron_solves_with_groups_mapped() {
+    let r = solve_mesh(
+        TETRA,
+        "material = \"white\"\nmaterials = { lamp = \"lamp\" }",
+        &[],
+    );
+    r.expect_no_panic().expect_code(0);
+}
+
+#[test]
+fn mesh_bad_input_is_refused_with_file_face_and_fix() {
+    let m = "material = \"white\"";
+    // A missing file: its path, and where it is looked for.
+    let r = solve_mesh(TETRA, "", &[]);
+    expect_refused(
+        &r,
+        &[
+            "scene.toml",
+            "mesh[0].material",
+            "m.obj face 1 (line 6)",
+            "no material",
+        ],
+    );
+    let dir = temp_dir();
+    std::fs::write(
+        dir.path().join("scene.toml"),
+        "[materials.w]\n[[mesh]]\nfile = \"nowhere.obj\"\nmaterial = \"w\"\n",
+    )
+    .unwrap();
+    let r = neumann_in(dir.path(), &["solve", "scene.toml"], &[]);
+    expect_refused(
+        &r,
+        &[
+            "scene.toml",
+            "mesh[0].file",
+            "nowhere.obj",
+            "relative to the scene file",
+        ],
+    );
+    // Unparsable vertex: the line.
+    let r = solve_mesh(&TETRA.replace("v 0 1 0", "v 0 one 0"), m, &[]);
+    expect_refused(&r, &["m.obj line 3", "v 0 one 0", "three numbers"]);
+    // Degenerate face: the face index and line.
+    let r = solve_mesh(&TETRA.replace("f 1 4 3", "f 1 4 4"), m, &[]);
+    expect_refused(&r, &["m.obj face 3 (line 8)", "zero area"]);
+    // Non-finite vertex.
+    let r = solve_mesh(&TETRA.replace("v 0 0 1", "v 0 0 inf"), m, &[]);
+    expect_refused(&r, &["m.obj face 2 (line 7)", "finite"]);
+    // Out-of-range index.
+    let r = solve_mesh(&TETRA.replace("f 2 3 4", "f 2 3 5"), m, &[]);
+    expect_refused(&r, &["m.obj face 4 (line 10)", "index 5", "4 vertices"]);
+    // A face of two vertices.
+    let r = solve_mesh(&TETRA.replace("f 2 3 4", "f 2 3"), m, &[]);
+    expect_refused(&r, &["m.obj face 4", "at least 3 vertices"]);
+    // An unknown group key: the nearest name and the file's names.
+    let r = solve_mesh(
+        TETRA,
+        &format!("{m}\nmaterials = {{ lanp = \"lamp\" }}"),
+        &[],
+    );
+    expect_refused(
+        &r,
+        &[
+            "mesh[0].materials.lanp",
+            "did you mean `lamp`",
+            "`base`, `lamp`",
+        ],
+    );
+    // An unknown scene material.
+    let r = solve_mesh(
+        TETRA,
+        &format!("{m}\nmaterials = {{ lamp = \"lmap\" }}"),
+        &[],
+    );
+    expect_refused(
+        &r,
+        &[
+            "mesh[0].materials.lamp",
+            "unknown material `lmap`",
+            "did you mean `lamp`",
+        ],
+    );
+    // A misspelt key, a zero scale.
+    let r = solve_mesh(TETRA, &format!("{m}\nrotate_dg = [0, 90, 0]"), &[]);
+    expect_refused(&r, &["mesh[0].rotate_dg", "did you mean `rotate_deg`"]);
+    let r = solve_mesh(TETRA, &format!("{m}\nscale = [1, 0, 1]"), &[]);
+    expect_refused(&r, &["mesh[0].scale", "zero factor"]);
+}
+
+#[test]
+fn mesh_too_many_faces_for_memory_are_refused_while_counting() {
+    // NEUMANN_MEMORY_LIMIT = 800 bytes: 8·N² ≤ 720 holds up to N = 9
+    // patches, so the 10th triangle (face 10, line 13) is refused.
+    let mut obj = String::from("v 0 0 0\nv 1 0 0\nv 0 1 0\n");
+    for _ in 0..12 {
+        obj.push_str("f 1 2 3\n");
+    }
+    let r = solve_mesh(
+        &obj,
+        "material = \"white\"",
+        &[("NEUMANN_MEMORY_LIMIT", "800")],
+    );
+    expect_refused(
+        &r,
+        &[
+            "m.obj face 10 (line 13)",
+            "more than 9 patches",
+            "at most 9 triangles",
+            "decimate",
+        ],
+    );
+}
+
+#[test]
+fn mesh_transform_and_winding_set_the_front_side() {
+    // One triangle, counter-clockwise seen from +z: its front faces +z.
+    // Rotated 90° about x it faces −y; mirrored in x (scale −1) it keeps
+    // facing the mapped front, and flip_normals turns it over.
+    let load = |extra: &str| {
+        let dir = temp_dir();
+        std::fs::write(
+            dir.path().join("t.obj"),
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+        )
+        .unwrap();
+        let text =
+            format!("[materials.w]\n[[mesh]]\nfile = \"t.obj\"\nmaterial = \"w\"\n{extra}\n");
+        std::fs::write(dir.path().join("s.toml"), text).unwrap();
+        let s = load_scene(dir.path().join("s.toml").to_str().unwrap(), &[], false).unwrap();
+        assert_eq!(s.surfaces[0].name, "t/f1");
+        (
+            s.surfaces[0].shape.try_normal().unwrap(),
+            s.surfaces[0].shape.corners(),
+        )
+    };
+    let close = |a: glam::DVec3, b: glam::DVec3| (a - b).length() < 1e-12;
+    assert!(close(load("").0, glam::DVec3::Z));
+    let (n, c) = load("rotate_deg = [90, 0, 0]\ntranslate = [0, 0, 5]");
+    assert!(close(n, glam::DVec3::NEG_Y), "{n}");
+    assert!(close(c[2], glam::DVec3::new(0.0, 0.0, 6.0)), "{c:?}");
+    let (n, _) = load("scale = [-2, 1, 1]");
+    assert!(close(n, glam::DVec3::Z), "mirroring keeps the front: {n}");
+    let (n, _) = load("flip_normals = true");
+    assert!(close(n, glam::DVec3::NEG_Z), "{n}");
+}
