@@ -8,8 +8,11 @@ Procedural and seeded, so the file is reproducible byte for byte. Boxes
 are written as quads, round things as n-gons (the loader fans both into
 triangles); every face is counter-clockwise seen from its front, the side
 that reflects (walls face into the room, furniture faces out). Faces
-resting on the floor, a shelf or the table are left out (no ray reaches
-them), and objects keep 2 mm gaps, so no two faces are coincident.
+resting on the floor, a shelf or the table, or against another part, are
+left out (no ray reaches them). Parts that meet touch exactly (a leg and
+the table top, two books): touching faces are coincident back to back,
+which is harmless (no ray reaches between them, F = 0 across them),
+where a gap of a few mm would make thin, nearly singular slits.
 
 Groups (`g`) name the pieces, `usemtl` names the finishes; the scene file
 maps the usemtl names to its materials.
@@ -113,10 +116,10 @@ def cylinder(obj, c, r, y0, y1, n, top=True, bottom=False, r_top=None):
 def room(obj):
     obj.use("walls", "wall")
     # Inward faces (front = into the room).
-    obj.face(quad((-W, 0, -D), (0, 0, 2 * D), (0, H, 0)))  # left wall, faces +x
-    obj.face(quad((W, 0, D), (0, 0, -2 * D), (0, H, 0)))  # right wall, faces -x
-    obj.face(quad((W, 0, -D), (-2 * W, 0, 0), (0, H, 0)))  # back wall, faces +z
-    obj.face(quad((-W, 0, D), (2 * W, 0, 0), (0, H, 0)))  # front wall, faces -z
+    obj.face(quad((-W, 0, -D), (0, H, 0), (0, 0, 2 * D)))  # left wall, faces +x
+    obj.face(quad((W, 0, D), (0, H, 0), (0, 0, -2 * D)))  # right wall, faces -x
+    obj.face(quad((W, 0, -D), (0, H, 0), (-2 * W, 0, 0)))  # back wall, faces +z
+    obj.face(quad((-W, 0, D), (0, H, 0), (2 * W, 0, 0)))  # front wall, faces -z
     obj.use("ceiling", "wall")
     obj.face(quad((-W, H, -D), (2 * W, 0, 0), (0, 0, 2 * D)))  # faces -y
     obj.use("floor", "floor")
@@ -125,7 +128,7 @@ def room(obj):
     obj.use("light_panel", "lamp")
     obj.face(quad((-0.5, H - 0.01, -0.6), (1.0, 0, 0), (0, 0, 0.8)))
     obj.use("light_frame", "metal")
-    box(obj, (-0.53, H - 0.008, -0.63), (0.53, H - 0.002, 0.23), skip=("top",))
+    box(obj, (-0.53, H - 0.008, -0.63), (0.53, H, 0.23), skip=("top",))
 
 
 def table(obj, cx, cz):
@@ -136,10 +139,10 @@ def table(obj, cx, cz):
         for sz in (-1, 1):
             x = cx + sx * (hw - 0.08)
             z = cz + sz * (hd - 0.08)
-            box(obj, (x - leg / 2, 0, z - leg / 2), (x + leg / 2, top_y - thick - 0.002, z + leg / 2), skip=("bottom",))
+            box(obj, (x - leg / 2, 0, z - leg / 2), (x + leg / 2, top_y - thick, z + leg / 2), skip=("bottom", "top"))
     # A bowl (cone) standing on the table.
     obj.use("bowl", "fabric_blue")
-    cylinder(obj, (cx + 0.25, 0, cz - 0.05), 0.07, top_y + 0.002, top_y + 0.09, 24, top=True, r_top=0.13)
+    cylinder(obj, (cx + 0.25, 0, cz - 0.05), 0.07, top_y, top_y + 0.09, 24, top=True, r_top=0.13)
 
 
 def chair(obj, name, c, deg):
@@ -151,15 +154,15 @@ def chair(obj, name, c, deg):
     for sx in (-1, 1):
         for sz in (-1, 1):
             x, z = c[0] + sx * (hs - 0.04), c[2] + sz * (hs - 0.04)
-            box(obj, (x - leg / 2, 0, z - leg / 2), (x + leg / 2, seat_y - 0.052, z + leg / 2), skip=("bottom",), turn=turn)
+            box(obj, (x - leg / 2, 0, z - leg / 2), (x + leg / 2, seat_y - 0.05, z + leg / 2), skip=("bottom", "top"), turn=turn)
     # The back: two posts and four slats, on the chair's -z side.
     z0 = c[2] - hs
     for sx in (-1, 1):
         x = c[0] + sx * (hs - 0.02)
-        box(obj, (x - 0.02, seat_y + 0.002, z0), (x + 0.02, seat_y + 0.45, z0 + 0.04), turn=turn)
+        box(obj, (x - 0.02, seat_y, z0), (x + 0.02, seat_y + 0.45, z0 + 0.04), skip=("bottom",), turn=turn)
     for k in range(4):
         y = seat_y + 0.08 + 0.09 * k
-        box(obj, (c[0] - hs + 0.042, y, z0 + 0.01), (c[0] + hs - 0.042, y + 0.04, z0 + 0.03), turn=turn)
+        box(obj, (c[0] - hs + 0.04, y, z0 + 0.01), (c[0] + hs - 0.04, y + 0.04, z0 + 0.03), skip=("left", "right"), turn=turn)
 
 
 def shelf(obj, rng):
@@ -168,10 +171,10 @@ def shelf(obj, rng):
     obj.use("shelf", "wood")
     for x in (x0, x1 - 0.03):
         box(obj, (x, 0, z0), (x + 0.03, top, z1), skip=("bottom",))
-    box(obj, (x0 + 0.032, 0.002, z0 - 0.01), (x1 - 0.032, top, z0 - 0.002), skip=("bottom",))  # back panel
+    box(obj, (x0 + 0.03, 0.0, z0 - 0.008), (x1 - 0.03, top, z0), skip=("bottom", "left", "right"))  # back panel
     boards = [0.05, 0.45, 0.85, 1.25, 1.65]
     for y in boards:
-        box(obj, (x0 + 0.032, y, z0), (x1 - 0.032, y + 0.025, z1))
+        box(obj, (x0 + 0.03, y, z0), (x1 - 0.03, y + 0.025, z1), skip=("left", "right", "back"))
     # Books on the four lower boards.
     colours = ["fabric_red", "fabric_blue", "paper", "fabric_green"]
     for b, y in enumerate(boards[:4]):
@@ -184,8 +187,8 @@ def shelf(obj, rng):
             if x + w > x1 - 0.05:
                 break
             obj.use(f"books_{b + 1}", colours[(b + k) % 4])
-            box(obj, (x, y + 0.027, z1 - d), (x + w, y + 0.027 + h, z1 - 0.01), skip=("bottom",))
-            x += w + 0.004
+            box(obj, (x, y + 0.025, z1 - d), (x + w, y + 0.025 + h, z1 - 0.01), skip=("bottom",))
+            x += w
             k += 1
 
 
@@ -194,12 +197,13 @@ def sofa(obj):
     x0, x1, z0, z1 = 1.05, 1.9, -1.2, 1.2
     obj.use("sofa", "fabric_green")
     box(obj, (x0, 0.0, z0), (x1, 0.42, z1), skip=("bottom",))  # base
-    box(obj, (x1 - 0.22, 0.422, z0), (x1, 0.85, z1))  # back
+    box(obj, (x1 - 0.22, 0.42, z0), (x1, 0.85, z1), skip=("bottom",))  # back
     for z in (z0, z1 - 0.2):
-        box(obj, (x0, 0.422, z), (x1 - 0.222, 0.62, z + 0.2))  # arms
+        box(obj, (x0, 0.42, z), (x1 - 0.22, 0.62, z + 0.2), skip=("bottom",))  # arms
+    width = (z1 - z0 - 0.4) / 3
     for k in range(3):
-        za = z0 + 0.202 + k * 0.666
-        box(obj, (x0 + 0.02, 0.422, za), (x1 - 0.224, 0.52, za + 0.662))  # cushions
+        za = z0 + 0.2 + k * width
+        box(obj, (x0 + 0.02, 0.42, za), (x1 - 0.22, 0.52, za + width), skip=("bottom",))  # cushions
 
 
 def rug(obj):
@@ -211,7 +215,7 @@ def lamp(obj):
     c = (-1.5, 0, 1.6)
     obj.use("floor_lamp", "metal")
     cylinder(obj, c, 0.16, 0.0, 0.03, 24, top=True)  # foot
-    cylinder(obj, c, 0.015, 0.032, 1.45, 12, top=False)  # pole
+    cylinder(obj, c, 0.015, 0.03, 1.45, 12, top=False)  # pole
     obj.use("floor_lamp", "paper")
     cylinder(obj, c, 0.22, 1.45, 1.75, 24, top=True, r_top=0.13)  # shade
 

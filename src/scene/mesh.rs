@@ -605,7 +605,7 @@ mod tests {
     #[test]
     fn quad_is_fanned_counter_clockwise_with_groups_and_usemtl() {
         let m = parse(
-            "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\ng floor\nusemtl red\nf 1 2 3 4\ng wall\nf -4 -2 -1\nl 1 2 3\n",
+            "mtllib absent.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\ng floor\nusemtl red\nf 1 2 3 4\ng wall\nf -4 -2 -1\nl 1 2 3\n",
         )
         .unwrap();
         assert_eq!(m.faces, 2);
@@ -613,7 +613,8 @@ mod tests {
         assert_eq!(m.groups, ["floor", "wall"]);
         assert_eq!(m.usemtl, ["red"]);
         let t = &m.triangles[1];
-        assert_eq!((t.face, t.line, t.group.as_str()), (1, 7, "floor"));
+        // An absent MTL file is not read; `l` is no face.
+        assert_eq!((t.face, t.line, t.group.as_str()), (1, 8, "floor"));
         assert_eq!(t.usemtl.as_deref(), Some("red"));
         assert_eq!(
             t.vertices,
