@@ -40,6 +40,10 @@
 //! - `materials`: non-diffuse BSDFs in the tracer (a mirror furnace sees
 //!   Le at every bounce; glass creates no energy) and the operator
 //!   commands refusing them;
+//! - `mesh`: `[[mesh]]` OBJ scenes: the Cornell box as OBJ triangles gives
+//!   the built-in's per-wall solution and passes the cross-check, the
+//!   furnished room runs through solve, render and crosscheck, coincident
+//!   mesh faces are found, bad meshes are refused naming file and face;
 //! - `cli`: CONTRACT.md's JSON, Matrix Market, CSV and EXR outputs,
 //!   determinism, and the main job;
 //! - `verdict`: the cross-check's calibration on coloured scenes (Cornell,
@@ -84,6 +88,7 @@ mod hostile;
 mod invariants;
 mod loader_fuzz;
 mod materials;
+mod mesh;
 mod refusals;
 mod solvers;
 mod spectral;
