@@ -439,16 +439,31 @@ pub fn row_sum_warning(scene: &Scene, prep: &Prepared) -> Option<String> {
     if rows.is_empty() {
         return None;
     }
+    let surface = |p: usize| &scene.surfaces[prep.patches.patches[p].surface.0 as usize].name;
+    let cells = prep.op.cells();
+    // Row i is patch i, or with the directional backend cell i (its owner).
+    let row = |i: usize| match cells.map(|c| c.layout.owner[i]) {
+        None => format!("patch {i} (`{}`)", surface(i)),
+        Some(crate::operator::directional::CellOwner::Patch { patch, bin }) => {
+            format!("patch {patch} bin {bin} (`{}`)", surface(patch as usize))
+        }
+        Some(crate::operator::directional::CellOwner::Mirror { surface: m, target }) => format!(
+            "mirror `{}` towards patch {target}",
+            scene.surfaces[m as usize].name
+        ),
+    };
     let shown: Vec<String> = rows
         .iter()
         .take(5)
-        .map(|&(i, r)| {
-            let s = prep.patches.patches[i].surface;
-            format!("patch {i} (`{}`) {r:.4}", scene.surfaces[s.0 as usize].name)
-        })
+        .map(|&(i, r)| format!("{} {r:.4}", row(i)))
         .collect();
+    let why = if cells.is_some() {
+        "a cell cannot see more than its measure; where patches nearly touch, the fit that splits each pair's transport among bins cannot reach its targets (docs/directional.md), or surfaces there coincide or overlap, and the results count some light twice"
+    } else {
+        "a patch cannot see more than its hemisphere, so surfaces there coincide or overlap and the results count some light twice"
+    };
     Some(format!(
-        "{}: {} rows of T sum above 1 + {ROW_SUM_TOLERANCE} ({}{}); a patch cannot see more than its hemisphere, so surfaces there coincide or overlap and the results count some light twice",
+        "{}: {} rows of T sum above 1 + {ROW_SUM_TOLERANCE} ({}{}); {why}",
         scene.source,
         rows.len(),
         shown.join(", "),
