@@ -66,8 +66,9 @@ pub struct DirectionalJson {
 /// Refuses what the patch operator K = R∘T cannot represent: a material
 /// with a non-diffuse BSDF on some surface, or an environment light.
 /// `solve` and `operator` carry non-diffuse surfaces on the directional
-/// operator ([`check_directional_scene`]); crosscheck and calibrate refuse
-/// them until the discrete chain for cells exists; a silent diffuse
+/// operator ([`check_directional_scene`]), and so do crosscheck and
+/// calibrate in discrete mode (the chain over cells, docs/directional.md
+/// (D10)); in continuous mode they refuse them: a silent diffuse
 /// approximation would make every comparison meaningless.
 pub fn check_operator_scene(scene: &Scene) -> Result<()> {
     for s in &scene.surfaces {
@@ -77,7 +78,7 @@ pub fn check_operator_scene(scene: &Scene) -> Result<()> {
                 file: scene.source.clone(),
                 field: format!("materials.{}.bsdf", m.name),
                 reason: format!(
-                    "\"{}\" (on surface `{}`) is not diffuse: the patch operator K = R∘T represents diffuse reflection only, so crosscheck and calibrate refuse it (their discrete chain for direction cells does not exist yet); `solve`, `operator` and `render` support it",
+                    "\"{}\" (on surface `{}`) is not diffuse: the patch operator K = R∘T represents diffuse reflection only, so crosscheck and calibrate in continuous mode refuse it (the patch probe has no patch-averaged outgoing radiance to estimate on it, and every bounce from the first on would differ from the binned operator by the bins' discretisation, not by a bug); use --mode discrete, whose chain over direction cells is exact for the directional operator; `solve`, `operator` and `render` support it",
                     b.plugin_name(),
                     s.name
                 ),

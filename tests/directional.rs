@@ -348,3 +348,92 @@ fn directional_bins_must_be_a_square() {
         .to_string();
     assert!(e.contains("--bins") && e.contains("square"), "{e}");
 }
+
+/// The discrete chain over cells (docs/directional.md (D10)): started in
+/// each cell of the glossy Cornell box at 40 patches, its bounce-k mean
+/// agrees with (Kᵏ Le) of the built K per cell and channel, k = 1..=4,
+/// 30000 chains per cell, comparisons with at least 200 non-zero
+/// contributions: mean z² within [0.8, 1.25] (measured 1.12) and every
+/// |z| ≤ 10 (measured 7.7; the skew of the rarest contributions, see
+/// below, keeps the Šidák bound 5.2 out of reach at this size).
+#[test]
+fn directional_cell_chain_mean_is_k_power_le_per_cell() {
+    use neumann::trace::cells::CellChain;
+    use neumann::trace::{Mode, TraceConfig, Tracer};
+    // The cross-check's operator settings (4096 visibility rays).
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/cornell_materials.toml"
+    ))
+    .unwrap();
+    let op_cfg = neumann::verify::calibrate::CrossCheckConfig::default().operator;
+    let (scene, prep) = build(&text, 40, &op_cfg);
+    let c = prep.op.cells().expect("cells");
+    let terms = bounce_terms(&prep.op, &prep.le, 4);
+    let cfg = TraceConfig {
+        mode: Mode::Discrete,
+        max_bounces: 4,
+        seed: 7,
+        ..Default::default()
+    };
+    let tracer = Tracer::new(&scene, &prep.patches, cfg);
+    let chain = CellChain::new(&tracer, c, &prep.le);
+    let mc = chain.probe_cells(30000);
+    let mut z = Vec::new();
+    for (cell, (m, e)) in mc.mean.iter().zip(&mc.stderr).enumerate() {
+        for k in 1..=4 {
+            if mc.nonzero[cell][k] < 200 {
+                continue;
+            }
+            for ch in 0..3 {
+                if e[k][ch] > 0.0 {
+                    let zz = (m[k][ch] - terms[k][cell][ch]) / e[k][ch];
+                    z.push(zz);
+                }
+            }
+        }
+    }
+    assert!(z.len() > 1000, "{} comparisons", z.len());
+    // Bounce k's contribution is skewed where few in-cells see the lamp,
+    // and a skewed mean at 3000 chains reached |z| 14 (mean z² 2.07) at
+    // this size; 30000 chains brought it to 7.7 (1.12): it shrinks as
+    // 1/√n, a bias would grow as √n (10% of a bounce: |z| ≈ 80 here).
+    let bound = 10.0;
+    let max = z.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    let mean_sq = z.iter().map(|x| x * x).sum::<f64>() / z.len() as f64;
+    eprintln!(
+        "cells {}, comparisons {}, max|z| {max:.3} (bound {bound:.3}), mean z² {mean_sq:.3}",
+        c.len(),
+        z.len()
+    );
+    assert!(max <= bound, "max |z| {max} > {bound}");
+    assert!((0.8..=1.25).contains(&mean_sq), "mean z² {mean_sq}");
+}
+
+/// The cross-check of the glossy Cornell box in discrete mode (200
+/// patches, 32000 chains per patch, seed 1) passes, and fails with a
+/// planted fault in the tracer's diffuse sampling or its roulette.
+#[cfg(feature = "faults")]
+#[test]
+fn directional_discrete_crosscheck_passes_and_catches_planted_faults() {
+    use neumann::trace::Fault;
+    use neumann::verify::calibrate::{run_crosscheck, CrossCheckConfig};
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/cornell_materials.toml"
+    ))
+    .unwrap();
+    let scene = parse_scene(&text, "cornell_materials.toml").unwrap();
+    let check = |fault| {
+        let mut cfg = CrossCheckConfig::default();
+        cfg.tracer.fault = fault;
+        let run = run_crosscheck(&scene, &cfg, cfg.discretisation, false).unwrap();
+        let p: Vec<_> = run.report.bounces.iter().map(|b| b.p_value).collect();
+        eprintln!("{fault:?}: pass {} p(sum) {p:?}", run.report.pass);
+        run.report.pass
+    };
+    assert!(check(None));
+    assert!(!check(Some(Fault::WrongPdf)));
+    assert!(!check(Some(Fault::PdfMix(0.05))));
+    assert!(!check(Some(Fault::RouletteNoReweight)));
+}

@@ -111,8 +111,8 @@ fn render_one_spp(
     )
 }
 
-/// The operator commands refuse an environment, and crosscheck a non-diffuse
-/// material, with exit 2, naming the field and saying that `render`
+/// The operator commands refuse an environment, and crosscheck in
+/// continuous mode a non-diffuse material, with exit 2, naming the field and saying that `render`
 /// supports it; `solve` carries the non-diffuse material on the directional
 /// operator (docs/directional.md).
 #[test]
@@ -144,9 +144,18 @@ fn operator_commands_refuse_what_the_operator_cannot_represent() {
                 assert_eq!(r.code, Some(0), "solve gold: {}", r.stderr);
                 continue;
             }
+            // crosscheck checks a non-diffuse scene in discrete mode (the
+            // chain over cells) and refuses it in continuous mode.
             let r = neumann_in(
                 dir.path(),
-                &[cmd, path.to_str().unwrap(), "--patches", "4"],
+                &[
+                    cmd,
+                    path.to_str().unwrap(),
+                    "--patches",
+                    "4",
+                    "--mode",
+                    "continuous",
+                ][..if cmd == "crosscheck" { 6 } else { 4 }],
                 &[],
             );
             assert_eq!(r.code, Some(2), "{cmd} {field}: {}", r.stderr);

@@ -341,6 +341,18 @@ impl CellOperator {
         })
     }
 
+    /// Row i of T: its columns (ascending) and values — the discrete
+    /// chain's transition table (docs/directional.md (D10)).
+    pub fn t_row(&self, i: usize) -> (&[u32], &[f64]) {
+        self.t.row(i)
+    }
+
+    /// The cells of the R block holding cell c (a patch's cells, or c alone).
+    pub fn block_cells(&self, c: usize) -> std::ops::Range<usize> {
+        let b = self.blocks[self.block_of[c] as usize];
+        b.start..b.start + b.len
+    }
+
     /// R[a][a'] of the block holding cells a and a' (0 across blocks).
     pub fn r_get(&self, a: usize, a2: usize) -> Rgb {
         let b = self.blocks[self.block_of[a] as usize];

@@ -17,6 +17,7 @@
 //! uniform point on a patch, the patch-averaged quantity the operator
 //! computes) and [`render`] (a pinhole camera).
 
+pub mod cells;
 pub mod lights;
 pub mod probe;
 pub mod render;

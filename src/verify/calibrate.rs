@@ -16,6 +16,7 @@ use crate::run::{prepare, Prepared};
 use crate::scene::Scene;
 use crate::solve::{bounce_terms_with_direct, Solver};
 use crate::stats::dist::{clopper_pearson, ks_uniform, ks_uniform_p};
+use crate::trace::cells::CellChain;
 use crate::trace::probe::{probe_patches, ProbeResult};
 use crate::trace::{Mode, TraceConfig, Tracer};
 use crate::Result;
@@ -107,8 +108,31 @@ pub fn run_crosscheck(
         seed: cfg.seed,
         ..cfg.operator
     };
-    let prep = prepare(scene, discretisation, &op_cfg, Solver::Neumann, progress)?;
+    let prep = prepare_for_check(scene, cfg.mode, discretisation, &op_cfg, progress)?;
     Ok(crosscheck_prepared(scene, cfg, prep, progress))
+}
+
+/// The operator a cross-check compares with: in discrete mode the
+/// directional one where some surface is not diffuse (its chain over cells
+/// is exact, docs/directional.md (D10)); in continuous mode only diffuse
+/// scenes ([`crate::run::check_operator_scene`] says why).
+pub fn prepare_for_check(
+    scene: &Scene,
+    mode: Mode,
+    discretisation: Discretisation,
+    op_cfg: &OperatorConfig,
+    progress: bool,
+) -> Result<Prepared> {
+    match mode {
+        Mode::Discrete => crate::run::prepare_directional(
+            scene,
+            discretisation,
+            op_cfg,
+            Solver::Neumann,
+            progress,
+        ),
+        Mode::Continuous => prepare(scene, discretisation, op_cfg, Solver::Neumann, progress),
+    }
 }
 
 /// True when `prep`'s operator is the same for every seed: every partly
@@ -126,7 +150,16 @@ pub fn crosscheck_prepared(
 ) -> CrossCheckRun {
     let terms = bounce_terms_with_direct(&prep.op, &prep.le, &prep.direct, cfg.bounces);
     let tracer = Tracer::new(scene, &prep.patches, cfg.trace_config());
-    let mc = probe_patches(&tracer, cfg.samples, progress);
+    let (terms, mc) = match prep.op.cells() {
+        None => (terms, probe_patches(&tracer, cfg.samples, progress)),
+        // The directional operator: per-patch values (D8) and the chain
+        // over its cells (D10).
+        Some(c) => {
+            let chain = CellChain::new(&tracer, c, &prep.le);
+            let mc = chain.probe(cfg.samples, progress);
+            (terms.iter().map(|t| prep.per_patch(t)).collect(), mc)
+        }
+    };
     let report = cross_check(&terms, &mc, cfg.mode, &cfg.verdict, &cfg.checked());
     CrossCheckRun {
         prep,

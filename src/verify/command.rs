@@ -269,6 +269,12 @@ pub fn crosscheck_command(
     mut on_level: impl FnMut(&LevelRun, Option<&CameraRun>),
 ) -> Result<CrossCheckCommandReport> {
     let cfg = &request.config;
+    if request.camera.is_some() && !crate::operator::directional::all_diffuse(scene) {
+        return Err(Error::config(
+            "--camera",
+            "the pixel-by-pixel check follows the diffuse discrete chain, which is not exact on non-diffuse surfaces (their chain runs over direction cells, docs/directional.md (D10)); drop --camera",
+        ));
+    }
     let mut levels = Vec::new();
     let mut camera = None;
     for level in 0..request.levels {
