@@ -191,18 +191,8 @@ impl<'a> CellChain<'a> {
                 rest
             };
             // Russian roulette, as the tracer does it (faults included).
-            if depth >= cfg.rr_depth {
-                let q = beta.max_channel().clamp(0.0, 1.0).max(cfg.rr_min_q);
-                if rng.next_f64() >= q {
-                    break;
-                }
-                #[cfg(feature = "faults")]
-                let q = match cfg.fault {
-                    Some(super::Fault::RouletteNoReweight) => 1.0,
-                    Some(super::Fault::RouletteNoReweightAt(d)) if d == depth => 1.0,
-                    _ => q,
-                };
-                beta /= q;
+            if !self.tracer.roulette(depth, &mut beta, rng) {
+                break;
             }
             if depth >= cfg.max_depth {
                 break;
@@ -332,7 +322,7 @@ impl<'a> CellChain<'a> {
         let n = self.tracer.patches.len();
         let (moments, rays) =
             self.moments(n, samples, |i| (i as u64, None), progress, "cell chain");
-        result(moments, samples, rays, start.elapsed().as_secs_f64())
+        ProbeResult::from_moments(moments, samples, rays, start.elapsed().as_secs_f64())
     }
 
     /// Per cell: `samples` chains started in the cell itself (stream
@@ -347,35 +337,6 @@ impl<'a> CellChain<'a> {
             false,
             "cells",
         );
-        result(moments, samples, rays, start.elapsed().as_secs_f64())
-    }
-}
-
-fn result(
-    moments: Vec<Vec<MomentSummary>>,
-    samples: usize,
-    rays: u64,
-    seconds: f64,
-) -> ProbeResult {
-    let mean = moments
-        .iter()
-        .map(|m| m.iter().map(|s| s.mean).collect())
-        .collect();
-    let stderr = moments
-        .iter()
-        .map(|m| m.iter().map(MomentSummary::stderr).collect())
-        .collect();
-    let nonzero = moments
-        .iter()
-        .map(|m| m.iter().map(|s| s.nonzero as u32).collect())
-        .collect();
-    ProbeResult {
-        moments,
-        mean,
-        stderr,
-        nonzero,
-        samples,
-        rays,
-        seconds,
+        ProbeResult::from_moments(moments, samples, rays, start.elapsed().as_secs_f64())
     }
 }

@@ -397,18 +397,8 @@ impl<'a> Tracer<'a> {
                 add(bins, bin, beta * contrib);
             }
             // Russian roulette before extending the path.
-            if depth >= cfg.rr_depth {
-                let q = beta.max_channel().clamp(0.0, 1.0).max(cfg.rr_min_q);
-                if rng.next_f64() >= q {
-                    break;
-                }
-                #[cfg(feature = "faults")]
-                let q = match cfg.fault {
-                    Some(Fault::RouletteNoReweight) => 1.0,
-                    Some(Fault::RouletteNoReweightAt(d)) if d == depth => 1.0,
-                    _ => q,
-                };
-                beta /= q;
+            if !self.roulette(depth, &mut beta, rng) {
+                break;
             }
             if depth >= cfg.max_depth {
                 break;
@@ -467,6 +457,26 @@ impl<'a> Tracer<'a> {
                 Mode::Discrete => self.uniform_point_on_patch(hit.patch, rng),
             };
         }
+    }
+
+    /// Russian roulette at scattering event `depth`: false when the path
+    /// ends; otherwise β ← β/q (from `rr_depth` on).
+    fn roulette(&self, depth: usize, beta: &mut Rgb, rng: &mut Pcg32) -> bool {
+        let cfg = &self.cfg;
+        if depth >= cfg.rr_depth {
+            let q = beta.max_channel().clamp(0.0, 1.0).max(cfg.rr_min_q);
+            if rng.next_f64() >= q {
+                return false;
+            }
+            #[cfg(feature = "faults")]
+            let q = match cfg.fault {
+                Some(Fault::RouletteNoReweight) => 1.0,
+                Some(Fault::RouletteNoReweightAt(d)) if d == depth => 1.0,
+                _ => q,
+            };
+            *beta /= q;
+        }
+        true
     }
 
     /// Whether a ray reaching the back of surface `s` ends there: surfaces

@@ -65,25 +65,37 @@ pub fn probe_patches(tracer: &Tracer, samples: usize, progress: bool) -> ProbeRe
     bar.finish_and_clear();
     let rays = per_patch.iter().map(|p| p.1).sum();
     let moments: Vec<Vec<MomentSummary>> = per_patch.into_iter().map(|p| p.0).collect();
-    let mean = moments
-        .iter()
-        .map(|m| m.iter().map(|s| s.mean).collect())
-        .collect();
-    let stderr = moments
-        .iter()
-        .map(|m| m.iter().map(MomentSummary::stderr).collect())
-        .collect();
-    let nonzero = moments
-        .iter()
-        .map(|m| m.iter().map(|s| s.nonzero as u32).collect())
-        .collect();
-    ProbeResult {
-        moments,
-        mean,
-        stderr,
-        nonzero,
-        samples,
-        rays,
-        seconds: start.elapsed().as_secs_f64(),
+    ProbeResult::from_moments(moments, samples, rays, start.elapsed().as_secs_f64())
+}
+
+impl ProbeResult {
+    /// The result from its per-item, per-bounce moments.
+    pub fn from_moments(
+        moments: Vec<Vec<MomentSummary>>,
+        samples: usize,
+        rays: u64,
+        seconds: f64,
+    ) -> Self {
+        let mean = moments
+            .iter()
+            .map(|m| m.iter().map(|s| s.mean).collect())
+            .collect();
+        let stderr = moments
+            .iter()
+            .map(|m| m.iter().map(MomentSummary::stderr).collect())
+            .collect();
+        let nonzero = moments
+            .iter()
+            .map(|m| m.iter().map(|s| s.nonzero as u32).collect())
+            .collect();
+        ProbeResult {
+            moments,
+            mean,
+            stderr,
+            nonzero,
+            samples,
+            rays,
+            seconds,
+        }
     }
 }
