@@ -10,9 +10,13 @@ triangles); every face is counter-clockwise seen from its front, the side
 that reflects (walls face into the room, furniture faces out). Faces
 resting on the floor, a shelf or the table, or against another part, are
 left out (no ray reaches them). Parts that meet touch exactly (a leg and
-the table top, two books): touching faces are coincident back to back,
-which is harmless (no ray reaches between them, F = 0 across them),
-where a gap of a few mm would make thin, nearly singular slits.
+the table top, two books, a leg and the rug's top): touching faces are
+coincident front to front, which is harmless (no ray reaches between
+them, F = 0 across them), where a gap of a few mm would make thin, nearly
+singular slits. No part passes through another: legs on the rug stand on
+its top, and no leg or the sofa crosses its rim (`on_rug`; until
+2026-12-16 legs stood 8 mm deep in it, some across its rim, and the sofa
+stood on it).
 
 Groups (`g`) name the pieces, `usemtl` names the finishes; the scene file
 maps the usemtl names to its materials.
@@ -27,6 +31,26 @@ import sys
 
 # The room: x in [-W, W], y in [0, H], z in [-D, D] (metres).
 W, H, D = 2.0, 2.5, 2.5
+
+# The round rug under the table: centre (x, z), radius, thickness, sides.
+# Legs standing on it start on its top (RUG_T up), never inside it; no leg
+# may cross its rim (a leg half on the rug would pass through its side) and
+# nothing else overlaps it (`on_rug` checks both).
+RUG_C, RUG_R, RUG_T, RUG_N = (0.0, 0.2), 0.95, 0.008, 48
+
+
+def on_rug(corners, margin=0.01):
+    """The height a part with these floor corners stands at: RUG_T when it
+    lies wholly on the rug (inside its inscribed circle), 0 when wholly off
+    it (outside its circumscribed circle), each by `margin`; else an error
+    (the part would pass through the rug's rim)."""
+    inner = RUG_R * math.cos(math.pi / RUG_N)
+    d = [math.hypot(p[0] - RUG_C[0], p[2] - RUG_C[1]) for p in corners]
+    if max(d) <= inner - margin:
+        return RUG_T
+    if min(d) >= RUG_R + margin:
+        return 0.0
+    raise ValueError(f"a part with floor corners {corners} crosses the rug's rim")
 
 
 class Obj:
@@ -139,7 +163,9 @@ def table(obj, cx, cz):
         for sz in (-1, 1):
             x = cx + sx * (hw - 0.08)
             z = cz + sz * (hd - 0.08)
-            box(obj, (x - leg / 2, 0, z - leg / 2), (x + leg / 2, top_y - thick, z + leg / 2), skip=("bottom", "top"))
+            foot = [(x + a * leg / 2, 0, z + b * leg / 2) for a in (-1, 1) for b in (-1, 1)]
+            y0 = on_rug(foot)
+            box(obj, (x - leg / 2, y0, z - leg / 2), (x + leg / 2, top_y - thick, z + leg / 2), skip=("bottom", "top"))
     # A bowl (cone) standing on the table.
     obj.use("bowl", "fabric_blue")
     cylinder(obj, (cx + 0.25, 0, cz - 0.05), 0.07, top_y, top_y + 0.09, 24, top=True, r_top=0.13)
@@ -154,7 +180,9 @@ def chair(obj, name, c, deg):
     for sx in (-1, 1):
         for sz in (-1, 1):
             x, z = c[0] + sx * (hs - 0.04), c[2] + sz * (hs - 0.04)
-            box(obj, (x - leg / 2, 0, z - leg / 2), (x + leg / 2, seat_y - 0.05, z + leg / 2), skip=("bottom", "top"), turn=turn)
+            foot = [rot_y((x + a * leg / 2, 0, z + b * leg / 2), *turn) for a in (-1, 1) for b in (-1, 1)]
+            y0 = on_rug(foot)
+            box(obj, (x - leg / 2, y0, z - leg / 2), (x + leg / 2, seat_y - 0.05, z + leg / 2), skip=("bottom", "top"), turn=turn)
     # The back: two posts and four slats, on the chair's -z side.
     z0 = c[2] - hs
     for sx in (-1, 1):
@@ -175,7 +203,12 @@ def shelf(obj, rng):
     boards = [0.05, 0.45, 0.85, 1.25, 1.65]
     for y in boards:
         box(obj, (x0 + 0.03, y, z0), (x1 - 0.03, y + 0.025, z1), skip=("left", "right", "back"))
-    # Books on the four lower boards.
+    # Books on the four lower boards, pushed against the back panel (their
+    # backs, resting on it, are left out: kept, they saw the floor through
+    # the 8 mm panel's open bottom), their fronts ragged. Backs left 1–10 cm
+    # off the panel made narrow slots between deeper neighbours whose huge,
+    # near panel and board T could only sample (rows of T up to 1.43 at 64
+    # segments, 1.09 at 1024).
     colours = ["fabric_red", "fabric_blue", "paper", "fabric_green"]
     for b, y in enumerate(boards[:4]):
         x = x0 + 0.04
@@ -187,7 +220,7 @@ def shelf(obj, rng):
             if x + w > x1 - 0.05:
                 break
             obj.use(f"books_{b + 1}", colours[(b + k) % 4])
-            box(obj, (x, y + 0.025, z1 - d), (x + w, y + 0.025 + h, z1 - 0.01), skip=("bottom",))
+            box(obj, (x, y + 0.025, z0), (x + w, y + 0.025 + h, z0 + d), skip=("bottom", "back"))
             x += w
             k += 1
 
@@ -196,6 +229,7 @@ def sofa(obj):
     # Along the right wall, facing -x.
     x0, x1, z0, z1 = 1.05, 1.9, -1.2, 1.2
     obj.use("sofa", "fabric_green")
+    assert on_rug([(x, 0, z) for x in (x0, x1) for z in (z0, z1)]) == 0.0
     box(obj, (x0, 0.0, z0), (x1, 0.42, z1), skip=("bottom",))  # base
     box(obj, (x1 - 0.22, 0.42, z0), (x1, 0.85, z1), skip=("bottom",))  # back
     for z in (z0, z1 - 0.2):
@@ -208,11 +242,12 @@ def sofa(obj):
 
 def rug(obj):
     obj.use("rug", "fabric_blue")
-    cylinder(obj, (0.2, 0, 0.4), 1.1, 0.0, 0.008, 48, top=True)
+    cylinder(obj, (RUG_C[0], 0, RUG_C[1]), RUG_R, 0.0, RUG_T, RUG_N, top=True)
 
 
 def lamp(obj):
     c = (-1.5, 0, 1.6)
+    assert on_rug([(c[0] + a * 0.16, 0, c[2] + b * 0.16) for a in (-1, 1) for b in (-1, 1)]) == 0.0
     obj.use("floor_lamp", "metal")
     cylinder(obj, c, 0.16, 0.0, 0.03, 24, top=True)  # foot
     cylinder(obj, c, 0.015, 0.03, 1.45, 12, top=False)  # pole

@@ -189,7 +189,7 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     );
     assert_eq!(
         room.surfaces.len(),
-        2144,
+        1906,
         "scripts/make_furniture_room.py's count"
     );
     assert!(ambiguous.is_empty(), "{ambiguous:?}");
@@ -203,7 +203,8 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     // 1.0e-1, 3.2e-2, shrinking with the segments: T's sampled visibility
     // between tiny and huge patches, README "Meshes"). 2000 paths per patch
     // make bounce 1 testable (about 240 needed); measured p(sum) 0.33,
-    // p(max) 0.10.
+    // p(max) 0.10 on the 2144-triangle room (before its legs stood on the
+    // rug and its books against the shelf's back, 2026-12-16).
     let mut cfg = CrossCheckConfig {
         samples: 2000,
         bounces: 1,
@@ -220,7 +221,7 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
         false,
     )
     .expect("prepare");
-    assert_eq!(prep.patches.len(), 2144, "one patch per triangle");
+    assert_eq!(prep.patches.len(), 1906, "one patch per triangle");
     // The walls face in: each vertical wall sees the room (row sums of T
     // measured 0.85–1.03 at 16 shadow segments, whose noise lets rows
     // stray from 1); a wall facing out would see only backs, a row of 0.
