@@ -67,8 +67,10 @@ def test_non_diffuse_scene_is_refused_as_by_the_command(cli_error):
         "materials": {"mirror": {"bsdf": "conductor", "material": "none"}},
         "quad": [{"material": "mirror", "origin": [0, 0, 0], "u": [1, 0, 0], "v": [0, 1, 0]}],
     }
+    # `solve` carries it on the directional operator, as `neumann solve`
+    # does; the patch operator that build_operator exposes refuses it.
     with pytest.raises(neumann.SceneError, match="not diffuse"):
-        neumann.solve(scene)
+        neumann.build_operator(scene)
 
 
 def test_wrong_types_raise_type_error():

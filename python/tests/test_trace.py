@@ -58,5 +58,7 @@ def test_crosscheck_settings_are_checked_as_by_the_command(cli_error):
         neumann.crosscheck("cornell", samples=1)
     assert str(e.value) == cli_error("crosscheck", "cornell", "--samples", "1")
     with pytest.raises(neumann.ConfigError) as e:
-        neumann.crosscheck("cornell", levels=9)
-    assert str(e.value) == cli_error("crosscheck", "cornell", "--levels", "9")
+        neumann.crosscheck("cornell", mode="continuous", levels=9)
+    assert str(e.value) == cli_error(
+        "crosscheck", "cornell", "--mode", "continuous", "--levels", "9"
+    )

@@ -474,7 +474,8 @@ impl CellOperator {
         let ones = vec![Rgb::ONE; self.len()];
         let mut y = vec![Rgb::ZERO; self.len()];
         self.apply(&ones, &mut y);
-        y.iter().all(|v| v.iter().all(|&s| (s - 1.0).abs() <= tol))
+        // No cells (a lone mirror sees nothing): nothing is closed.
+        !y.is_empty() && y.iter().all(|v| v.iter().all(|&s| (s - 1.0).abs() <= tol))
     }
 }
 
