@@ -43,10 +43,17 @@ static JSON_ON_STDOUT: std::sync::atomic::AtomicBool = std::sync::atomic::Atomic
 /// neumann: operator-form light transport, bounce by bounce.
 #[derive(Parser, Debug)]
 #[command(name = "neumann", version, about, long_about = None)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct Cli {
     /// With no command, runs the main job: the Cornell box bounce decomposition into out/.
     #[command(subcommand)]
     pub command: Option<Command>,
+    /// The main job's scene: a built-in name (cornell, cornell-glossy, …) or a scene file with a [camera] [default: cornell]
+    #[arg(long, value_name = "FILE|BUILTIN")]
+    pub scene: Option<String>,
+    /// The main job's output folder [default: out]
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
 }
 
 /// The commands.
@@ -214,7 +221,7 @@ pub struct CalibrateArgs {
 /// Options every command shares.
 #[derive(Args, Debug, Clone)]
 pub struct Common {
-    /// Scene file (TOML) or built-in name: cornell, furnace, plates, corner.
+    /// Scene file (TOML) or built-in name: cornell, furnace, plates, corner, cornell-glossy.
     pub scene: String,
     /// Master seed of every random stream.
     #[arg(long, default_value_t = 1)]
@@ -383,7 +390,7 @@ fn with_run<T: serde::Serialize>(
 /// Runs the parsed command line; returns the exit status.
 pub fn run(cli: Cli) -> Result<i32> {
     match cli.command {
-        None => main_job(Path::new("out")),
+        None => main_job(cli.scene.as_deref(), cli.out.as_deref()),
         Some(Command::Solve(a)) => cmd_solve(a),
         Some(Command::Operator(a)) => cmd_operator(a),
         Some(Command::Render(a)) => cmd_render(a),
@@ -556,13 +563,19 @@ fn cmd_operator(a: OperatorArgs) -> Result<i32> {
     Ok(0)
 }
 
-/// The main job ([`neumann::main_job`]): the Cornell box solved bounce by
-/// bounce, its tables printed and its files written to `dir` (report.html).
-pub fn main_job(dir: &Path) -> Result<i32> {
+/// The main job ([`neumann::main_job`]): the Cornell box (or `--scene`)
+/// solved bounce by bounce, its tables printed and its files written to
+/// `--out` (default out/; report.html).
+pub fn main_job(scene: Option<&str>, out: Option<&Path>) -> Result<i32> {
     // Fail on an unwritable or foreign folder before a minute of work; the
     // files are staged and replace an earlier run's folder whole.
-    let out = OutputDir::check("out/", dir, owned::experiment)?;
-    let r = run_main_job(&MainJobConfig::default(), true)?;
+    let (label, dir) = match out {
+        Some(d) => ("--out", d),
+        None => ("out/", Path::new("out")),
+    };
+    let out = OutputDir::check(label, dir, owned::experiment)?;
+    let cfg = scene.map_or_else(MainJobConfig::default, MainJobConfig::for_scene);
+    let r = run_main_job(&cfg, true)?;
     print_main_job(&r);
     let staged = out.stage()?;
     r.write(staged.path())?;
@@ -575,8 +588,13 @@ pub fn main_job(dir: &Path) -> Result<i32> {
 /// cumulative error, Neumann against LU, the cross-check.
 fn print_main_job(r: &MainJobReport) {
     let prep = &r.decomposition.prep;
+    let cells = r
+        .directional
+        .as_ref()
+        .map_or(String::new(), |d| format!(" ({} cells)", d.cells));
     say!(
-        "Cornell box, {} patches, ρ(K) = {:.6} (T in {:.2} s)",
+        "{}, {} patches{cells}, ρ(K) = {:.6} (T in {:.2} s)",
+        r.scene_title(),
         prep.patches.len(),
         prep.spectral_radius.max(),
         prep.t_form_factors
@@ -596,8 +614,9 @@ fn print_main_job(r: &MainJobReport) {
         );
     }
     say!(
-        "Neumann to convergence ({} terms) vs LU: {:.2e} relative",
+        "Neumann to convergence ({} terms) vs {}: {:.2e} relative",
         r.decomposition.solve.iterations + 1,
+        r.reference_name(),
         r.neumann_vs_lu
     );
     say!(

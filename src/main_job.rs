@@ -1,10 +1,15 @@
 //! The main job (`neumann` with no arguments, `cargo run --release`): the
-//! Cornell box solved bounce by bounce, as a library function.
+//! Cornell box solved bounce by bounce, as a library function. `neumann
+//! --scene NAME|FILE` runs it on another scene with a camera, e.g. the
+//! glossy Cornell box (`cornell-glossy`), whose operator is the directional
+//! backend over (patch, direction bin) cells (docs/directional.md).
 //!
 //! [`run_main_job`] computes everything once and returns a [`MainJobReport`]:
 //! the bounce decomposition (the operator solved once by Neumann, DESIGN (4),
 //! and the path tracer, [`crate::report::bounce_decomposition`]), the LU
-//! reference, the per-bounce table (share of the energy, cumulative error
+//! reference (a Gauss–Seidel solve converged far below Neumann's tolerance
+//! when the unknowns exceed [`MainJobConfig::lu_max_unknowns`]: the cells
+//! of the glossy box), the per-bounce table (share of the energy, cumulative error
 //! ‖Sₙ − L_LU‖/‖L_LU‖ of DESIGN (5)), and the discrete cross-check of
 //! DESIGN (6). [`MainJobReport::write`] writes the files README lists —
 //! report.html, contact_sheet.png, convergence.{svg,png}, crosscheck.json,
@@ -21,13 +26,13 @@ use crate::report::{
     bounce_decomposition, write_camera_views, write_contact_sheet, write_report_html,
     Decomposition, DecompositionConfig, Section,
 };
-use crate::run::{prepare, solve_json, SolveJson};
+use crate::run::{solve_json, SolveJson};
 use crate::scene::{load_scene, Scene};
-use crate::solve::{bounce_terms_with_direct, solve_with_direct, SolveConfig, SolveReport, Solver};
+use crate::solve::{solve_with_direct, SolveConfig, SolveReport, Solver};
 use crate::stats::norms::{partial_sum_errors, rel_area_diff};
-use crate::trace::probe::probe_patches;
-use crate::trace::{Mode, TraceConfig, Tracer};
-use crate::verify::{cross_check, CrossCheckReport, VerdictConfig};
+use crate::trace::{Mode, TraceConfig};
+use crate::verify::calibrate::{crosscheck_prepared, prepare_for_check, CrossCheckConfig};
+use crate::verify::{CrossCheckReport, VerdictConfig};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
@@ -52,6 +57,23 @@ pub struct MainCrossCheckConfig {
     pub trace: TraceConfig,
 }
 
+impl MainCrossCheckConfig {
+    /// The same check as `neumann crosscheck`'s configuration (the operator
+    /// keeps its own seed, the paths the tracer's).
+    pub fn check_config(&self) -> CrossCheckConfig {
+        CrossCheckConfig {
+            mode: self.trace.mode,
+            samples: self.samples,
+            bounces: self.trace.max_bounces,
+            discretisation: Discretisation::Count(self.patches),
+            operator: self.operator,
+            tracer: self.trace,
+            verdict: self.verdict,
+            seed: self.trace.seed,
+        }
+    }
+}
+
 /// Everything that decides the main job's results, recorded in run.json.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct MainJobConfig {
@@ -64,6 +86,27 @@ pub struct MainJobConfig {
     pub camera_bounces: usize,
     /// The discrete cross-check.
     pub crosscheck: MainCrossCheckConfig,
+    /// The reference column is LU of I − K when the operator has at most
+    /// this many unknowns (patches, or cells of the directional operator);
+    /// above it, a Gauss–Seidel solve to `reference_tol`. LU costs ~N³
+    /// (≈ 1 s at 4,000 unknowns on 2 cores, README "Measured figures"), so
+    /// the 10,380 cells of the glossy box at 1,000 patches would take ~20×
+    /// that; Gauss–Seidel over cells costs a few applications of K.
+    pub lu_max_unknowns: usize,
+    /// Residual ‖Le + K x − x‖/‖Le‖ of the Gauss–Seidel reference: 100×
+    /// below Neumann's 1e-10, so the reference's own error does not show in
+    /// the table's cumulative errors (≥ 1e-10).
+    pub reference_tol: f64,
+}
+
+impl MainJobConfig {
+    /// The defaults on another scene (built-in name or file).
+    pub fn for_scene(scene: &str) -> Self {
+        MainJobConfig {
+            scene: scene.into(),
+            ..Default::default()
+        }
+    }
 }
 
 impl Default for MainJobConfig {
@@ -86,6 +129,8 @@ impl Default for MainJobConfig {
                     ..Default::default()
                 },
             },
+            lu_max_unknowns: 4000,
+            reference_tol: 1e-12,
         }
     }
 }
@@ -114,7 +159,8 @@ pub struct MainJobReport {
     pub decomposition: Decomposition,
     /// solve.json: the contract's JSON of that solve.
     pub solve_json: SolveJson,
-    /// The LU reference.
+    /// The reference solve: LU, or Gauss–Seidel to `reference_tol` above
+    /// `lu_max_unknowns` (`lu.solver` says which).
     pub lu: SolveReport,
     /// Per bounce k = 0..=max_bounce.
     pub table: Vec<BounceRow>,
@@ -124,6 +170,8 @@ pub struct MainJobReport {
     pub crosscheck: CrossCheckReport,
     /// Patches of the cross-check's operator.
     pub crosscheck_patches: usize,
+    /// The directional operator's size and bins (None: all diffuse).
+    pub directional: Option<DirectionalSummary>,
     /// Wall time per stage, seconds (`total` is added when written).
     pub timings: BTreeMap<String, f64>,
     started: Instant,
@@ -144,12 +192,35 @@ struct MainJobRecord<'a> {
 /// The headline numbers in run.json.
 #[derive(serde::Serialize)]
 struct MainJobSummary {
+    scene: String,
     patches: usize,
     spectral_radius: f64,
     neumann_iterations: usize,
+    /// ‖L_Neumann − L_ref‖/‖L_ref‖ with L_ref the reference below (LU
+    /// unless `reference_solver` says otherwise).
     neumann_vs_lu: f64,
+    /// "lu", or "gauss-seidel" above `config.lu_max_unknowns`.
+    reference_solver: Solver,
+    /// The reference's residual ‖Le + K x − x‖/‖Le‖.
+    reference_residual: f64,
     crosscheck_patches: usize,
     crosscheck_pass: bool,
+    /// The directional operator (absent for an all-diffuse scene).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    directional: Option<DirectionalSummary>,
+}
+
+/// The directional operator in run.json: its size and bins per material.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DirectionalSummary {
+    /// Unknowns (cells) of the decomposition's operator.
+    pub cells: usize,
+    /// Bins per hemisphere M of each binned material (glass: 2M cells).
+    pub bins: BTreeMap<String, usize>,
+    /// Cells of planar mirrors.
+    pub mirror_cells: usize,
+    /// Cells of the cross-check's operator.
+    pub crosscheck_cells: usize,
 }
 
 /// Runs the main job (see the module docs); `progress` shows progress bars
@@ -169,16 +240,26 @@ pub fn run_main_job(cfg: &MainJobConfig, progress: bool) -> Result<MainJobReport
         &dcfg.solve_config(),
         &dcfg.operator_config(),
     );
+    let reference = if prep.op.len() <= cfg.lu_max_unknowns {
+        SolveConfig {
+            solver: Solver::Lu,
+            bounces: 0,
+            ..dcfg.solve_config()
+        }
+    } else {
+        SolveConfig {
+            solver: Solver::GaussSeidel,
+            bounces: 0,
+            tol: cfg.reference_tol,
+            ..dcfg.solve_config()
+        }
+    };
     let lu = solve_with_direct(
         &prep.op,
         &prep.le,
         &prep.direct,
         &prep.spectral_radius,
-        &SolveConfig {
-            solver: Solver::Lu,
-            bounces: 0,
-            ..dcfg.solve_config()
-        },
+        &reference,
     )?;
     // 2. The table: share of energy (power Φ = Σ Aᵢ Lᵢ over channels) and
     // the cumulative error ‖Sₙ − L_LU‖/‖L_LU‖ (area-weighted L2).
@@ -204,30 +285,45 @@ pub fn run_main_job(cfg: &MainJobConfig, progress: bool) -> Result<MainJobReport
         })
         .collect();
     let neumann_vs_lu = rel_area_diff(area, &report.total, &lu.total);
-    // 3. The discrete cross-check (the operator with accurate visibility).
+    // 3. The discrete cross-check (the operator with accurate visibility;
+    // over cells, the chain of docs/directional.md (D10), per patch).
     let t_cc = Instant::now();
     let cc = &cfg.crosscheck;
-    let cc_prep = prepare(
+    let cc_cfg = cc.check_config();
+    let cc_prep = prepare_for_check(
         &scene,
-        Discretisation::Count(cc.patches),
+        cc_cfg.mode,
+        cc_cfg.discretisation,
         &cc.operator,
-        Solver::Neumann,
         progress,
     )?;
-    let k_cc = cc.trace.max_bounces;
-    let cc_terms = bounce_terms_with_direct(&cc_prep.op, &cc_prep.le, &cc_prep.direct, k_cc);
-    let mc = probe_patches(
-        &Tracer::new(&scene, &cc_prep.patches, cc.trace),
-        cc.samples,
-        progress,
-    );
-    let checked: Vec<usize> = (0..=k_cc).collect();
-    let crosscheck = cross_check(&cc_terms, &mc, cc.trace.mode, &cc.verdict, &checked);
+    let cc_cells = cc_prep.op.cells().map(|c| c.len());
+    let cc_run = crosscheck_prepared(&scene, &cc_cfg, cc_prep, progress);
+    let crosscheck = cc_run.report;
     let t_cc = t_cc.elapsed().as_secs_f64();
+    let directional = prep.op.cells().map(|c| DirectionalSummary {
+        cells: c.len(),
+        bins: c.layout.bins_by_material(&scene, &prep.patches),
+        mirror_cells: c
+            .layout
+            .owner
+            .iter()
+            .filter(|o| matches!(o, crate::operator::directional::CellOwner::Mirror { .. }))
+            .count(),
+        crosscheck_cells: cc_cells.unwrap_or(0),
+    });
     let mut timings = BTreeMap::new();
     timings.insert("form_factors".to_string(), prep.t_form_factors);
     timings.insert("solve".to_string(), report.seconds);
-    timings.insert("lu".to_string(), lu.seconds);
+    timings.insert(
+        if lu.solver == Solver::Lu {
+            "lu"
+        } else {
+            "reference"
+        }
+        .to_string(),
+        lu.seconds,
+    );
     timings.insert("render".to_string(), d.seconds[2]);
     timings.insert("crosscheck".to_string(), t_cc);
     Ok(MainJobReport {
@@ -238,7 +334,8 @@ pub fn run_main_job(cfg: &MainJobConfig, progress: bool) -> Result<MainJobReport
         table,
         neumann_vs_lu,
         crosscheck,
-        crosscheck_patches: cc_prep.patches.len(),
+        crosscheck_patches: cc_run.prep.patches.len(),
+        directional,
         timings,
         started,
         decomposition: d,
@@ -246,6 +343,26 @@ pub fn run_main_job(cfg: &MainJobConfig, progress: bool) -> Result<MainJobReport
 }
 
 impl MainJobReport {
+    /// The scene as titles name it: "Cornell box" for the built-in
+    /// `cornell`, "glossy Cornell box" for `cornell-glossy`, else its source.
+    pub fn scene_title(&self) -> String {
+        match self.config.scene.as_str() {
+            "cornell" => "Cornell box".into(),
+            "cornell-glossy" => "glossy Cornell box".into(),
+            _ => self.scene.source.clone(),
+        }
+    }
+
+    /// The reference column's name: "LU", or "Gauss–Seidel" above
+    /// `lu_max_unknowns`.
+    pub fn reference_name(&self) -> &'static str {
+        if self.lu.solver == Solver::Lu {
+            "LU"
+        } else {
+            "Gauss–Seidel"
+        }
+    }
+
     /// The partial-sum errors ‖Sₙ − L_LU‖/‖L_LU‖, n = 0..=max_bounce.
     pub fn errors(&self) -> Vec<f64> {
         self.table.iter().map(|r| r.cumulative_error).collect()
@@ -285,10 +402,19 @@ impl MainJobReport {
         line_chart(
             &dir.join("convergence"),
             &Axes {
-                title: format!(
-                    "Cornell box: convergence of Σ Kⁱ Le ({} patches)",
-                    prep.patches.len()
-                ),
+                title: match &self.directional {
+                    None => format!(
+                        "{}: convergence of Σ Kⁱ Le ({} patches)",
+                        self.scene_title(),
+                        prep.patches.len()
+                    ),
+                    Some(d) => format!(
+                        "{}: convergence of Σ Kⁱ Le ({} patches, {} cells)",
+                        self.scene_title(),
+                        prep.patches.len(),
+                        d.cells
+                    ),
+                },
                 x_label: "terms n".into(),
                 y_label: "‖Sₙ − L‖ / ‖L‖".into(),
                 log_x: false,
@@ -296,7 +422,14 @@ impl MainJobReport {
             },
             &[
                 Series::new(
-                    "‖Sₙ − L_LU‖/‖L_LU‖ (area-weighted L2)",
+                    if self.lu.solver == Solver::Lu {
+                        "‖Sₙ − L_LU‖/‖L_LU‖ (area-weighted L2)".to_string()
+                    } else {
+                        format!(
+                            "‖Sₙ − L_ref‖/‖L_ref‖ (measure-weighted L2; L_ref: {})",
+                            self.reference_name()
+                        )
+                    },
                     errors
                         .iter()
                         .enumerate()
@@ -318,7 +451,7 @@ impl MainJobReport {
         timings.insert("total".to_string(), self.started.elapsed().as_secs_f64());
         write_report_html(
             &dir.join("report.html"),
-            "neumann — the Cornell box, bounce by bounce",
+            &format!("neumann — the {}, bounce by bounce", self.scene_title()),
             &self.sections(dir, &timings),
         )?;
         let settings = MainJobRecord {
@@ -327,12 +460,16 @@ impl MainJobReport {
             solve_config: dcfg.solve_config(),
             trace_config: dcfg.trace_config(),
             summary: MainJobSummary {
+                scene: self.scene.source.clone(),
                 patches: prep.patches.len(),
                 spectral_radius: rho,
                 neumann_iterations: report.iterations,
                 neumann_vs_lu: self.neumann_vs_lu,
+                reference_solver: self.lu.solver,
+                reference_residual: self.lu.residual_history.last().copied().unwrap_or(f64::NAN),
                 crosscheck_patches: self.crosscheck_patches,
                 crosscheck_pass: cc.pass,
+                directional: self.directional.clone(),
             },
         };
         let record = RunWithSettings {
@@ -342,12 +479,54 @@ impl MainJobReport {
         write_json(&dir.join("run.json"), &record)
     }
 
-    /// The sections of report.html (the PNGs are read from `dir`).
-    fn sections(&self, dir: &Path, timings: &BTreeMap<String, f64>) -> Vec<Section> {
+    /// The first paragraph of report.html: the scene, the operator, the
+    /// reference, and for the directional operator what the page cannot show.
+    fn what_this_is(&self) -> String {
         let d = &self.decomposition;
         let prep = &d.prep;
-        let cc = &self.crosscheck;
         let rho = prep.spectral_radius.max();
+        let reference = if self.lu.solver == Solver::Lu {
+            format!(
+                "Neumann to convergence agrees with LU to {:.1e}.",
+                self.neumann_vs_lu
+            )
+        } else {
+            format!(
+                "The reference L is a Gauss–Seidel solve to residual {:.1e} (LU of {} unknowns is above the main job's limit of {}: its N³ cost would dominate the run); Neumann to convergence agrees with it to {:.1e}.",
+                self.lu.residual_history.last().copied().unwrap_or(f64::NAN),
+                prep.op.len(),
+                self.config.lu_max_unknowns,
+                self.neumann_vs_lu
+            )
+        };
+        let common = format!(
+            "K = R∘T built explicitly (ρ(K) = {rho:.4}); the Neumann series Σ Kᵏ Le summed term by term and each term rendered from the operator and from the path tracer ({} spp, {:.2} M paths/s) side by side. {reference}",
+            self.config.decomposition.spp,
+            d.paths_per_s / 1e6
+        );
+        match &self.directional {
+            None if self.config.scene == "cornell" => format!(
+                "The Cornell box (Mitsuba 3's <code>cornell_box()</code>) cut into {} patches; {common}",
+                prep.patches.len()
+            ),
+            None => format!("{} cut into {} patches; {common}", self.scene.source, prep.patches.len()),
+            Some(dir) => {
+                let bins: Vec<String> = dir.bins.iter().map(|(m, b)| format!("{m} {b}")).collect();
+                format!(
+                    "{} cut into {} patches. Some surfaces are not diffuse, so K is the directional operator over (patch, direction bin) cells (docs/directional.md): {} cells, bins per hemisphere {} (glass: both hemispheres), {} mirror cells; {common} <br>What this page cannot show for a non-diffuse scene: the operator's images look each pixel's cell up by the direction to the eye, so reflections are blurred by the bins (M per material above) where the path tracer's are sharp — the difference is the bins' discretisation error, measured by e10_directional, not a verdict; the continuous-mode cross-check is refused on non-diffuse surfaces for the same reason, so the verdict below is the discrete chain's, which is exact for the binned operator; the energy shares and errors are weighted by the cells' measure μ = cos θ dω dA.",
+                    self.scene.source,
+                    prep.patches.len(),
+                    dir.cells,
+                    bins.join(", "),
+                    dir.mirror_cells,
+                )
+            }
+        }
+    }
+
+    /// The sections of report.html (the PNGs are read from `dir`).
+    fn sections(&self, dir: &Path, timings: &BTreeMap<String, f64>) -> Vec<Section> {
+        let cc = &self.crosscheck;
         let verdict = if cc.pass {
             "<span class=\"pass\">PASS</span>"
         } else {
@@ -388,12 +567,15 @@ impl MainJobReport {
         let samples = self.config.crosscheck.samples;
         let alpha = self.config.crosscheck.verdict.alpha;
         vec![
-            Section::Text("What this is".into(), format!("The Cornell box (Mitsuba 3's <code>cornell_box()</code>) cut into {} patches; K = R∘T built explicitly (ρ(K) = {rho:.4}); the Neumann series Σ Kᵏ Le summed term by term and each term rendered from the operator and from the path tracer ({} spp, {:.2} M paths/s) side by side. Neumann to convergence agrees with LU to {:.1e}.", prep.patches.len(), self.config.decomposition.spp, d.paths_per_s / 1e6, self.neumann_vs_lu)),
+            Section::Text("What this is".into(), self.what_this_is()),
             Section::Image("Bounce decomposition (each row exposed so the operator's mean is mid-grey)".into(), dir.join("contact_sheet.png")),
-            Section::Table("Energy per bounce".into(), vec!["k".into(), "share (operator)".into(), "share (path tracer)".into(), "‖Σ_{k≤n} Lₖ − L‖/‖L‖".into()], table),
+            Section::Table("Energy per bounce".into(), vec!["k".into(), "share (operator)".into(), "share (path tracer)".into(), format!("‖Σ_{{k≤n}} Lₖ − L‖/‖L‖ (L: {})", self.reference_name())], table),
             Section::Image("Convergence of Σ Kⁱ Le".into(), dir.join("convergence.png")),
             Section::Table(format!("Discrete cross-check: {} patches × {samples} paths, α = {alpha} — verdict {}", self.crosscheck_patches, if cc.pass { "PASS" } else { "FAIL" }), vec!["k".into(), "χ²".into(), "dof".into(), "p".into(), "max |z|".into(), "|z| > 3".into(), "untestable".into(), "verdict".into()], cc_rows),
-            Section::Text("Verdict".into(), format!("The path tracer's discrete chain estimates (Kᵏ Le)ᵢ exactly; the comparison per patch, channel and bounce {verdict}.")),
+            Section::Text("Verdict".into(), match &self.directional {
+                None => format!("The path tracer's discrete chain estimates (Kᵏ Le)ᵢ exactly; the comparison per patch, channel and bounce {verdict}."),
+                Some(d) => format!("The path tracer's discrete chain over cells (docs/directional.md (D10)) estimates (Kᵏ Le) exactly for the directional operator ({} cells at {} patches), compared per patch as each patch's front-hemisphere average of its cells (D8): per patch, channel and bounce {verdict}.", d.crosscheck_cells, self.crosscheck_patches),
+            }),
             Section::Table("Timings".into(), vec!["stage".into(), "wall time".into()], timing_rows),
         ]
     }

@@ -12,7 +12,7 @@ use crate::error::{Error, Result};
 use crate::operator::OperatorConfig;
 use crate::patches::Discretisation;
 use crate::radiance::{Rgb, CHANNELS};
-use crate::run::{prepare, Prepared};
+use crate::run::{prepare_directional, Prepared};
 use crate::scene::Scene;
 use crate::solve::{bounce_terms_with_direct, solve_with_direct, SolveConfig, SolveReport, Solver};
 use crate::stats::norms::partial_sum_errors;
@@ -33,6 +33,11 @@ pub struct DecompositionConfig {
     pub spp: usize,
     /// Master seed.
     pub seed: u64,
+    /// Direction bins per hemisphere M of every binned material (glossy,
+    /// plastic, glass; docs/directional.md (D2)); `None` keeps the
+    /// per-material rule. No effect on an all-diffuse scene.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bins: Option<usize>,
 }
 
 impl DecompositionConfig {
@@ -44,6 +49,7 @@ impl DecompositionConfig {
             resolution: 96,
             spp: 64,
             seed: 1,
+            bins: None,
         }
     }
 
@@ -55,15 +61,18 @@ impl DecompositionConfig {
             resolution: 192,
             spp: 1024,
             seed: 1,
+            bins: None,
         }
     }
 
-    /// The operator's settings: the defaults with this seed.
+    /// The operator's settings: the defaults with this seed (and these bins).
     pub fn operator_config(&self) -> OperatorConfig {
-        OperatorConfig {
+        let mut cfg = OperatorConfig {
             seed: self.seed,
             ..Default::default()
-        }
+        };
+        cfg.directional.bins = self.bins;
+        cfg
     }
 
     /// The solve: Neumann to the default tolerance, terms k = 0..=max_bounce kept.
@@ -92,6 +101,7 @@ impl DecompositionConfig {
             resolution: 256,
             spp: 1024,
             seed: 1,
+            bins: None,
         }
     }
 }
@@ -142,7 +152,10 @@ pub fn bounce_decomposition(
         .resolution
         .map(|r| ((r as f64 * s).round() as u32).max(1));
     let op_cfg = cfg.operator_config();
-    let prep = prepare(
+    // A scene with glossy, glass or mirror surfaces gets the directional
+    // operator over cells (docs/directional.md); an all-diffuse one builds
+    // exactly the patch operator.
+    let prep = prepare_directional(
         scene,
         Discretisation::Count(cfg.patches),
         &op_cfg,
@@ -176,7 +189,7 @@ pub fn bounce_decomposition(
     let partial_sum_error = partial_sum_errors(area, terms, &report.total);
     let op_terms: Vec<Image> = terms
         .iter()
-        .map(|t| view_patch_values(scene, &cam, &prep.patches, t, 2))
+        .map(|t| operator_view(scene, &cam, &prep, t))
         .collect();
     let tracer = Tracer::new(scene, &prep.patches, cfg.trace_config());
     let r = render(&tracer, &cam, cfg.spp, progress);
@@ -200,6 +213,21 @@ pub fn bounce_decomposition(
     })
 }
 
+/// The camera view of one operator vector: the patch values, or for the
+/// directional operator each pixel's cell looked up by the direction to the
+/// eye (a mirror shows a blurred reflection at low M).
+pub fn operator_view(
+    scene: &Scene,
+    cam: &crate::scene::Camera,
+    prep: &Prepared,
+    x: &[Rgb],
+) -> Image {
+    match prep.op.cells() {
+        None => view_patch_values(scene, cam, &prep.patches, x, 2),
+        Some(c) => crate::camera::view_cell_values(scene, cam, &prep.patches, &c.layout, x, 2),
+    }
+}
+
 /// The camera view of operator vectors (per patch, or per cell for the
 /// directional operator, where each pixel looks its cell up by the
 /// direction to the eye): `bounce_k.exr` for every given term,
@@ -217,10 +245,7 @@ pub fn write_camera_views(
     let Some(cam) = &scene.camera else {
         return Ok(false);
     };
-    let view = |x: &[Rgb]| match prep.op.cells() {
-        None => view_patch_values(scene, cam, &prep.patches, x, 2),
-        Some(c) => crate::camera::view_cell_values(scene, cam, &prep.patches, &c.layout, x, 2),
-    };
+    let view = |x: &[Rgb]| operator_view(scene, cam, prep, x);
     for (k, b) in bounces.iter().enumerate() {
         crate::output::write_exr(
             &dir.join(format!("bounce_{k}.exr")),

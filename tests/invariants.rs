@@ -27,7 +27,7 @@ const DISCRETISATIONS: [Discretisation; 4] = [
 /// 2026-12-12: rows up to 1 + 3.3e-3 at `Size(0.3)` (see the report).
 fn row_sum_slack(b: Builtin) -> f64 {
     match b {
-        Builtin::Cornell => 1e-2,
+        Builtin::Cornell | Builtin::CornellGlossy => 1e-2,
         Builtin::Furnace | Builtin::Plates | Builtin::Corner => 1e-3,
     }
 }

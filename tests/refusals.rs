@@ -191,10 +191,11 @@ fn refusal_patch_count_too_large_for_memory() {
 #[test]
 fn refusal_memory_limit_from_environment() {
     // NEUMANN_MEMORY_LIMIT = 1e8 bytes, 90% of it usable: 8·m·n_max² ≤ 9e7
-    // < 8·m·(n_max + 1)² — n_max = 3354 for one matrix, 2371 for LU's two.
+    // < 8·m·(n_max + 1)² — n_max = 3354 for one matrix, 1936 for LU's three
+    // (T and its two dense views: the three channels' f32 factors).
     let limit: u128 = 100_000_000;
     let dir = temp_dir();
-    for (solver, m, expected) in [("neumann", 1u128, 3354u128), ("lu", 2, 2371)] {
+    for (solver, m, expected) in [("neumann", 1u128, 3354u128), ("lu", 3, 1936)] {
         let r = neumann_in(
             dir.path(),
             &["solve", "cornell", "--patches", "5000", "--solver", solver],
@@ -219,9 +220,9 @@ fn refusal_memory_limit_from_environment() {
 #[test]
 fn refusal_memory_check_boundary_is_exact() {
     // check_memory at the edge: n_max fits, n_max + 1 is refused and names
-    // n_max. Limits 1e8 and 12 GiB; one and two matrices.
+    // n_max. Limits 1e8 and 12 GiB; one and three matrices.
     for limit in [100_000_000u128, 12 << 30] {
-        for (solver, m) in [(Solver::Neumann, 1u128), (Solver::Lu, 2)] {
+        for (solver, m) in [(Solver::Neumann, 1u128), (Solver::Lu, 3)] {
             let budget = limit / 10 * 9;
             let n_max = ((budget / (8 * m)) as f64).sqrt() as u128;
             // Integer check of the reference itself.

@@ -173,3 +173,79 @@ fn solvers_jacobi_iterates_equal_neumann_partial_sums() {
         );
     }
 }
+
+fn lu_in_pool(op: &Operator, le: &[Rgb], threads: usize) -> SolveReport {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("a thread pool")
+        .install(|| run(op, le, Solver::Lu, 1))
+}
+
+#[test]
+fn solvers_mixed_precision_lu_matches_neumann_at_any_thread_count() {
+    // The blocked f32 LU refined in f64 (solve::lu) against Neumann summed
+    // to a residual of 1e-13 on the Cornell box (310 patches).
+    let a = cornell_300();
+    let op = a.operator();
+    let le = a.le();
+    let lu = lu_in_pool(&op, &le, 2);
+    // The same bits with one thread and with two: each channel's factor is
+    // sequential, the refinement's mat-vecs are row by row.
+    let lu1 = lu_in_pool(&op, &le, 1);
+    assert!(lu.total == lu1.total, "LU differs between 1 and 2 threads");
+    // Refined to 1e-3·min(tol, floor) = 1e-13 per channel: an unrefined
+    // f32 solution would leave ~1e-7.
+    let res = residual_from_entries(&op, &le, &lu.total);
+    assert!(lu.converged);
+    assert!(res <= 1e-12, "LU residual {res:e}");
+    let sr = op.spectral_radius(1e-6, 2000);
+    let neumann = solve(
+        &op,
+        &le,
+        &sr,
+        &SolveConfig {
+            tol: 1e-13,
+            ..Default::default()
+        },
+    )
+    .expect("Neumann solves");
+    // Both residuals ≤ 1e-12 relative; the error of each is at most its
+    // residual over 1 − ‖K‖ (rows of K sum to ≤ 0.89 here: ×10), so they
+    // agree to ~2e-11 relative; 1e-10 leaves a margin of 5.
+    let rel = max_abs_diff(&lu.total, &neumann.total) / max_abs(&lu.total);
+    assert!(rel <= 1e-10, "LU vs Neumann: {rel:e}");
+}
+
+#[test]
+fn solvers_lu_falls_back_to_f64_when_the_f32_factor_is_too_coarse() {
+    // Albedo 1 − 1e-7 in the closed furnace (6 walls, T scaled so that its
+    // rows sum to 1): cond(I − K) ≈ 2e7, so one f32 refinement step
+    // contracts the error by cond·ε₃₂ ≈ 1.2 — it stalls, and the channel is
+    // factored again in f64. The returned L must still meet LU's converged
+    // rule (residual ≤ max(tol, floor) = 1e-8) and be 1/(1 − ρ).
+    let a = furnace_tight(0);
+    let (mut op, le) = furnace_operator(a, "0.9999999");
+    let rows = op.row_sums();
+    op.scale_transport(rows.len() as f64 / rows.iter().sum::<f64>());
+    let dev = op
+        .row_sums()
+        .iter()
+        .map(|r| (r - 1.0).abs())
+        .fold(0.0, f64::max);
+    let sr = op.spectral_radius(1e-9, 100_000);
+    let cfg = SolveConfig {
+        solver: Solver::Lu,
+        closed_tol: 1e-12,
+        ..Default::default()
+    };
+    let r = solve(&op, &le, &sr, &cfg).expect("not singular: albedo below 1");
+    let res = residual_from_entries(&op, &le, &r.total);
+    assert!(r.converged && res <= 1e-8, "residual {res:e}");
+    // L = Le/(1 − ρ r): a row off 1 by dev moves it by dev·ρ/(1 − ρ) ≈
+    // 1e7·dev relative; rounding in f64 adds cond·ε ≈ 2e-9.
+    let tol = 2.0 * 1e7 * dev + 1e-6;
+    for v in &r.total {
+        assert_close!(v[0], le[0][0] / 1e-7, rel <= tol, "furnace near ρ = 1");
+    }
+}

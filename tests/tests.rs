@@ -13,7 +13,9 @@
 //!   patches that see nothing, ρ = 0, ρ = 0.999), and scenes/cornell.toml
 //!   (the Mitsuba comparison's copy) = the built-in `cornell`;
 //! - `furnace`: Lₖ = ρᵏ Le, L = Le/(1 − ρ), Sₙ = Le(1 − ρⁿ⁺¹)/(1 − ρ);
-//! - `solvers`: Neumann, Jacobi, Gauss–Seidel, Southwell against LU;
+//! - `solvers`: Neumann, Jacobi, Gauss–Seidel, Southwell against LU; the
+//!   mixed-precision LU against Neumann, bit-identical at 1 and 2 threads,
+//!   its f64 fallback near ρ(K) = 1;
 //! - `spectral`: ρ(K) and its Collatz–Wielandt bracket against an
 //!   eigen-decomposition;
 //! - `refusals`: singular, divergent and too-large-for-memory work;
@@ -46,6 +48,10 @@
 //!   mesh faces are found, bad meshes are refused naming file and face;
 //! - `cli`: CONTRACT.md's JSON, Matrix Market, CSV and EXR outputs,
 //!   determinism, and the main job;
+//! - `main_job`: the main job on the glossy Cornell box (`cornell-glossy`,
+//!   the built-in that is scenes/cornell_materials.toml) with small
+//!   settings: the directional operator, the report page and a passing
+//!   cross-check;
 //! - `verdict`: the cross-check's calibration on coloured scenes (Cornell,
 //!   two rooms joined by a door), its coverage, outcomes and power;
 //! - `trace`: the path tracer against exact furnace answers (probe and every
@@ -87,6 +93,7 @@ mod furnace;
 mod hostile;
 mod invariants;
 mod loader_fuzz;
+mod main_job;
 mod materials;
 mod mesh;
 mod refusals;

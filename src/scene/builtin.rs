@@ -9,6 +9,10 @@
 //!   (the lower one emits).
 //! - `corner`: two unit squares at a right angle sharing an edge (the floor
 //!   emits).
+//! - `cornell-glossy`: the glossy Cornell box of scenes/cornell_materials.toml
+//!   (rough gold large box, glass small box, plastic floor, silver mirror
+//!   panel), read from that file's text compiled in: the file is its one
+//!   home.
 //!
 //! Parameters are set with `--set key=value`; a value is a number (all three
 //! channels) or `[r,g,b]`.
@@ -29,7 +33,12 @@ pub enum Builtin {
     Plates,
     /// Two unit squares at a right angle sharing an edge.
     Corner,
+    /// The glossy Cornell box, scenes/cornell_materials.toml.
+    CornellGlossy,
 }
+
+/// The text of scenes/cornell_materials.toml, the built-in `cornell-glossy`.
+pub const CORNELL_GLOSSY_TOML: &str = include_str!("../../scenes/cornell_materials.toml");
 
 /// Albedo of Mitsuba's `white` material.
 pub const CORNELL_WHITE: Rgb = Rgb([0.885809, 0.698859, 0.666422]);
@@ -42,7 +51,8 @@ pub const CORNELL_LIGHT: Rgb = Rgb([18.387, 13.9873, 6.75357]);
 
 impl Builtin {
     /// Names accepted on the command line.
-    pub const NAMES: [&'static str; 4] = ["cornell", "furnace", "plates", "corner"];
+    pub const NAMES: [&'static str; 5] =
+        ["cornell", "furnace", "plates", "corner", "cornell-glossy"];
 
     /// The built-in of this name, if any.
     pub fn from_name(name: &str) -> Option<Builtin> {
@@ -51,6 +61,7 @@ impl Builtin {
             "furnace" => Some(Builtin::Furnace),
             "plates" => Some(Builtin::Plates),
             "corner" => Some(Builtin::Corner),
+            "cornell-glossy" => Some(Builtin::CornellGlossy),
             _ => None,
         }
     }
@@ -62,13 +73,14 @@ impl Builtin {
             Builtin::Furnace => "furnace",
             Builtin::Plates => "plates",
             Builtin::Corner => "corner",
+            Builtin::CornellGlossy => "cornell-glossy",
         }
     }
 
     /// Parameters this built-in accepts, with their defaults.
     pub fn parameters(self) -> &'static [(&'static str, &'static str)] {
         match self {
-            Builtin::Cornell => &[],
+            Builtin::Cornell | Builtin::CornellGlossy => &[],
             Builtin::Furnace => &[("albedo", "0.5"), ("emission", "1")],
             Builtin::Plates | Builtin::Corner => &[("albedo", "0.5"), ("emission", "1")],
         }
@@ -110,6 +122,9 @@ impl Builtin {
             Builtin::Furnace => furnace(albedo, emission),
             Builtin::Plates => plates(albedo, emission),
             Builtin::Corner => corner(albedo, emission),
+            Builtin::CornellGlossy => {
+                return super::file::parse_scene(CORNELL_GLOSSY_TOML, &source)
+            }
         };
         Ok(Scene { source, ..scene })
     }

@@ -8,7 +8,8 @@
 //! - Gauss–Seidel: in-place sweeps xᵢ ← Leᵢ + ρᵢ Σⱼ Fᵢⱼ xⱼ;
 //! - Southwell (progressive refinement): shoot the largest unshot power
 //!   Aᵢ Uᵢ, using Fⱼᵢ = Aᵢ Fᵢⱼ / Aⱼ so a shot reads row i;
-//! - LU (nalgebra) of I − K per channel: the reference.
+//! - LU of I − K per channel: the reference (blocked f32 LU with f64
+//!   iterative refinement, faer; see [`lu`]).
 //!
 //! The solvers reach K only through [`Operator`]'s operations (apply K, a
 //! Gauss–Seidel sweep, a Southwell shot, a dense view of I − K, the memory
@@ -380,24 +381,194 @@ fn gauss_seidel(op: &Operator, le: &[Rgb], cfg: &SolveConfig, history: &mut Vec<
     (x, it, false)
 }
 
-/// Dense LU of I − K per channel (nalgebra); converged when the residual
-/// is within the tolerance or LU's floor.
+/// Dense LU of I − K per channel, the reference: converged when the
+/// residual is within the tolerance or LU's floor.
+///
+/// Mixed precision: each channel's A = I − K is factored P A = L U in f32 by
+/// faer's blocked partial-pivoting LU (`Par::Seq`), the three channels in
+/// parallel, then the f64 solution is refined (Wilkinson's iterative
+/// refinement) x ← x + (LU)⁻¹ r with the f64 residual r = Le + K x − x from
+/// the operator itself, until ‖r_c‖ ≤ 1e-3·min(tol, floor)·‖Le‖/√3 per
+/// channel. Each step contracts the error by about cond(A)·ε₃₂ (ε₃₂ = 6e-8;
+/// cond(I − K) ≤ (1 + ρ)/(1 − ρ) ≈ 10 in the Cornell box), so 2–3 steps
+/// reach f64 rounding. A channel whose refinement stalls (a step that does
+/// not halve its residual: cond ≳ 10⁷, ρ(K) within ~1e-7 of 1) or whose
+/// f32 factor has a zero pivot is factored again in f64 (faer, the same
+/// blocked LU), as the reference always was.
+///
+/// Why f32 and `Par::Seq` (measured side by side, README "Measured
+/// figures"): at ~4,000 patches the f32 factor takes about 0.6× the f64
+/// one's time, and faer's parallel LU is not bit-identical between one and
+/// two threads (its blocking follows the thread count), while one
+/// sequential factorisation per channel with the channels on separate
+/// threads is identical whatever the thread count and as fast on two cores.
+///
+/// Memory: the three f32 factors (12 N² bytes) at once, built from the
+/// operator's entries (the directional backend through one f64 channel of K
+/// at a time, 8 N² more): within the two dense views of
+/// [`Solver::dense_views`].
 fn lu(op: &Operator, le: &[Rgb], cfg: &SolveConfig, history: &mut Vec<f64>) -> Result<Solution> {
+    use rayon::prelude::*;
     let n = le.len();
+    let le_norm = norm2(le).max(1e-300);
+    // Per channel: the target of the refinement, and what converged means.
+    let target = 1e-3 * cfg.tol.min(cfg.lu_residual_floor) * le_norm / (CHANNELS as f64).sqrt();
+    let mut factors: Vec<Vec<f32>> = (0..CHANNELS).map(|c| i_minus_k_f32(op, c)).collect();
+    let perms: Vec<Option<Vec<usize>>> = factors
+        .par_iter_mut()
+        .map(|a| dense_lu::factor(a, n))
+        .collect();
     let mut x = vec![Rgb::ZERO; n];
-    for c in 0..CHANNELS {
-        let m = op.i_minus_k_matrix(c);
-        let b = nalgebra::DVector::from_iterator(n, le.iter().map(|v| v[c]));
-        let sol = m.lu().solve(&b).ok_or_else(|| {
-            Error::refused("LU: I − K is singular to working precision (a closed scene with albedo 1 in this channel?)")
-        })?;
-        for i in 0..n {
-            x[i][c] = sol[i];
+    // r = Le + K x − x, which is Le at x = 0.
+    let mut r = le.to_vec();
+    let mut last = [f64::INFINITY; CHANNELS];
+    let mut refine: Vec<bool> = perms.iter().map(|p| p.is_some()).collect();
+    for _step in 0..MAX_REFINEMENTS {
+        let active: Vec<usize> = (0..CHANNELS).filter(|&c| refine[c]).collect();
+        if active.is_empty() {
+            break;
+        }
+        let corrections: Vec<Vec<f64>> = active
+            .par_iter()
+            .map(|&c| {
+                let mut d: Vec<f32> = r.iter().map(|v| v[c] as f32).collect();
+                let perm = perms[c].as_ref().expect("an f32 factor");
+                dense_lu::solve(&factors[c], perm, n, &mut d);
+                d.into_iter().map(f64::from).collect()
+            })
+            .collect();
+        for (&c, d) in active.iter().zip(&corrections) {
+            for (xi, di) in x.iter_mut().zip(d) {
+                xi[c] += di;
+            }
+        }
+        residual_into(op, le, &x, &mut r);
+        for &c in &active {
+            let rc = r.iter().map(|v| v[c] * v[c]).sum::<f64>().sqrt();
+            if rc <= target || rc > 0.5 * last[c] || !rc.is_finite() {
+                refine[c] = false;
+            }
+            last[c] = rc;
         }
     }
-    let r = relative_residual(op, le, &x);
-    history.push(r);
-    Ok((x, 1, r <= cfg.tol.max(cfg.lu_residual_floor)))
+    drop(factors);
+    // Channels the f32 factor could not bring to the target: f64 LU.
+    for c in 0..CHANNELS {
+        if last[c] <= target {
+            continue;
+        }
+        let mut m = op.i_minus_k_matrix(c);
+        let perm = dense_lu::factor(m.as_mut_slice(), n).ok_or_else(|| {
+            Error::refused("LU: I − K is singular to working precision (a closed scene with albedo 1 in this channel?)")
+        })?;
+        let mut b: Vec<f64> = le.iter().map(|v| v[c]).collect();
+        dense_lu::solve(m.as_slice(), &perm, n, &mut b);
+        for (xi, bi) in x.iter_mut().zip(b) {
+            xi[c] = bi;
+        }
+    }
+    let res = relative_residual(op, le, &x);
+    history.push(res);
+    Ok((x, 1, res <= cfg.tol.max(cfg.lu_residual_floor)))
+}
+
+/// Refinement steps of [`lu`] at most (2–3 are needed when cond(I − K) is
+/// small; a stalled channel stops earlier).
+const MAX_REFINEMENTS: usize = 30;
+
+/// r = Le + K x − x.
+fn residual_into(op: &Operator, le: &[Rgb], x: &[Rgb], r: &mut [Rgb]) {
+    op.apply_k(x, r);
+    for ((ri, l), xi) in r.iter_mut().zip(le).zip(x) {
+        *ri = *ri + *l - *xi;
+    }
+}
+
+/// One channel of I − K in f32, column-major: from the entries of T for the
+/// patch operator, through the f64 dense view for the directional one.
+fn i_minus_k_f32(op: &Operator, c: usize) -> Vec<f32> {
+    let n = op.len();
+    let mut a = vec![0f32; n * n];
+    if op.cells().is_none() {
+        for i in 0..n {
+            let rho = op.albedo(i)[c];
+            for j in 0..n {
+                a[j * n + i] = (-rho * op.form_factor(i, j)) as f32;
+            }
+            a[i * n + i] += 1.0;
+        }
+    } else {
+        let m = op.i_minus_k_matrix(c);
+        for (ai, mi) in a.iter_mut().zip(m.as_slice()) {
+            *ai = *mi as f32;
+        }
+    }
+    a
+}
+
+/// Blocked partial-pivoting LU in place (faer), sequential so that the
+/// result is the same bit for bit whatever the thread count.
+mod dense_lu {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::lu::partial_pivoting::{factor as lu_factor, solve as lu_solve};
+    use faer::{MatMut, MatRef, Par};
+
+    /// f32 or f64.
+    pub trait Real: faer::traits::ComplexField + Copy {
+        /// A pivot that makes the factor unusable: zero or not finite.
+        fn bad_pivot(self) -> bool;
+    }
+    impl Real for f32 {
+        fn bad_pivot(self) -> bool {
+            self == 0.0 || !self.is_finite()
+        }
+    }
+    impl Real for f64 {
+        fn bad_pivot(self) -> bool {
+            self == 0.0 || !self.is_finite()
+        }
+    }
+
+    /// Factors the n×n column-major `a` in place, P A = L U (L unit lower,
+    /// U upper, both in `a`); returns the permutation (forward then
+    /// inverse), or None when a pivot is zero or not finite (singular to
+    /// working precision).
+    pub fn factor<T: Real>(a: &mut [T], n: usize) -> Option<Vec<usize>> {
+        let mut fwd = vec![0usize; n];
+        let mut inv = vec![0usize; n];
+        let m = MatMut::from_column_major_slice_mut(a, n, n);
+        let mut buf = MemBuffer::new(lu_factor::lu_in_place_scratch::<usize, T>(
+            n,
+            n,
+            Par::Seq,
+            Default::default(),
+        ));
+        lu_factor::lu_in_place(
+            m,
+            &mut fwd,
+            &mut inv,
+            Par::Seq,
+            MemStack::new(&mut buf),
+            Default::default(),
+        );
+        let singular = (0..n).any(|k| a[k * n + k].bad_pivot());
+        (!singular).then(|| [fwd, inv].concat())
+    }
+
+    /// Solves A x = b in place from [`factor`]'s output.
+    pub fn solve<T: Real>(a: &[T], perm: &[usize], n: usize, b: &mut [T]) {
+        let m = MatRef::from_column_major_slice(a, n, n);
+        let p = faer::perm::PermRef::new_checked(&perm[..n], &perm[n..], n);
+        let mut buf = MemBuffer::new(lu_solve::solve_in_place_scratch::<usize, T>(n, 1, Par::Seq));
+        lu_solve::solve_in_place(
+            m,
+            m,
+            p,
+            MatMut::from_column_major_slice_mut(b, n, 1),
+            Par::Seq,
+            MemStack::new(&mut buf),
+        );
+    }
 }
 
 /// Progressive refinement (Cohen et al. 1988), the Southwell iteration on
@@ -447,12 +618,13 @@ fn southwell(
 }
 
 impl Solver {
-    /// Dense single-channel N×N views of K the solver materialises at once,
-    /// beyond the operator's own storage: LU factorises one channel of
-    /// I − K at a time; the iterative solvers only apply K.
+    /// Dense single-channel N×N f64 views (8 N² bytes each) the solver
+    /// materialises at once, beyond the operator's own storage: LU holds
+    /// the three channels' f32 factors of I − K at once (12 N² bytes,
+    /// counted as two views; [`lu`]); the iterative solvers only apply K.
     pub fn dense_views(self) -> u128 {
         match self {
-            Solver::Lu => 1,
+            Solver::Lu => 2,
             _ => 0,
         }
     }
