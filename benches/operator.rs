@@ -11,11 +11,14 @@
 //!   timing (8 bounce terms kept, the `SolveConfig` default).
 //!   Every sweep reads the dense N×N matrix, so these compare iteration
 //!   counts times memory traffic.
-//! - `solve/lu/2000`: the dense reference solve (nalgebra's unblocked LU of
-//!   I − K, once per channel). It is O(N³): one LU solve at 3967 patches
-//!   (`Count(4000)`) took 32.6 s single-shot on the 2-core development
-//!   machine, so the ten samples criterion needs would not fit the budget
-//!   of the whole suite (under ~8 minutes); it is measured at `Count(2000)`.
+//! - `solve/lu/2000`: the dense reference solve (the blocked f32 LU of
+//!   I − K refined in f64, `solve::lu`), at `Count(2000)`.
+//! - `lu/{mixed,nalgebra}/{1000,4000}`: the LU solver as `solve` runs it
+//!   (three channels, refinement, residual check and 8 bounce terms)
+//!   beside nalgebra's unblocked LU of the same three matrices, the solver
+//!   it replaced (one `lu().solve()` per channel; 32.6 s at 3967 patches,
+//!   so nalgebra is measured at `Count(1000)` only). scripts/lu_compare.sh
+//!   times two `neumann` binaries against each other at 1000–4000.
 //!
 //! The ids carry the requested `Discretisation::Count`; the actual patch
 //! counts (3967 for 4000, 982 for 1000, 2052 for 2000) are printed when a
@@ -205,5 +208,54 @@ fn bench_solvers(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_assembly, bench_solvers);
+/// Patch counts of the LU benchmarks, and the largest nalgebra is run at.
+const LU_BENCH_N: [usize; 2] = [1000, 4000];
+const NALGEBRA_MAX_N: usize = 1000;
+
+fn bench_lu(c: &mut Criterion) {
+    let mut group = c.benchmark_group("lu");
+    group
+        .sample_size(10)
+        .sampling_mode(SamplingMode::Flat)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(10));
+    let cfg = SolveConfig {
+        solver: Solver::Lu,
+        ..SolveConfig::default()
+    };
+    for n in LU_BENCH_N.map(size) {
+        let input = OnceCell::new();
+        group.bench_function(BenchmarkId::new("mixed", n), |b| {
+            let p: &Prepared = input.get_or_init(|| prepared(n));
+            b.iter(|| {
+                let r = solve(&p.op, black_box(&p.le), &p.spectral_radius, &cfg)
+                    .expect("the cornell box is solvable");
+                assert!(r.converged, "LU did not converge");
+                r
+            });
+        });
+        if n <= size(NALGEBRA_MAX_N) {
+            group.bench_function(BenchmarkId::new("nalgebra", n), |b| {
+                let p: &Prepared = input.get_or_init(|| prepared(n));
+                b.iter(|| {
+                    (0..3)
+                        .map(|c| {
+                            let b = nalgebra::DVector::from_iterator(
+                                p.le.len(),
+                                p.le.iter().map(|v| v[c]),
+                            );
+                            p.op.i_minus_k_matrix(c)
+                                .lu()
+                                .solve(&b)
+                                .expect("not singular")
+                        })
+                        .collect::<Vec<_>>()
+                });
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_assembly, bench_solvers, bench_lu);
 criterion_main!(benches);

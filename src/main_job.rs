@@ -512,9 +512,13 @@ impl MainJobReport {
             None => format!("{} cut into {} patches; {common}", self.scene.source, prep.patches.len()),
             Some(dir) => {
                 let bins: Vec<String> = dir.bins.iter().map(|(m, b)| format!("{m} {b}")).collect();
+                let what = if self.config.scene == "cornell-glossy" {
+                    "The glossy Cornell box (<code>cornell-glossy</code>, scenes/cornell_materials.toml: rough gold large box, glass small box, plastic floor, silver mirror panel)".to_string()
+                } else {
+                    self.scene.source.clone()
+                };
                 format!(
-                    "{} cut into {} patches. Some surfaces are not diffuse, so K is the directional operator over (patch, direction bin) cells (docs/directional.md): {} cells, bins per hemisphere {} (glass: both hemispheres), {} mirror cells; {common} <br>What this page cannot show for a non-diffuse scene: the operator's images look each pixel's cell up by the direction to the eye, so reflections are blurred by the bins (M per material above) where the path tracer's are sharp — the difference is the bins' discretisation error, measured by e10_directional, not a verdict; the continuous-mode cross-check is refused on non-diffuse surfaces for the same reason, so the verdict below is the discrete chain's, which is exact for the binned operator; the energy shares and errors are weighted by the cells' measure μ = cos θ dω dA.",
-                    self.scene.source,
+                    "{what} cut into {} patches. Some surfaces are not diffuse, so K is the directional operator over (patch, direction bin) cells (docs/directional.md): {} cells, bins per hemisphere {} (glass: both hemispheres), {} mirror cells; {common} <br>What this page cannot show for a non-diffuse scene: the operator's images look each pixel's cell up by the direction to the eye, so reflections are blurred by the bins (M per material above) where the path tracer's are sharp — the difference is the bins' discretisation error, measured by e10_directional, not a verdict; the continuous-mode cross-check is refused on non-diffuse surfaces for the same reason, so the verdict below is the discrete chain's, which is exact for the binned operator; the energy shares and errors are weighted by the cells' measure μ = cos θ dω dA.",
                     prep.patches.len(),
                     dir.cells,
                     bins.join(", "),
