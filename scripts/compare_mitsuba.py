@@ -37,8 +37,16 @@ cached, neumann's error is printed and the exit status is 3.
 Exit status: 0 every window agrees, 1 some window does not, 2 bad input,
 3 neumann could not render (nothing compared).
 
+--speed [--scene PATH] [--rounds R] [--baseline-bin OLD]: paths/s only, at
+64 spp, paths of at most 8 bounces, rr from 5, box filter: R rounds, each
+renders once with neumann (and every OLD binary), Mitsuba scalar_rgb and
+llvm_ad_rgb, the two Mitsuba variants kept loaded in child processes (llvm's
+kernel compiled before the first round); prints the median and range of each
+and of the per-round ratios, and the load average; OUT/speed.json.
+
 Usage:
   python3 scripts/compare_mitsuba.py [--quick]
+  python3 scripts/compare_mitsuba.py --speed [--scene PATH] [--rounds R] [--baseline-bin OLD]
   python3 scripts/compare_mitsuba.py --scene scenes/cornell.toml [--quick]
       [--spp S] [--seeds N] [--first-seed F] [--res W H] [--out DIR] [--no-cache]
       [--mitsuba-only]
@@ -69,7 +77,9 @@ AGREE_SPP = 4 if QUICK else 16
 
 
 def neumann_bin():
-    subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+    # The faults build is the tests' binary (tests/hostile.rs needs it); a
+    # plain build would replace it. Without --fault it renders identically.
+    subprocess.run(["cargo", "build", "--release", "--quiet", "--features", "faults"], cwd=ROOT, check=True)
     return os.path.join(ROOT, "target", "release", "neumann")
 
 
@@ -190,6 +200,127 @@ def cornell_main():
         worst = max(worst, float(np.abs(z).max()))
         print(f"{k:>2} {mn.mean():>12.6f} {mm.mean():>12.6f} {float(np.abs(z).max()):>18.2f}")
     print(f"largest |z| {worst:.2f}")
+
+
+# --------------------------------------------------------------------------
+# --speed: both Mitsuba variants and neumann side by side, alternating rounds.
+
+
+def speed_worker(variant, scene_path, threads):
+    """Child process (one per variant, so an incompatible libLLVM aborts only
+    it): loads the scene once (the built-in Cornell box, or a TOML scene
+    through our translation) at 64 spp, max_depth 9, rr_depth 5, box filter,
+    renders once untimed (llvm_ad_rgb compiles its kernel then), then for each
+    line read on stdin renders once more and prints `seconds paths`."""
+    import drjit as dr
+    import mitsuba as mi
+    mi.set_variant(variant)
+    dr.set_thread_count(threads)
+    if scene_path == "cornell":
+        scene = mitsuba_scene(mi, BOUNCES + 1, 5, SPP)
+        w = h = RES
+    else:
+        import mitsuba_scene as ms
+        desc = ms.describe(scene_path)
+        with tempfile.TemporaryDirectory() as tmp:
+            d = ms.to_dict(desc, mi, tmp, max_depth=BOUNCES + 1, rr_depth=5, spp=SPP)
+            scene = mi.load_dict(d)
+        w, h = desc["camera"]["resolution"]
+    mi.Bitmap(mi.render(scene, seed=0))
+    print("ready", flush=True)
+    for i, _ in enumerate(sys.stdin, start=1):
+        t0 = time.perf_counter()
+        mi.Bitmap(mi.render(scene, seed=i))  # Bitmap forces the evaluation
+        print(f"{time.perf_counter() - t0} {w * h * SPP}", flush=True)
+
+
+def start_worker(variant, scene_path, threads, llvm=None):
+    env = dict(os.environ)
+    if llvm:
+        env["DRJIT_LIBLLVM_PATH"] = llvm
+    code = (f"import sys; sys.path.insert(0, {os.path.dirname(os.path.abspath(__file__))!r}); "
+            f"import compare_mitsuba as c; c.speed_worker({variant!r}, {scene_path!r}, {threads})")
+    p = subprocess.Popen([sys.executable, "-c", code], env=env, stdin=subprocess.PIPE,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    line = p.stdout.readline().strip()
+    if line != "ready":
+        p.kill()
+        err = (p.stderr.read().strip().splitlines() or ["no message"])[-1][:200]
+        return None, err
+    return p, None
+
+
+def worker_round(p):
+    p.stdin.write("go\n")
+    p.stdin.flush()
+    sec, paths = p.stdout.readline().split()
+    return float(paths) / float(sec)
+
+
+def neumann_round(binary, scene_path, threads, seed):
+    with tempfile.TemporaryDirectory() as tmp:
+        subprocess.run([binary, "render", scene_path, "--spp", str(SPP), "--max-bounces", str(BOUNCES),
+                        "--max-depth", str(BOUNCES), "--rr-depth", "5", "--seed", str(seed),
+                        "--out", tmp, "--quiet"], check=True, stdout=subprocess.DEVNULL,
+                       env=dict(os.environ, RAYON_NUM_THREADS=str(threads)))
+        with open(os.path.join(tmp, "render.json")) as f:
+            return json.load(f)["paths_per_s"]
+
+
+def speed_main(args):
+    """Rounds of: each neumann binary, Mitsuba scalar_rgb, Mitsuba llvm_ad_rgb
+    (both kept loaded in their own processes), one render each, in turn, so
+    a change of load hits every renderer alike. Reports the median M paths/s
+    of each, the per-round ratios neumann / Mitsuba (median, min, max) and
+    the load average; writes them to OUT/speed.json."""
+    import numpy as np
+    scene = args.scene or "cornell"
+    bins = [("neumann", neumann_bin())] + [(f"neumann[{b}]", os.path.abspath(b)) for b in args.baseline_bin]
+    workers = []
+    for variant in ["scalar_rgb", "llvm_ad_rgb"]:
+        llvms = [None] if variant == "scalar_rgb" else find_libllvm()
+        for llvm in llvms:
+            p, err = start_worker(variant, scene, args.threads, llvm)
+            if p:
+                workers.append((f"mitsuba {variant}", p))
+                break
+            print(f"mitsuba {variant} failed{f' with {os.path.basename(llvm)}' if llvm else ''}: {err}")
+    load0 = os.getloadavg()
+    rates = {name: [] for name, _ in bins + workers}
+    for r in range(args.rounds):
+        for name, b in bins:
+            rates[name].append(neumann_round(b, scene, args.threads, r + 1))
+        for name, p in workers:
+            rates[name].append(worker_round(p))
+        print(f"  round {r + 1}/{args.rounds}: " + ", ".join(f"{n} {v[-1] / 1e6:.3f}" for n, v in rates.items()),
+              flush=True)
+    for _, p in workers:
+        p.stdin.close()
+        p.wait()
+    load1 = os.getloadavg()
+    print(f"\n{scene}: {RES if scene == 'cornell' else ''} {SPP} spp, <= {BOUNCES} bounces, rr from 5, "
+          f"{args.threads} threads each, {args.rounds} alternating rounds; load average "
+          f"{load0[0]:.2f} before, {load1[0]:.2f} after")
+    print(f"{'renderer':<28} {'median M paths/s':>17} {'min':>8} {'max':>8}")
+    for n, v in rates.items():
+        print(f"{n:<28} {np.median(v) / 1e6:>17.3f} {min(v) / 1e6:>8.3f} {max(v) / 1e6:>8.3f}")
+    ratios = {}
+    for n, _ in bins:
+        for m, _ in workers + [b for b in bins if b[0] != n]:
+            q = np.array(rates[n]) / np.array(rates[m])
+            ratios[f"{n} / {m}"] = {"median": float(np.median(q)), "min": float(q.min()), "max": float(q.max())}
+    print(f"\n{'per-round ratio':<50} {'median':>7} {'min':>6} {'max':>6}")
+    for k, q in ratios.items():
+        print(f"{k:<50} {q['median']:>7.2f} {q['min']:>6.2f} {q['max']:>6.2f}")
+    stem = "cornell" if scene == "cornell" else os.path.splitext(os.path.basename(scene))[0]
+    out = args.out or os.path.join(ROOT, "results", "mitsuba", stem)
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "speed.json"), "w") as f:
+        json.dump({"scene": scene, "spp": SPP, "max_bounces": BOUNCES, "rr_depth": 5, "threads": args.threads,
+                   "rounds": args.rounds, "loadavg_before": load0, "loadavg_after": load1,
+                   "paths_per_s": rates, "ratios": ratios,
+                   "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, f, indent=1)
+    print(f"wrote {os.path.join(out, 'speed.json')}")
 
 
 # --------------------------------------------------------------------------
@@ -650,8 +781,17 @@ def main():
     ap.add_argument("--variant", choices=["scalar_rgb", "llvm_ad_rgb"], help="Mitsuba variant [llvm if it works]")
     ap.add_argument("--no-cache", action="store_true", help="render Mitsuba again and overwrite its cache")
     ap.add_argument("--mitsuba-only", action="store_true", help="render and cache the Mitsuba side only")
+    ap.add_argument("--speed", action="store_true",
+                    help="paths/s only: neumann, Mitsuba scalar_rgb and llvm_ad_rgb in alternating rounds "
+                         "(the Cornell box, or --scene)")
+    ap.add_argument("--rounds", type=int, default=7, help="--speed: alternating rounds [7]")
+    ap.add_argument("--baseline-bin", action="append", default=[], metavar="PATH",
+                    help="--speed: another neumann binary in the same rounds (e.g. a copy of the old build)")
     args = ap.parse_args()
     ensure_packages()
+    if args.speed:
+        speed_main(args)
+        return 0
     if args.scene is None:
         cornell_main()
         return 0

@@ -511,12 +511,17 @@ fn bvh_ray(origin: Vec3A, dir: Vec3A, t_max: f32) -> Ray {
 }
 
 /// Flat closest hit: index (into the primitive list) of the nearest accepted primitive.
+///
+/// Branch-free over lanes: each of the [`LANES`] lanes keeps its own nearest `t` and
+/// block number across the blocks (a strict `<`, so within a lane the earlier block wins
+/// a tie), which the compiler keeps in two AVX2 registers; one horizontal reduction at the
+/// end picks the smallest `t`, ties to the smallest primitive index — the same primitive
+/// as a scan in primitive order.
 fn flat_closest(blocks: &[Block], r: &RayF, exclude: u32) -> Option<usize> {
-    let mut best_t = f32::INFINITY;
-    let mut best_i = usize::MAX;
+    let mut lane_t = [f32::INFINITY; LANES];
+    let mut lane_b = [u32::MAX; LANES];
     for (bi, b) in blocks.iter().enumerate() {
-        let mut tv = [f32::INFINITY; LANES];
-        for (k, tk) in tv.iter_mut().enumerate() {
+        for k in 0..LANES {
             let (t, _, _, _, ok) = plane_test(
                 [b.ox[k], b.oy[k], b.oz[k]],
                 [b.nx[k], b.ny[k], b.nz[k]],
@@ -525,14 +530,21 @@ fn flat_closest(blocks: &[Block], r: &RayF, exclude: u32) -> Option<usize> {
                 b.smax[k],
                 r,
             );
-            let ok = ok & (b.id[k] != exclude);
-            *tk = if ok { t } else { f32::INFINITY };
+            let better = ok & (b.id[k] != exclude) & (t < lane_t[k]);
+            lane_t[k] = if better { t } else { lane_t[k] };
+            lane_b[k] = if better { bi as u32 } else { lane_b[k] };
         }
-        for (k, &t) in tv.iter().enumerate() {
-            if t < best_t {
-                best_t = t;
-                best_i = bi * LANES + k;
-            }
+    }
+    let mut best_t = f32::INFINITY;
+    let mut best_i = usize::MAX;
+    for k in 0..LANES {
+        if lane_b[k] == u32::MAX {
+            continue;
+        }
+        let i = lane_b[k] as usize * LANES + k;
+        if lane_t[k] < best_t || (lane_t[k] == best_t && i < best_i) {
+            best_t = lane_t[k];
+            best_i = i;
         }
     }
     (best_i != usize::MAX).then_some(best_i)

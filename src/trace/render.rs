@@ -255,8 +255,14 @@ impl PixelRenderer<'_> {
         for s in 0..self.spp {
             bins.iter_mut().for_each(|b| *b = Rgb::ZERO);
             let seen = self.sample(x, y, s, &mut rng, bins, stats);
+            // A black bin adds exactly +0 to Σx and Σx² (the count is the
+            // spp, passed to `moments`), so it is skipped: most of a path's
+            // K + 2 bins are black, and the sums are bit-identical.
             let mut t = Rgb::ZERO;
             for (sk, b) in sums.iter_mut().zip(bins.iter()) {
+                if b.is_black() {
+                    continue;
+                }
                 for c in 0..CHANNELS {
                     sk[c].push(b[c]);
                 }
