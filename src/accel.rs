@@ -387,10 +387,15 @@ impl Accel {
 
     /// Closest hit with t in (0, t_max), ignoring primitive `exclude` (u32::MAX = none).
     /// `dir` need not be normalised; t is in units of dir.
+    #[inline]
     pub fn closest_hit(&self, origin: Vec3A, dir: Vec3A, t_max: f32, exclude: u32) -> Option<Hit> {
         let r = RayF::new(origin, dir, t_max);
         let best = match &self.inner {
-            Inner::Flat(blocks) => flat_closest(blocks, &r, exclude),
+            Inner::Flat(blocks) => {
+                // The winning lane's own test result: no second plane test.
+                let (i, t, s, tp, denom) = flat_closest(blocks, &r, exclude)?;
+                return Some(self.prims[i].hit(t, s, tp, denom));
+            }
             Inner::Bvh(None) => None,
             Inner::Bvh(Some(bvh)) => {
                 let ray = bvh_ray(origin, dir, t_max);
@@ -432,6 +437,7 @@ impl Accel {
     }
 
     /// True when any primitive other than exclude_a/exclude_b is hit with t in (0, t_max).
+    #[inline]
     pub fn occluded(
         &self,
         origin: Vec3A,
@@ -472,6 +478,7 @@ impl Accel {
     /// (on id_q, normal n_q): both end points are offset with [`offset_point`], the two
     /// primitives themselves are excluded (a planar primitive cannot occlude a ray leaving
     /// it), and true is returned if anything else blocks the open segment.
+    #[inline]
     pub fn occluded_between(
         &self,
         p: DVec3,
@@ -510,19 +517,25 @@ fn bvh_ray(origin: Vec3A, dir: Vec3A, t_max: f32) -> Ray {
     Ray::new(origin - d * BVH_T_SHIFT, d, 0.0, t_max + BVH_T_SHIFT)
 }
 
-/// Flat closest hit: index (into the primitive list) of the nearest accepted primitive.
+/// Flat closest hit: index (into the primitive list) of the nearest accepted primitive,
+/// with its plane test's `(t, s, t_param, denom)`.
 ///
-/// Branch-free over lanes: each of the [`LANES`] lanes keeps its own nearest `t` and
-/// block number across the blocks (a strict `<`, so within a lane the earlier block wins
-/// a tie), which the compiler keeps in two AVX2 registers; one horizontal reduction at the
-/// end picks the smallest `t`, ties to the smallest primitive index — the same primitive
-/// as a scan in primitive order.
-fn flat_closest(blocks: &[Block], r: &RayF, exclude: u32) -> Option<usize> {
+/// Branch-free over lanes: each of the [`LANES`] lanes keeps its own nearest `t` (with the
+/// test's other results) and block number across the blocks (a strict `<`, so within a
+/// lane the earlier block wins a tie), which the compiler keeps in AVX2 registers; one
+/// horizontal reduction at the end picks the smallest `t`, ties to the smallest primitive
+/// index — the same primitive as a scan in primitive order. (Culling blocks by their boxes
+/// was measured slower here: one 8-lane test costs about as much as the slab test and
+/// its unpredictable branch.)
+fn flat_closest(blocks: &[Block], r: &RayF, exclude: u32) -> Option<(usize, f32, f32, f32, f32)> {
     let mut lane_t = [f32::INFINITY; LANES];
+    let mut lane_s = [0.0f32; LANES];
+    let mut lane_tp = [0.0f32; LANES];
+    let mut lane_den = [0.0f32; LANES];
     let mut lane_b = [u32::MAX; LANES];
     for (bi, b) in blocks.iter().enumerate() {
         for k in 0..LANES {
-            let (t, _, _, _, ok) = plane_test(
+            let (t, s, tp, den, ok) = plane_test(
                 [b.ox[k], b.oy[k], b.oz[k]],
                 [b.nx[k], b.ny[k], b.nz[k]],
                 [b.ux[k], b.uy[k], b.uz[k]],
@@ -532,22 +545,25 @@ fn flat_closest(blocks: &[Block], r: &RayF, exclude: u32) -> Option<usize> {
             );
             let better = ok & (b.id[k] != exclude) & (t < lane_t[k]);
             lane_t[k] = if better { t } else { lane_t[k] };
+            lane_s[k] = if better { s } else { lane_s[k] };
+            lane_tp[k] = if better { tp } else { lane_tp[k] };
+            lane_den[k] = if better { den } else { lane_den[k] };
             lane_b[k] = if better { bi as u32 } else { lane_b[k] };
         }
     }
     let mut best_t = f32::INFINITY;
-    let mut best_i = usize::MAX;
+    let mut best: Option<(usize, usize)> = None; // (primitive, lane)
     for k in 0..LANES {
         if lane_b[k] == u32::MAX {
             continue;
         }
         let i = lane_b[k] as usize * LANES + k;
-        if lane_t[k] < best_t || (lane_t[k] == best_t && i < best_i) {
+        if lane_t[k] < best_t || (lane_t[k] == best_t && best.is_none_or(|(bi, _)| i < bi)) {
             best_t = lane_t[k];
-            best_i = i;
+            best = Some((i, k));
         }
     }
-    (best_i != usize::MAX).then_some(best_i)
+    best.map(|(i, k)| (i, lane_t[k], lane_s[k], lane_tp[k], lane_den[k]))
 }
 
 /// Flat any-hit test (early exit per block).
@@ -574,7 +590,13 @@ fn flat_any(blocks: &[Block], r: &RayF, ex_a: u32, ex_b: u32) -> bool {
 
 /// Unit normal flipped to the side `towards` points into (`+n` when perpendicular).
 fn oriented_normal(n: DVec3, towards: DVec3) -> DVec3 {
-    let n = n.normalize_or_zero();
+    // A normal of length exactly 1 (the usual case) normalises to itself, bit for bit:
+    // skip the square root and division.
+    let n = if n.length_squared() == 1.0 {
+        n
+    } else {
+        n.normalize_or_zero()
+    };
     if towards.dot(n) < 0.0 {
         -n
     } else {
@@ -586,6 +608,7 @@ fn oriented_normal(n: DVec3, towards: DVec3) -> DVec3 {
 /// points into (sign of dot(towards, n)), by [`OFFSET_ULPS`] = 32 `f32` ulps of
 /// `max(|p.x|, |p.y|, |p.z|, 1)` (between 2⁻¹⁹ and 2⁻¹⁸ of that magnitude; see the module
 /// docs for the derivation), so the offset stays correct at any scene scale. Returns f32.
+#[inline]
 pub fn offset_point(p: DVec3, n: DVec3, towards: DVec3) -> Vec3A {
     let m = p.abs().max_element().max(1.0) as f32;
     let eps = if m.is_finite() {
