@@ -43,6 +43,9 @@ renders once with neumann (and every OLD binary), Mitsuba scalar_rgb and
 llvm_ad_rgb, the two Mitsuba variants kept loaded in child processes (llvm's
 kernel compiled before the first round); prints the median and range of each
 and of the per-round ratios, and the load average; OUT/speed.json.
+--no-build (any mode): use target/release/neumann as it is, without `cargo
+build` (e.g. while a test build holds cargo's lock). Every mode builds the
+`faults` binary, the one the tests use; it renders identically.
 
 Usage:
   python3 scripts/compare_mitsuba.py [--quick]
@@ -77,6 +80,8 @@ AGREE_SPP = 4 if QUICK else 16
 
 
 def neumann_bin():
+    if "--no-build" in sys.argv:
+        return os.path.join(ROOT, "target", "release", "neumann")
     # The faults build is the tests' binary (tests/hostile.rs needs it); a
     # plain build would replace it. Without --fault it renders identically.
     subprocess.run(["cargo", "build", "--release", "--quiet", "--features", "faults"], cwd=ROOT, check=True)
@@ -785,6 +790,7 @@ def main():
                     help="paths/s only: neumann, Mitsuba scalar_rgb and llvm_ad_rgb in alternating rounds "
                          "(the Cornell box, or --scene)")
     ap.add_argument("--rounds", type=int, default=7, help="--speed: alternating rounds [7]")
+    ap.add_argument("--no-build", action="store_true", help="use target/release/neumann as it is (no cargo build)")
     ap.add_argument("--baseline-bin", action="append", default=[], metavar="PATH",
                     help="--speed: another neumann binary in the same rounds (e.g. a copy of the old build)")
     args = ap.parse_args()
