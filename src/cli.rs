@@ -344,6 +344,14 @@ pub struct SolveArgs {
     /// Write the camera view of each bounce and the total (EXR) here.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// The backend of K: dense (the N×N form factors) or hierarchical (element quadtrees
+    /// with links refined to --eps, docs/hierarchical.md; diffuse scenes).
+    #[arg(long, default_value = "dense", value_parser = ["dense", "hierarchical"])]
+    operator: String,
+    /// Link error tolerance ε of the hierarchical operator (typical 1e-5–1e-3; 0 = every
+    /// pair of leaves, the dense T) [default: 2e-4].
+    #[arg(long)]
+    eps: Option<f64>,
 }
 
 /// `neumann operator`.
@@ -416,6 +424,18 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
             "camera.resolution",
         )?;
     }
+    let hierarchical = match (a.operator.as_str(), a.eps) {
+        ("hierarchical", eps) => Some(neumann::operator::hierarchical::HierarchicalConfig {
+            eps: eps.unwrap_or(neumann::operator::hierarchical::DEFAULT_EPS),
+        }),
+        (_, Some(_)) => {
+            return Err(Error::config(
+                "--eps",
+                "applies to the hierarchical operator only; add --operator hierarchical",
+            ))
+        }
+        _ => None,
+    };
     let request = SolveRequest {
         patches: a.common.patches,
         patch_size: a.common.patch_size,
@@ -430,6 +450,7 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
             max_iterations: a.max_iterations,
             ..Default::default()
         },
+        hierarchical,
     };
     let SolveRun {
         prep,
@@ -487,7 +508,7 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
             &dir.join("run.json"),
             &RunWithSettings {
                 run: RunRecord::current(json.timings_s.clone()),
-                settings: serde_json::json!({ "operator_config": op_cfg, "solve_config": cfg }),
+                settings: serde_json::json!({ "operator_config": op_cfg, "solve_config": cfg, "operator": json.operator, "eps": request.hierarchical.map(|h| h.eps) }),
             },
         )?;
         staged.commit()?;

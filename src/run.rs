@@ -163,6 +163,71 @@ pub fn prepare_directional(
     prepare_checked(scene, disc, cfg, solver, progress)
 }
 
+/// [`prepare`] with the hierarchical operator (docs/hierarchical.md) in
+/// place of the dense T: the same patches as leaves, links refined to
+/// `hcfg.eps`. Only diffuse scenes (the directional operator has no
+/// hierarchical form). Memory: LU materialises the dense leaf matrix, so it
+/// keeps the dense guard; the other solvers are refused only when the
+/// elements, or the links while they are refined, outgrow the memory.
+pub fn prepare_hierarchical(
+    scene: &Scene,
+    disc: Discretisation,
+    cfg: &OperatorConfig,
+    hcfg: &crate::operator::hierarchical::HierarchicalConfig,
+    solver: Solver,
+    progress: bool,
+) -> Result<Prepared> {
+    use crate::operator::hierarchical::{assemble_hierarchical, ELEMENT_BYTES};
+    if !crate::operator::directional::all_diffuse(scene) {
+        return Err(Error::config(
+            "--operator",
+            format!("hierarchical needs every surface diffuse, and {} has a glossy, plastic, glass or mirror material; use --operator dense (the directional operator)", scene.source),
+        ));
+    }
+    check_operator_scene(scene)?;
+    let t0 = Instant::now();
+    let grids = plan_patches(scene, disc)?;
+    let n = planned_count(&grids);
+    let available = available_memory();
+    let budget = available / 10 * 9;
+    if solver == Solver::Lu {
+        check_memory(n, solver, available)?;
+    } else {
+        let need = (n as u128 * 2) * ELEMENT_BYTES as u128;
+        if need > budget {
+            return Err(Error::refused(format!(
+                "{n} patches need {:.1} GiB for the hierarchical elements alone, but only {:.1} GiB is available; use fewer --patches",
+                need as f64 / (1u128 << 30) as f64,
+                available as f64 / (1u128 << 30) as f64
+            )));
+        }
+    }
+    let patches = build_patches(scene, &grids);
+    let t_patches = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let h = assemble_hierarchical(scene, &patches, cfg, hcfg, budget, progress)?;
+    let op = Operator::from_hierarchical(h, &patches);
+    let le = patches.patches.iter().map(|p| p.emission).collect();
+    let direct = crate::operator::point_lights::direct_from_point_lights(
+        scene,
+        &patches,
+        cfg.point_light_samples,
+        cfg.seed,
+    );
+    let t_form_factors = t1.elapsed().as_secs_f64();
+    let spectral_radius = op.spectral_radius(cfg.spectral_tol, cfg.spectral_max_iterations);
+    Ok(Prepared {
+        patches,
+        op,
+        le,
+        direct,
+        stats: AssemblyStats::default(),
+        spectral_radius,
+        t_patches,
+        t_form_factors,
+    })
+}
+
 fn prepare_checked(
     scene: &Scene,
     disc: Discretisation,
@@ -311,6 +376,13 @@ pub struct SolveJson {
     /// they are each patch's front-hemisphere average of its cells).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub directional: Option<DirectionalJson>,
+    /// Extension: the backend of K, "dense", "cells" or "hierarchical"
+    /// (`--operator`).
+    pub operator: &'static str,
+    /// Extension: the hierarchical operator's ε and counts (absent for the
+    /// other backends).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hierarchical: Option<crate::operator::hierarchical::HierarchicalStats>,
 }
 
 /// Solves a prepared operator and assembles the contract's JSON.
@@ -374,6 +446,8 @@ pub fn solve_json(
             build_seconds: c.seconds,
             cell_total: report.total.clone(),
         }),
+        operator: prep.op.backend(),
+        hierarchical: prep.op.hierarchical().map(|h| h.stats),
     }
 }
 
@@ -544,6 +618,9 @@ pub struct SolveRequest {
     pub bins: Option<usize>,
     /// `--bounces`, `--solver`, `--tol`, `--max-iterations`.
     pub solve: SolveConfig,
+    /// `--operator hierarchical --eps E`: the hierarchical operator
+    /// (docs/hierarchical.md); `None`: dense (`--operator dense`).
+    pub hierarchical: Option<crate::operator::hierarchical::HierarchicalConfig>,
 }
 
 impl Default for SolveRequest {
@@ -556,6 +633,7 @@ impl Default for SolveRequest {
             exact_occluders: None,
             bins: None,
             solve: SolveConfig::default(),
+            hierarchical: None,
         }
     }
 }
@@ -594,7 +672,10 @@ pub fn run_solve(scene: &Scene, req: &SolveRequest, progress: bool) -> Result<So
     )?;
     op_cfg.directional.bins = req.bins;
     let disc = discretisation(req.patches, req.patch_size, DEFAULT_PATCHES)?;
-    let prep = prepare_directional(scene, disc, &op_cfg, cfg.solver, progress)?;
+    let prep = match &req.hierarchical {
+        Some(h) => prepare_hierarchical(scene, disc, &op_cfg, h, cfg.solver, progress)?,
+        None => prepare_directional(scene, disc, &op_cfg, cfg.solver, progress)?,
+    };
     let (report, json) = solve_prepared(scene, &prep, &cfg, &op_cfg)?;
     let note = bounces_note(&cfg, &report);
     Ok(SolveRun {

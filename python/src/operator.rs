@@ -606,6 +606,7 @@ pub fn solve(
             max_iterations,
             ..Default::default()
         },
+        hierarchical: None,
     };
     let s = scene.inner.clone();
     let run = py_result(py.detach(|| neumann::run::run_solve(&s, &request, false)))?;

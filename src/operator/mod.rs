@@ -19,7 +19,8 @@
 //! DESIGN (3) (one cell per patch, T dense, R = diag(ρ)), built for every
 //! scene whose surfaces are all diffuse; and `Cells`, the directional
 //! operator of [`directional`] over (patch, direction-bin) cells
-//! (docs/directional.md). A hierarchical backend is a third variant. For
+//! (docs/directional.md); and `Hierarchical`, element quadtrees with links
+//! ([`hierarchical`], docs/hierarchical.md). For
 //! the cell backend "patch i" in the operations below reads "cell i" and
 //! the area Aᵢ reads μᵢ/π (the cell's measure over π; Aᵢ for a diffuse
 //! cell).
@@ -28,6 +29,7 @@ pub mod cells;
 pub mod directional;
 pub mod exact_visibility;
 pub mod form_factor;
+pub mod hierarchical;
 pub mod point_lights;
 pub mod transport;
 pub mod visibility;
@@ -60,6 +62,9 @@ enum Storage {
     },
     /// (patch, direction-bin) cells ([`directional`]).
     Cells(Box<directional::CellOperator>),
+    /// Patches as the leaves of element quadtrees, T as links between
+    /// elements ([`hierarchical`], docs/hierarchical.md).
+    Hierarchical(Box<hierarchical::HierarchicalOperator>),
 }
 
 /// What an operator of N patches takes in memory, known before it is built
@@ -139,19 +144,36 @@ impl Operator {
         }
     }
 
+    /// The hierarchical operator over the patches.
+    pub fn from_hierarchical(h: hierarchical::HierarchicalOperator, patches: &PatchSet) -> Self {
+        Operator {
+            area: patches.patches.iter().map(|p| p.area).collect(),
+            storage: Storage::Hierarchical(Box::new(h)),
+        }
+    }
+
     /// The cell operator, when this is the directional backend.
     pub fn cells(&self) -> Option<&directional::CellOperator> {
         match &self.storage {
             Storage::Cells(c) => Some(c),
-            Storage::Dense { .. } => None,
+            _ => None,
         }
     }
 
-    /// Which backend: "dense" or "cells".
+    /// The hierarchical operator, when this is that backend.
+    pub fn hierarchical(&self) -> Option<&hierarchical::HierarchicalOperator> {
+        match &self.storage {
+            Storage::Hierarchical(h) => Some(h),
+            _ => None,
+        }
+    }
+
+    /// Which backend: "dense", "cells" or "hierarchical".
     pub fn backend(&self) -> &'static str {
         match &self.storage {
             Storage::Dense { .. } => "dense",
             Storage::Cells(_) => "cells",
+            Storage::Hierarchical(_) => "hierarchical",
         }
     }
 
@@ -198,6 +220,7 @@ impl Operator {
         match &self.storage {
             Storage::Dense { rho, .. } => rho[i],
             Storage::Cells(c) => (0..c.len()).map(|j| c.r_get(i, j)).sum(),
+            Storage::Hierarchical(h) => h.albedo(i),
         }
     }
 
@@ -211,6 +234,7 @@ impl Operator {
         match &self.storage {
             Storage::Dense { t, .. } => t.get(i, j),
             Storage::Cells(c) => c.t_get(i, j),
+            Storage::Hierarchical(h) => h.leaf_row(i)[j],
         }
     }
 
@@ -220,6 +244,7 @@ impl Operator {
         match &self.storage {
             Storage::Dense { t, .. } => t.row_sums(),
             Storage::Cells(c) => c.row_sums(),
+            Storage::Hierarchical(h) => h.row_sums(),
         }
     }
 
@@ -241,6 +266,7 @@ impl Operator {
         match &mut self.storage {
             Storage::Dense { t, .. } => t.scale(factor),
             Storage::Cells(c) => c.scale(factor),
+            Storage::Hierarchical(h) => h.scale(factor),
         }
     }
 
@@ -252,16 +278,31 @@ impl Operator {
                 rho.iter().all(|r| r.iter().all(|&a| a == 1.0))
                     && self.row_sums().iter().all(|s| (s - 1.0).abs() <= tol)
             }
+            Storage::Hierarchical(h) => {
+                h.albedos().iter().all(|r| r.iter().all(|&a| a == 1.0))
+                    && self.row_sums().iter().all(|s| (s - 1.0).abs() <= tol)
+            }
             Storage::Cells(c) => c.is_closed_unit_albedo(tol),
         }
     }
 
     /// One Gauss–Seidel sweep in place, patches in index order:
     /// xᵢ ← Leᵢ + ρᵢ Σⱼ Fᵢⱼ xⱼ, each row reading the values already updated.
+    /// The hierarchical backend has no row order (its rows come out of one
+    /// push–pull at once): there the sweep is a Jacobi step x ← Le + K x,
+    /// which converges to the same solution.
     pub fn gauss_seidel_sweep(&self, le: &[Rgb], x: &mut [Rgb]) {
         let (t, rho) = match &self.storage {
             Storage::Dense { t, rho } => (t, rho),
             Storage::Cells(c) => return c.gauss_seidel_sweep(le, x),
+            Storage::Hierarchical(h) => {
+                let mut y = vec![Rgb::ZERO; x.len()];
+                h.apply(x, &mut y);
+                for ((xi, yi), l) in x.iter_mut().zip(&y).zip(le) {
+                    *xi = *l + *yi;
+                }
+                return;
+            }
         };
         for i in 0..self.len() {
             let row = t.row(i);
@@ -282,6 +323,20 @@ impl Operator {
         let (t, rho) = match &self.storage {
             Storage::Dense { t, rho } => (t, rho),
             Storage::Cells(c) => return c.shoot(i, unshot, x, u),
+            Storage::Hierarchical(h) => {
+                // Column i of K, (K eᵢ)ⱼ = ρⱼ Tⱼᵢ, by one push–pull: O(links)
+                // per shot, correct but slow at scale.
+                let mut e = vec![Rgb::ZERO; self.len()];
+                e[i] = Rgb::ONE;
+                let mut col = vec![Rgb::ZERO; self.len()];
+                h.apply(&e, &mut col);
+                for ((xj, uj), c) in x.iter_mut().zip(u.iter_mut()).zip(&col) {
+                    let d = *c * unshot;
+                    *xj += d;
+                    *uj += d;
+                }
+                return;
+            }
         };
         let a_i = self.area[i];
         for (j, &f) in t.row(i).iter().enumerate() {
@@ -305,6 +360,13 @@ impl Operator {
                     .map(move |(j, &f)| (i, j, f))
             })),
             Storage::Cells(c) => Box::new(c.t_nonzeros()),
+            Storage::Hierarchical(h) => Box::new((0..self.len()).flat_map(move |i| {
+                h.leaf_row(i)
+                    .into_iter()
+                    .enumerate()
+                    .filter(|&(_, f)| f != 0.0)
+                    .map(move |(j, f)| (i, j, f))
+            })),
         }
     }
 
@@ -341,6 +403,7 @@ impl Operator {
                 }
             }
             Storage::Cells(c) => c.apply(x, y),
+            Storage::Hierarchical(h) => h.apply(x, y),
         }
     }
 
@@ -352,6 +415,18 @@ impl Operator {
                 DMatrix::from_fn(n, n, |i, j| rho[i][channel] * t.get(i, j))
             }
             Storage::Cells(c) => c.k_matrix(channel),
+            Storage::Hierarchical(h) => {
+                // The leaf matrix (H2) implies, row by row (LU, export).
+                let n = self.len();
+                let mut m = DMatrix::zeros(n, n);
+                for i in 0..n {
+                    let r = h.albedo(i)[channel];
+                    for (j, f) in h.leaf_row(i).into_iter().enumerate() {
+                        m[(i, j)] = r * f;
+                    }
+                }
+                m
+            }
         }
     }
 

@@ -293,7 +293,7 @@ pub fn assemble_transport(
 /// Per surface rather than per pair of surfaces: O(ns²) time and O(ns·pool)
 /// memory, where pairs cost O(ns³) and ns² lists (1.5 GB and most of the
 /// time for a 2200-triangle mesh, README "Meshes").
-fn surface_pools(scene: &Scene, occ: &[Occluder]) -> Vec<Vec<u32>> {
+pub(crate) fn surface_pools(scene: &Scene, occ: &[Occluder]) -> Vec<Vec<u32>> {
     let corners: Vec<Vec<glam::DVec3>> = scene.surfaces.iter().map(|s| s.shape.corners()).collect();
     (0..occ.len())
         .into_par_iter()

@@ -1,0 +1,740 @@
+//! The hierarchical backend of K (Hanrahan, Salzman & Aupperle 1991;
+//! docs/hierarchical.md): a quadtree per surface whose leaves are the
+//! patches, and links between element pairs, refined until each link's
+//! error estimate is below ε.
+//!
+//! Elements. A quad surface cut into nu × nv patches is an index rectangle;
+//! an element is a sub-rectangle, split at the middle of each side that is
+//! not shorter than half the other (so elements stay near square), down to
+//! single patches. A triangle surface split `level` times at its edge
+//! midpoints (as [`crate::patches`] does) has 4^d elements at depth d, in the
+//! same child order, down to the patches. Every element is a convex
+//! parallelogram or triangle, so the form-factor quadrature
+//! ([`super::form_factor::area_form_factor`]) and the exact shaft test
+//! ([`super::visibility::classify`]) apply to it unchanged.
+//!
+//! Links. Refinement starts from one link per pair of surfaces and, for a
+//! link (p, q), estimates the transport error
+//!
+//!   e(p, q) = F̂ · ((d_p + d_q)/r + [shaft partly occluded]),          (H1)
+//!
+//! F̂ = max(F̂_{p←q}, F̂_{q←p}), F̂_{p←q} = A_q cos θ_p cos θ_q /(π r² + A_q)
+//! (the disc estimate between centroids at distance r), d the elements'
+//! diameters: (d_p + d_q)/r bounds the relative variation of the kernel
+//! cos θ cos θ'/(π r²) across the pair to first order, and a partly
+//! occluded shaft can vary by the whole factor. A link with e ≤ ε, or
+//! between two leaves, is kept; otherwise the element of larger area (a
+//! leaf cannot be split: the other one) is split and its children linked
+//! to the other element. Pairs wholly behind one another's plane, or
+//! whose shaft an occluder fills ([`super::visibility::ShaftClass::Blocked`]),
+//! get no link; a pair where one element straddles the other's plane is
+//! always split (its centroid cosines say nothing).
+//!
+//! Each kept link stores G = ∫_p ∫_q V k (the area-weighted factor, by the
+//! dense path's quadrature and visibility), once per direction as
+//! F_{p←q} = G/A_p and F_{q←p} = G/A_q in f32 (relative rounding 6·10⁻⁸, far
+//! below the quadrature's 10⁻⁴), so reciprocity A_p F_{p←q} = A_q F_{q←p}
+//! holds to that rounding.
+//!
+//! One application of T (K = R T):
+//!
+//!   pull   b_p = Σ_{c child of p} A_c b_c / A_p   (leaves: b_i = x_i)
+//!   gather g_p = Σ_{links (p←q)} F_{p←q} b_q
+//!   push   (T x)_i = Σ_{p ancestor of i, p = i included} g_p,           (H2)
+//!
+//! a linear map, so the Neumann series Σ Kᵏ Le keeps its bounce terms. The
+//! leaf matrix it implies is T_ij = Σ_{links (p←q), i ∈ p, j ∈ q}
+//! F_{p←q} A_j / A_q ([`HierarchicalOperator::leaf_row`]), which LU and the
+//! Matrix Market export use.
+
+use super::exact_visibility::{exact_area_form_factor, MAX_OCCLUDERS};
+use super::form_factor::{area_form_factor, Polygon};
+use super::transport::surface_pools;
+use super::visibility::{
+    candidates, classify, occluder, occluders_of, visible_fraction, Occluder, ShaftClass,
+};
+use super::OperatorConfig;
+use crate::error::{Error, Result};
+use crate::patches::{PatchSet, SurfaceGrid};
+use crate::radiance::Rgb;
+use crate::sampling::{Pcg32, RandomStream};
+use crate::scene::{Scene, Shape};
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Settings of the hierarchical operator, recorded with each run.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HierarchicalConfig {
+    /// ε of (H1): a link whose estimated transport error is at most ε is
+    /// kept (typical 1e-5–1e-3; 0 links every pair of leaves: the dense T).
+    pub eps: f64,
+}
+
+/// The default ε: at 10,000 Cornell leaves it keeps every bounce 1..5
+/// within 1% (area-weighted relative L2) of the dense operator
+/// (docs/hierarchical.md, tests/hierarchical.rs).
+pub const DEFAULT_EPS: f64 = 2e-4;
+
+impl Default for HierarchicalConfig {
+    fn default() -> Self {
+        HierarchicalConfig { eps: DEFAULT_EPS }
+    }
+}
+
+/// Counts of one hierarchical build, in the JSON of `solve`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct HierarchicalStats {
+    /// ε used.
+    pub eps: f64,
+    /// Elements (leaves and their ancestors).
+    pub elements: usize,
+    /// Leaves (the patches).
+    pub leaves: usize,
+    /// Links (unordered element pairs; each is stored in both directions).
+    pub links: usize,
+    /// Links between two leaves.
+    pub leaf_links: usize,
+    /// Links whose shaft was partly occluded (visibility sampled).
+    pub links_sampled: usize,
+    /// Element pairs examined by the refinement.
+    pub pairs_examined: usize,
+    /// Bytes of the elements and the links.
+    pub bytes: usize,
+    /// Seconds: refinement and link factors.
+    pub seconds: f64,
+}
+
+/// No parent / not a leaf.
+const NONE: u32 = u32::MAX;
+
+/// One element of a surface's quadtree.
+#[derive(Clone, Debug)]
+struct Element {
+    poly: Polygon,
+    normal: DVec3,
+    centroid: DVec3,
+    area: f64,
+    diameter: f64,
+    surface: u32,
+    emits: bool,
+    parent: u32,
+    /// First child (children are consecutive) and their number (0: leaf).
+    first_child: u32,
+    n_children: u8,
+    /// The patch of a leaf, else NONE.
+    patch: u32,
+}
+
+/// K = R T with T as (H2).
+#[derive(Clone, Debug)]
+pub struct HierarchicalOperator {
+    elements: Vec<Element>,
+    /// The leaf element of each patch.
+    leaf_of: Vec<u32>,
+    /// Links by receiver: those of element p are `start[p]..start[p+1]`.
+    start: Vec<usize>,
+    /// Source element of each link.
+    source: Vec<u32>,
+    /// F_{p←q} of each link.
+    factor: Vec<f32>,
+    /// Albedo per patch.
+    rho: Vec<Rgb>,
+    /// The build's counts.
+    pub stats: HierarchicalStats,
+}
+
+/// Bytes an element takes, for the memory guard.
+pub const ELEMENT_BYTES: usize = std::mem::size_of::<Element>() + 3 * 24 + 8;
+/// Bytes a link takes (both directions, plus the build's list).
+pub const LINK_BYTES: usize = 2 * (4 + 4) + 24;
+
+/// What the refinement does with one element pair.
+enum Step {
+    Drop,
+    Link(u32, u32, bool),
+    Split([(u32, u32); 4], usize),
+}
+
+/// Builds the hierarchical operator; refuses when the links would not fit
+/// in `memory_budget` bytes.
+pub fn assemble_hierarchical(
+    scene: &Scene,
+    patches: &PatchSet,
+    cfg: &OperatorConfig,
+    hcfg: &HierarchicalConfig,
+    memory_budget: u128,
+    progress: bool,
+) -> Result<HierarchicalOperator> {
+    if !(hcfg.eps.is_finite() && hcfg.eps >= 0.0) {
+        return Err(Error::config(
+            "--eps",
+            format!(
+                "{} is not a non-negative number (typical 1e-5–1e-3)",
+                hcfg.eps
+            ),
+        ));
+    }
+    let start_time = std::time::Instant::now();
+    let elements = build_elements(scene, patches);
+    let occ = occluders_of(scene);
+    let pools = surface_pools(scene, &occ);
+    let n = patches.len();
+    let ctx = Refiner {
+        el: &elements,
+        occ: &occ,
+        pools: &pools,
+        cfg,
+        eps: hcfg.eps,
+        exact_max: if n <= cfg.visibility.exact_max_patches {
+            cfg.visibility.exact_max_occluders.min(MAX_OCCLUDERS)
+        } else {
+            0
+        },
+    };
+    let roots: Vec<u32> = (0..elements.len() as u32)
+        .filter(|&e| elements[e as usize].parent == NONE)
+        .collect();
+    let mut frontier: Vec<(u32, u32)> = Vec::new();
+    for (a, &ra) in roots.iter().enumerate() {
+        for &rb in &roots[a + 1..] {
+            frontier.push((ra, rb));
+        }
+    }
+    let fixed = elements.len() as u128 * ELEMENT_BYTES as u128;
+    let max_links = (memory_budget.saturating_sub(fixed) / LINK_BYTES as u128) as usize;
+    let bar = crate::progress::progress_bar(progress, 0, "hierarchical links");
+    let mut kept: Vec<(u32, u32, bool)> = Vec::new();
+    let mut examined = 0usize;
+    while !frontier.is_empty() {
+        examined += frontier.len();
+        let steps: Vec<Step> = frontier
+            .par_iter()
+            .map_init(Vec::new, |cands, &(p, q)| ctx.judge(p, q, cands))
+            .collect();
+        let mut next = Vec::new();
+        for s in steps {
+            match s {
+                Step::Drop => {}
+                Step::Link(p, q, partial) => kept.push((p, q, partial)),
+                Step::Split(children, k) => next.extend_from_slice(&children[..k]),
+            }
+        }
+        if kept.len() > max_links {
+            return Err(Error::refused(format!(
+                "the hierarchical operator of {n} patches at --eps {} needs more than {} links ({:.1} GiB), more than the memory available; give a larger --eps or fewer --patches",
+                hcfg.eps,
+                max_links,
+                (max_links as f64 * LINK_BYTES as f64) / (1u64 << 30) as f64
+            )));
+        }
+        bar.set_message(format!("{} links", kept.len()));
+        frontier = next;
+    }
+    bar.set_length(kept.len() as u64);
+    let g: Vec<f64> = kept
+        .par_iter()
+        .map_init(Vec::new, |cands, &(p, q, partial)| {
+            let g = ctx.link_g(p, q, partial, cands);
+            bar.inc(1);
+            g
+        })
+        .collect();
+    bar.finish_and_clear();
+    // Both directions of each link, by receiver: F_{p←q} = G/A_p.
+    let m = elements.len();
+    let mut count = vec![0usize; m + 1];
+    for (&(p, q, _), &gv) in kept.iter().zip(&g) {
+        if gv > 0.0 {
+            count[p as usize] += 1;
+            count[q as usize] += 1;
+        }
+    }
+    let mut start = vec![0usize; m + 1];
+    for e in 0..m {
+        start[e + 1] = start[e] + count[e];
+    }
+    let total = start[m];
+    let mut fill = start.clone();
+    let mut source = vec![0u32; total];
+    let mut factor = vec![0f32; total];
+    let (mut leaf_links, mut sampled, mut links) = (0, 0, 0);
+    for (&(p, q, partial), &gv) in kept.iter().zip(&g) {
+        if gv <= 0.0 {
+            continue;
+        }
+        links += 1;
+        leaf_links +=
+            usize::from(elements[p as usize].patch != NONE && elements[q as usize].patch != NONE);
+        sampled += usize::from(partial);
+        for (r, s) in [(p, q), (q, p)] {
+            let k = fill[r as usize];
+            source[k] = s;
+            factor[k] = (gv / elements[r as usize].area) as f32;
+            fill[r as usize] += 1;
+        }
+    }
+    let mut leaf_of = vec![NONE; n];
+    for (e, el) in elements.iter().enumerate() {
+        if el.patch != NONE {
+            leaf_of[el.patch as usize] = e as u32;
+        }
+    }
+    let bytes = m * ELEMENT_BYTES + total * 8 + start.len() * 8;
+    let stats = HierarchicalStats {
+        eps: hcfg.eps,
+        elements: m,
+        leaves: n,
+        links,
+        leaf_links,
+        links_sampled: sampled,
+        pairs_examined: examined,
+        bytes,
+        seconds: start_time.elapsed().as_secs_f64(),
+    };
+    Ok(HierarchicalOperator {
+        elements,
+        leaf_of,
+        start,
+        source,
+        factor,
+        rho: patches.patches.iter().map(|p| p.albedo).collect(),
+        stats,
+    })
+}
+
+/// The elements of every surface, parents before children.
+fn build_elements(scene: &Scene, patches: &PatchSet) -> Vec<Element> {
+    let mut out = Vec::with_capacity(patches.len() * 4 / 3 + scene.surfaces.len());
+    for (s, grid) in patches.grids.iter().enumerate() {
+        let emits = patches.patches[patches.of_surface(crate::scene::SurfaceId(s as u32)).start]
+            .emission
+            .iter()
+            .any(|&x| x > 0.0);
+        let root = out.len() as u32;
+        match (*grid, scene.surfaces[s].shape) {
+            (SurfaceGrid::Quad { first, nu, nv }, Shape::Quad { u, v, .. }) => {
+                let q = QuadGrid {
+                    first,
+                    nu,
+                    du: u.length() / nu as f64,
+                    dv: v.length() / nv as f64,
+                };
+                out.push(q.element(patches, s as u32, emits, [0, nu, 0, nv], NONE));
+                let mut stack = vec![(root, [0, nu, 0, nv])];
+                while let Some((e, r)) = stack.pop() {
+                    let kids = q.split(r);
+                    if kids.is_empty() {
+                        continue;
+                    }
+                    let fc = out.len() as u32;
+                    for &k in &kids {
+                        stack.push((out.len() as u32, k));
+                        out.push(q.element(patches, s as u32, emits, k, e));
+                    }
+                    out[e as usize].first_child = fc;
+                    out[e as usize].n_children = kids.len() as u8;
+                }
+            }
+            (SurfaceGrid::Triangle { first, level }, Shape::Triangle { vertices }) => {
+                let normal = patches.patches[first as usize].normal;
+                let leaf = |d: u32, idx: u32| if d == level { first + idx } else { NONE };
+                out.push(element(
+                    &vertices,
+                    normal,
+                    s as u32,
+                    emits,
+                    NONE,
+                    leaf(0, 0),
+                ));
+                // (element, corners, depth, index among the depth's 4^d)
+                let mut stack = vec![(root, vertices, 0u32, 0u32)];
+                while let Some((e, t, d, idx)) = stack.pop() {
+                    if d == level {
+                        continue;
+                    }
+                    let [a, b, c] = t;
+                    let (ab, bc, ca) = ((a + b) * 0.5, (b + c) * 0.5, (c + a) * 0.5);
+                    let fc = out.len() as u32;
+                    // The child order of crate::patches' split_triangle.
+                    for (k, ch) in [[a, ab, ca], [ab, b, bc], [ca, bc, c], [bc, ca, ab]]
+                        .into_iter()
+                        .enumerate()
+                    {
+                        let ci = idx * 4 + k as u32;
+                        stack.push((out.len() as u32, ch, d + 1, ci));
+                        out.push(element(&ch, normal, s as u32, emits, e, leaf(d + 1, ci)));
+                    }
+                    out[e as usize].first_child = fc;
+                    out[e as usize].n_children = 4;
+                }
+            }
+            _ => unreachable!("plan_patches makes one grid per surface of the same kind"),
+        }
+    }
+    out
+}
+
+fn element(
+    c: &[DVec3],
+    normal: DVec3,
+    surface: u32,
+    emits: bool,
+    parent: u32,
+    patch: u32,
+) -> Element {
+    let poly = Polygon::new(c);
+    let centroid = c.iter().sum::<DVec3>() / c.len() as f64;
+    let mut diameter: f64 = 0.0;
+    for a in c {
+        for b in c {
+            diameter = diameter.max((*a - *b).length());
+        }
+    }
+    Element {
+        poly,
+        normal,
+        centroid,
+        area: poly.area(),
+        diameter,
+        surface,
+        emits,
+        parent,
+        first_child: NONE,
+        n_children: 0,
+        patch,
+    }
+}
+
+/// A quad surface's patch grid.
+struct QuadGrid {
+    first: u32,
+    nu: u32,
+    du: f64,
+    dv: f64,
+}
+
+impl QuadGrid {
+    /// The element over patches [u0, u1) × [v0, v1).
+    fn element(&self, ps: &PatchSet, s: u32, emits: bool, r: [u32; 4], parent: u32) -> Element {
+        let [u0, u1, v0, v1] = r;
+        let p = |iu: u32, iv: u32| &ps.patches[(self.first + iu + self.nu * iv) as usize];
+        let c = [
+            p(u0, v0).corners[0],
+            p(u1 - 1, v0).corners[1],
+            p(u1 - 1, v1 - 1).corners[2],
+            p(u0, v1 - 1).corners[3],
+        ];
+        let leaf = if u1 - u0 == 1 && v1 - v0 == 1 {
+            self.first + u0 + self.nu * v0
+        } else {
+            NONE
+        };
+        let mut e = element(&c, p(u0, v0).normal, s, emits, parent, leaf);
+        if leaf != NONE {
+            // The patch's own area, bit for bit.
+            e.area = p(u0, v0).area;
+        }
+        e
+    }
+
+    /// Children of [u0, u1) × [v0, v1): halves of each side at least half
+    /// as long as the other (none for a single patch).
+    fn split(&self, r: [u32; 4]) -> Vec<[u32; 4]> {
+        let [u0, u1, v0, v1] = r;
+        let (lu, lv) = ((u1 - u0) as f64 * self.du, (v1 - v0) as f64 * self.dv);
+        let mut su = u1 - u0 > 1 && lu >= 0.5 * lv;
+        let sv = v1 - v0 > 1 && (lv >= 0.5 * lu || !su);
+        if !su && !sv && u1 - u0 > 1 {
+            su = true;
+        }
+        let us: Vec<(u32, u32)> = if su {
+            let m = (u0 + u1) / 2;
+            vec![(u0, m), (m, u1)]
+        } else {
+            vec![(u0, u1)]
+        };
+        let vs: Vec<(u32, u32)> = if sv {
+            let m = (v0 + v1) / 2;
+            vec![(v0, m), (m, v1)]
+        } else {
+            vec![(v0, v1)]
+        };
+        if us.len() * vs.len() == 1 {
+            return Vec::new();
+        }
+        let mut out = Vec::with_capacity(4);
+        for &(a, b) in &vs {
+            for &(c, d) in &us {
+                out.push([c, d, a, b]);
+            }
+        }
+        out
+    }
+}
+
+/// What the refinement of links reads.
+struct Refiner<'a> {
+    el: &'a [Element],
+    occ: &'a [Occluder],
+    pools: &'a [Vec<u32>],
+    cfg: &'a OperatorConfig,
+    eps: f64,
+    exact_max: usize,
+}
+
+impl Refiner<'_> {
+    /// Candidate occluders of the shaft between p and q with their exact
+    /// test: None when one fills it, else whether any leaves it partial
+    /// (`cands` then holds the partial ones).
+    fn shaft(&self, p: &Element, q: &Element, cands: &mut Vec<u32>) -> Option<bool> {
+        let (pa, pb) = (
+            &self.pools[p.surface as usize],
+            &self.pools[q.surface as usize],
+        );
+        let pool = if pa.len() <= pb.len() { pa } else { pb };
+        if pool.is_empty() {
+            cands.clear();
+            return Some(false);
+        }
+        let (a, b) = (p.poly.vertices(), q.poly.vertices());
+        candidates(self.occ, pool, a, p.surface, b, q.surface, cands);
+        let mut blocked = false;
+        cands.retain(|&s| match classify(occluder(self.occ, s), a, b) {
+            ShaftClass::Clear => false,
+            ShaftClass::Blocked => {
+                blocked = true;
+                true
+            }
+            ShaftClass::Partial => true,
+        });
+        if blocked {
+            None
+        } else {
+            Some(!cands.is_empty())
+        }
+    }
+
+    /// One step of the refinement of the pair (p, q), by (H1).
+    fn judge(&self, p: u32, q: u32, cands: &mut Vec<u32>) -> Step {
+        let (ep, eq) = (&self.el[p as usize], &self.el[q as usize]);
+        let scale = ep.diameter + eq.diameter + (ep.centroid - eq.centroid).length();
+        let tol = 1e-9 * scale;
+        let side = |e: &Element, of: &Element| {
+            e.poly
+                .vertices()
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(lo, hi), x| {
+                    let d = of.normal.dot(*x - of.centroid);
+                    (lo.min(d), hi.max(d))
+                })
+        };
+        let (q_lo, q_hi) = side(eq, ep);
+        let (p_lo, p_hi) = side(ep, eq);
+        if q_hi <= tol || p_hi <= tol {
+            return Step::Drop;
+        }
+        let Some(partial) = self.shaft(ep, eq, cands) else {
+            return Step::Drop;
+        };
+        let leaves = ep.n_children == 0 && eq.n_children == 0;
+        if leaves {
+            return Step::Link(p, q, partial);
+        }
+        let straddles = q_lo < -tol || p_lo < -tol;
+        if !straddles {
+            let d = eq.centroid - ep.centroid;
+            let r2 = d.length_squared();
+            let r = r2.sqrt();
+            let cp = (ep.normal.dot(d) / r).max(0.0);
+            let cq = (-eq.normal.dot(d) / r).max(0.0);
+            let k = cp * cq / std::f64::consts::PI;
+            let f = (k * eq.area / (r2 + eq.area / std::f64::consts::PI))
+                .max(k * ep.area / (r2 + ep.area / std::f64::consts::PI));
+            let delta = (ep.diameter + eq.diameter) / r + f64::from(u8::from(partial));
+            if f * delta <= self.eps {
+                return Step::Link(p, q, partial);
+            }
+        }
+        // Split the larger element (a leaf cannot be: the other).
+        let split_p = eq.n_children == 0 || (ep.n_children > 0 && ep.area >= eq.area);
+        let (s, other) = if split_p { (ep, q) } else { (eq, p) };
+        let mut out = [(0, 0); 4];
+        for k in 0..s.n_children as usize {
+            let c = s.first_child + k as u32;
+            out[k] = if split_p { (c, other) } else { (other, c) };
+        }
+        Step::Split(out, s.n_children as usize)
+    }
+
+    /// G = ∫_p ∫_q V k of a kept link, as the dense path integrates a patch
+    /// pair (transport.rs): the unoccluded quadrature over the smaller
+    /// element times the visible fraction of a partly occluded shaft.
+    fn link_g(&self, p: u32, q: u32, partial: bool, cands: &mut Vec<u32>) -> f64 {
+        let (ep, eq) = (&self.el[p as usize], &self.el[q as usize]);
+        // Leaf pairs are keyed by their patches, as the dense path keys a
+        // pair (smaller index first: its stream, its integration order), so
+        // ε = 0 reproduces the dense T; other pairs by their elements.
+        let leaves = ep.patch != NONE && eq.patch != NONE;
+        let key = |e: u32, el: &Element| if leaves { el.patch } else { e };
+        let ((ka, ea), (kb, eb)) = if key(p, ep) <= key(q, eq) {
+            ((key(p, ep), ep), (key(q, eq), eq))
+        } else {
+            ((key(q, eq), eq), (key(p, ep), ep))
+        };
+        let (o, i) = if ea.area <= eb.area {
+            (ea, eb)
+        } else {
+            (eb, ea)
+        };
+        let ff = &self.cfg.form_factors;
+        let g = area_form_factor(&o.poly, o.normal, &i.poly, i.normal, ff);
+        if g <= 0.0 || !partial {
+            return g.max(0.0);
+        }
+        if self.shaft(ea, eb, cands).is_none() {
+            return 0.0;
+        }
+        if cands.len() <= self.exact_max {
+            let os: Vec<_> = cands.iter().map(|&s| occluder(self.occ, s)).collect();
+            let tol = self.cfg.visibility.exact_tolerance * g;
+            return exact_area_form_factor(&os, &o.poly, o.normal, &i.poly, i.normal, ff, tol);
+        }
+        let salt = if leaves { 0 } else { 0x6869_6572_6172_6368 };
+        let mut rng = Pcg32::for_item(self.cfg.seed ^ salt, ka as u64, kb as u64);
+        let rays = if ep.emits || eq.emits {
+            self.cfg.visibility.rays * self.cfg.visibility.emitter_boost.max(1)
+        } else {
+            self.cfg.visibility.rays
+        };
+        g * link_visibility(self.occ, cands, ea, eb, rays, &mut rng)
+    }
+}
+
+/// The kernel-weighted visible fraction of a link's shaft: the one call
+/// into the visibility sampling ([`visible_fraction`]).
+fn link_visibility(
+    occ: &[Occluder],
+    cands: &[u32],
+    a: &Element,
+    b: &Element,
+    rays: usize,
+    rng: &mut Pcg32,
+) -> f64 {
+    let (a, b) = ((a.poly.vertices(), a.normal), (b.poly.vertices(), b.normal));
+    visible_fraction(occ, cands, a, b, rays, rng).0
+}
+
+impl HierarchicalOperator {
+    /// N, the leaves.
+    pub fn len(&self) -> usize {
+        self.leaf_of.len()
+    }
+
+    /// True without leaves.
+    pub fn is_empty(&self) -> bool {
+        self.leaf_of.is_empty()
+    }
+
+    /// Albedo of leaf i.
+    pub fn albedo(&self, i: usize) -> Rgb {
+        self.rho[i]
+    }
+
+    /// The albedos.
+    pub fn albedos(&self) -> &[Rgb] {
+        &self.rho
+    }
+
+    /// y = T x by (H2): pull, gather over the links, push.
+    pub fn apply_t(&self, x: &[Rgb], y: &mut [Rgb]) {
+        let m = self.elements.len();
+        let mut b = vec![Rgb::ZERO; m];
+        for (i, &e) in self.leaf_of.iter().enumerate() {
+            b[e as usize] = x[i];
+        }
+        // Pull: children come after their parent, so a reverse sweep sees
+        // every child before its parent.
+        for e in (0..m).rev() {
+            let el = &self.elements[e];
+            if el.n_children > 0 {
+                let mut s = Rgb::ZERO;
+                for c in el.first_child..el.first_child + el.n_children as u32 {
+                    s += self.elements[c as usize].area * b[c as usize];
+                }
+                b[e] = s * (1.0 / el.area);
+            }
+        }
+        // Gather.
+        let mut g = vec![Rgb::ZERO; m];
+        g.par_iter_mut().enumerate().for_each(|(p, gp)| {
+            let (mut s0, mut s1, mut s2) = (0.0, 0.0, 0.0);
+            for k in self.start[p]..self.start[p + 1] {
+                let f = self.factor[k] as f64;
+                let bq = &b[self.source[k] as usize];
+                s0 += f * bq[0];
+                s1 += f * bq[1];
+                s2 += f * bq[2];
+            }
+            *gp = Rgb::new(s0, s1, s2);
+        });
+        // Push: parents before children.
+        for e in 0..m {
+            let parent = self.elements[e].parent;
+            if parent != NONE {
+                let gp = g[parent as usize];
+                g[e] += gp;
+            }
+        }
+        for (i, &e) in self.leaf_of.iter().enumerate() {
+            y[i] = g[e as usize];
+        }
+    }
+
+    /// y = K x = R (T x).
+    pub fn apply(&self, x: &[Rgb], y: &mut [Rgb]) {
+        self.apply_t(x, y);
+        for (yi, r) in y.iter_mut().zip(&self.rho) {
+            *yi *= *r;
+        }
+    }
+
+    /// Row sums of T: T applied to ones.
+    pub fn row_sums(&self) -> Vec<f64> {
+        let mut y = vec![Rgb::ZERO; self.len()];
+        self.apply_t(&vec![Rgb::ONE; self.len()], &mut y);
+        y.iter().map(|v| v[0]).collect()
+    }
+
+    /// Multiplies every link factor by `factor` (planted faults).
+    pub fn scale(&mut self, factor: f64) {
+        self.factor
+            .iter_mut()
+            .for_each(|f| *f = (*f as f64 * factor) as f32);
+    }
+
+    /// Row i of the leaf matrix (H2) implies: T_ij = Σ over the links
+    /// (p←q) with i under p and j under q of F_{p←q} A_j / A_q.
+    pub fn leaf_row(&self, i: usize) -> Vec<f64> {
+        let mut row = vec![0.0; self.len()];
+        let mut p = self.leaf_of[i];
+        let mut stack = Vec::new();
+        while p != NONE {
+            for k in self.start[p as usize]..self.start[p as usize + 1] {
+                let q = self.source[k];
+                let w = self.factor[k] as f64 / self.elements[q as usize].area;
+                stack.push(q);
+                while let Some(e) = stack.pop() {
+                    let el = &self.elements[e as usize];
+                    if el.patch != NONE {
+                        row[el.patch as usize] += w * el.area;
+                    }
+                    for c in el.first_child..el.first_child.saturating_add(el.n_children as u32) {
+                        stack.push(c);
+                    }
+                }
+            }
+            p = self.elements[p as usize].parent;
+        }
+        row
+    }
+}
