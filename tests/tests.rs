@@ -12,6 +12,9 @@
 //!   discretisation, closed-scene row sums, and the edge cases (one patch,
 //!   patches that see nothing, ρ = 0, ρ = 0.999), and scenes/cornell.toml
 //!   (the Mitsuba comparison's copy) = the built-in `cornell`;
+//! - `hierarchical`: the hierarchical operator against the dense one on
+//!   the same patches (ε = 0 is the dense T, errors shrink with ε,
+//!   reciprocity, LU = Neumann on it, `solve --operator hierarchical`);
 //! - `furnace`: Lₖ = ρᵏ Le, L = Le/(1 − ρ), Sₙ = Le(1 − ρⁿ⁺¹)/(1 − ρ);
 //! - `solvers`: Neumann, Jacobi, Gauss–Seidel, Southwell against LU;
 //! - `spectral`: ρ(K) and its Collatz–Wielandt bracket against an
@@ -84,6 +87,7 @@ mod experiments_e10;
 mod export;
 mod form_factors;
 mod furnace;
+mod hierarchical;
 mod hostile;
 mod invariants;
 mod loader_fuzz;

@@ -16,19 +16,39 @@
 //! Links. Refinement starts from one link per pair of surfaces and, for a
 //! link (p, q), estimates the transport error
 //!
-//!   e(p, q) = F̂ · ((d_p + d_q)/r + [shaft partly occluded]),          (H1)
+//!   e(p, q) = max(ρ_p F̂_{p←q} B̂_q, ρ_q F̂_{q←p} B̂_p)/B̄
+//!             · ((d_p + d_q)/r · (1 + (tan θ_p + tan θ_q)/2)
+//!                + [shaft partly occluded]),                             (H1)
 //!
-//! F̂ = max(F̂_{p←q}, F̂_{q←p}), F̂_{p←q} = A_q cos θ_p cos θ_q /(π r² + A_q)
-//! (the disc estimate between centroids at distance r), d the elements'
-//! diameters: (d_p + d_q)/r bounds the relative variation of the kernel
-//! cos θ cos θ'/(π r²) across the pair to first order, and a partly
-//! occluded shaft can vary by the whole factor. A link with e ≤ ε, or
+//! the BF-refinement of Hanrahan et al. with the radiance known before
+//! the solve: F̂_{p←q} = A_q cos θ_p cos θ_q /(π r² + A_q) is the disc
+//! estimate between centroids at distance r, d the elements' diameters;
+//! the first factor of δ is the relative variation of the kernel
+//! cos θ cos θ'/(π r²) across the pair to first order (moving a point by
+//! d changes ln r by d/r and ln cos θ by d tan θ/r; tan θ capped at 10),
+//! which grazing pairs need (the corner leaves of a coarse receiver
+//! otherwise take its average of every far link), and a partly
+//! occluded shaft can vary by the whole factor; ρ is the surface's largest
+//! albedo channel, B̄ = (Σ Aᵢ Leᵢ / Σ Aᵢ)/(1 − ρ̄) the ambient radiance (ρ̄
+//! the area-mean albedo) and B̂_q = Le_q + ρ_q B̄ the source's estimated
+//! radiance, so e is the link's error relative to the ambient radiance and
+//! emitters' links are refined B̂/B̄ times further. A link with e ≤ ε, or
 //! between two leaves, is kept; otherwise the element of larger area (a
 //! leaf cannot be split: the other one) is split and its children linked
 //! to the other element. Pairs wholly behind one another's plane, or
 //! whose shaft an occluder fills ([`super::visibility::ShaftClass::Blocked`]),
 //! get no link; a pair where one element straddles the other's plane is
 //! always split (its centroid cosines say nothing).
+//!
+//! A second pass adds what (H1) cannot know before the solve: the source's
+//! radiance varies across it (a wall darkens towards the ceiling beside
+//! the lamp). With L the total radiance of the first pass's links (Jacobi
+//! from Le) and s_e half the spread of L − Le over the leaves of e, over B̄,
+//!
+//!   e_B(p, q) = max(ρ_p F̂_{p←q} s_q, ρ_q F̂_{q←p} s_p) ≤ ε           (H3)
+//!
+//! must hold too; the first pass's links that fail it are split (the
+//! element with the larger term) and refined again by (H1) and (H3).
 //!
 //! Each kept link stores G = ∫_p ∫_q V k (the area-weighted factor, by the
 //! dense path's quadrature and visibility), once per direction as
@@ -157,6 +177,11 @@ enum Step {
 
 /// Builds the hierarchical operator; refuses when the links would not fit
 /// in `memory_budget` bytes.
+///
+/// Two passes: the links of (H1), a solve on them (Jacobi from Le), then
+/// (H3) on that solution — a link whose source (or, reversed, receiver)
+/// element's radiance spreads is split further — with the links that pass
+/// kept as they are.
 pub fn assemble_hierarchical(
     scene: &Scene,
     patches: &PatchSet,
@@ -179,7 +204,8 @@ pub fn assemble_hierarchical(
     let occ = occluders_of(scene);
     let pools = surface_pools(scene, &occ);
     let n = patches.len();
-    let ctx = Refiner {
+    let (weight, ambient) = source_weights(scene, patches);
+    let mut ctx = Refiner {
         el: &elements,
         occ: &occ,
         pools: &pools,
@@ -190,6 +216,9 @@ pub fn assemble_hierarchical(
         } else {
             0
         },
+        rho: surface_albedos(scene, patches),
+        weight,
+        spread: Vec::new(),
     };
     let roots: Vec<u32> = (0..elements.len() as u32)
         .filter(|&e| elements[e as usize].parent == NONE)
@@ -202,104 +231,214 @@ pub fn assemble_hierarchical(
     }
     let fixed = elements.len() as u128 * ELEMENT_BYTES as u128;
     let max_links = (memory_budget.saturating_sub(fixed) / LINK_BYTES as u128) as usize;
+    let refuse = || {
+        Error::refused(format!(
+            "the hierarchical operator of {n} patches at --eps {} needs more than {} links ({:.1} GiB), more than the memory available; give a larger --eps or fewer --patches",
+            hcfg.eps,
+            max_links,
+            (max_links as f64 * LINK_BYTES as f64) / (1u64 << 30) as f64
+        ))
+    };
     let bar = crate::progress::progress_bar(progress, 0, "hierarchical links");
-    let mut kept: Vec<(u32, u32, bool)> = Vec::new();
     let mut examined = 0usize;
-    while !frontier.is_empty() {
-        examined += frontier.len();
-        let steps: Vec<Step> = frontier
-            .par_iter()
-            .map_init(Vec::new, |cands, &(p, q)| ctx.judge(p, q, cands))
-            .collect();
-        let mut next = Vec::new();
-        for s in steps {
-            match s {
-                Step::Drop => {}
-                Step::Link(p, q, partial) => kept.push((p, q, partial)),
-                Step::Split(children, k) => next.extend_from_slice(&children[..k]),
+    let kept = ctx
+        .refine(frontier, Vec::new(), max_links, &mut examined, &bar)
+        .ok_or_else(refuse)?;
+    let g = ctx.factors(&kept, &bar);
+    let rho: Vec<Rgb> = patches.patches.iter().map(|p| p.albedo).collect();
+    let mut op = HierarchicalOperator::from_links(elements.clone(), n, &kept, &g, rho.clone());
+    if hcfg.eps > 0.0 && ambient > 0.0 {
+        // (H3) on the first pass's solution.
+        let le: Vec<Rgb> = patches.patches.iter().map(|p| p.emission).collect();
+        ctx.spread = op.radiance_spread(&le, ambient);
+        let mut keep = Vec::with_capacity(kept.len());
+        let mut keep_g = Vec::with_capacity(kept.len());
+        let mut again = Vec::new();
+        for (&link, &gv) in kept.iter().zip(&g) {
+            match ctx.spread_split(link.0, link.1) {
+                Some((c, k)) => again.extend_from_slice(&c[..k]),
+                None => {
+                    keep.push(link);
+                    keep_g.push(gv);
+                }
             }
         }
-        if kept.len() > max_links {
-            return Err(Error::refused(format!(
-                "the hierarchical operator of {n} patches at --eps {} needs more than {} links ({:.1} GiB), more than the memory available; give a larger --eps or fewer --patches",
-                hcfg.eps,
-                max_links,
-                (max_links as f64 * LINK_BYTES as f64) / (1u64 << 30) as f64
-            )));
+        if !again.is_empty() {
+            let budget = max_links.saturating_sub(keep.len());
+            let more = ctx
+                .refine(again, Vec::new(), budget, &mut examined, &bar)
+                .ok_or_else(refuse)?;
+            let more_g = ctx.factors(&more, &bar);
+            keep.extend(more);
+            keep_g.extend(more_g);
+            drop(op);
+            op = HierarchicalOperator::from_links(elements, n, &keep, &keep_g, rho);
         }
-        bar.set_message(format!("{} links", kept.len()));
-        frontier = next;
     }
-    bar.set_length(kept.len() as u64);
-    let g: Vec<f64> = kept
-        .par_iter()
-        .map_init(Vec::new, |cands, &(p, q, partial)| {
-            let g = ctx.link_g(p, q, partial, cands);
-            bar.inc(1);
-            g
+    bar.finish_and_clear();
+    op.stats.eps = hcfg.eps;
+    op.stats.pairs_examined = examined;
+    op.stats.seconds = start_time.elapsed().as_secs_f64();
+    Ok(op)
+}
+
+impl HierarchicalOperator {
+    /// The operator of the kept links (p, q, partial) with G = `g`.
+    fn from_links(
+        elements: Vec<Element>,
+        n: usize,
+        kept: &[(u32, u32, bool)],
+        g: &[f64],
+        rho: Vec<Rgb>,
+    ) -> Self {
+        // Both directions of each link, by receiver: F_{p←q} = G/A_p.
+        let m = elements.len();
+        let mut count = vec![0usize; m + 1];
+        for (&(p, q, _), &gv) in kept.iter().zip(g) {
+            if gv > 0.0 {
+                count[p as usize] += 1;
+                count[q as usize] += 1;
+            }
+        }
+        let mut start = vec![0usize; m + 1];
+        for e in 0..m {
+            start[e + 1] = start[e] + count[e];
+        }
+        let total = start[m];
+        let mut fill = start.clone();
+        let mut source = vec![0u32; total];
+        let mut factor = vec![0f32; total];
+        let (mut leaf_links, mut sampled, mut links) = (0, 0, 0);
+        for (&(p, q, partial), &gv) in kept.iter().zip(g) {
+            if gv <= 0.0 {
+                continue;
+            }
+            links += 1;
+            leaf_links += usize::from(
+                elements[p as usize].patch != NONE && elements[q as usize].patch != NONE,
+            );
+            sampled += usize::from(partial);
+            for (r, s) in [(p, q), (q, p)] {
+                let k = fill[r as usize];
+                source[k] = s;
+                factor[k] = (gv / elements[r as usize].area) as f32;
+                fill[r as usize] += 1;
+            }
+        }
+        let mut leaf_of = vec![NONE; n];
+        for (e, el) in elements.iter().enumerate() {
+            if el.patch != NONE {
+                leaf_of[el.patch as usize] = e as u32;
+            }
+        }
+        let bytes = m * ELEMENT_BYTES + total * 8 + start.len() * 8;
+        let stats = HierarchicalStats {
+            elements: m,
+            leaves: n,
+            links,
+            leaf_links,
+            links_sampled: sampled,
+            bytes,
+            ..Default::default()
+        };
+        HierarchicalOperator {
+            elements,
+            leaf_of,
+            start,
+            source,
+            factor,
+            rho,
+            stats,
+        }
+    }
+
+    /// s_e of (H3) per element: half the spread (max − min, largest
+    /// channel) of the total radiance L = Σ Kᵏ Le over its leaves, over the
+    /// ambient radiance B̄. L by Jacobi sweeps from Le until the update is
+    /// below 10⁻⁴ of ‖L‖∞ (at most 200).
+    fn radiance_spread(&self, le: &[Rgb], ambient: f64) -> Vec<f64> {
+        let n = self.len();
+        let (mut x, mut y) = (le.to_vec(), vec![Rgb::ZERO; n]);
+        let max = |v: Rgb| v.iter().copied().fold(0.0, f64::max);
+        for _ in 0..200 {
+            self.apply(&x, &mut y);
+            let mut change: f64 = 0.0;
+            let mut size: f64 = 0.0;
+            for i in 0..n {
+                let v = le[i] + y[i];
+                change = change.max(max((v - x[i]).map(f64::abs)));
+                size = size.max(max(v));
+                x[i] = v;
+            }
+            if change <= 1e-4 * size {
+                break;
+            }
+        }
+        let m = self.elements.len();
+        let (mut lo, mut hi) = (vec![f64::INFINITY; m], vec![f64::NEG_INFINITY; m]);
+        for (i, &e) in self.leaf_of.iter().enumerate() {
+            // Reflected radiance: Le is constant on a surface.
+            let v = max(x[i] - le[i]);
+            lo[e as usize] = v;
+            hi[e as usize] = v;
+        }
+        for e in (0..m).rev() {
+            let p = self.elements[e].parent;
+            if p != NONE {
+                lo[p as usize] = lo[p as usize].min(lo[e]);
+                hi[p as usize] = hi[p as usize].max(hi[e]);
+            }
+        }
+        (0..m)
+            .map(|e| 0.5 * (hi[e] - lo[e]).max(0.0) / ambient)
+            .collect()
+    }
+}
+
+/// ρ_s of (H1): each surface's largest albedo channel.
+fn surface_albedos(scene: &Scene, patches: &PatchSet) -> Vec<f64> {
+    (0..scene.surfaces.len())
+        .map(|s| {
+            let r = patches.of_surface(crate::scene::SurfaceId(s as u32));
+            patches.patches[r.start]
+                .albedo
+                .iter()
+                .copied()
+                .fold(0.0, f64::max)
+        })
+        .collect()
+}
+
+/// B̂_s/B̄ of (H1): B̄ = (Σ Aᵢ Leᵢ / Σ Aᵢ)/(1 − ρ̄), the ambient radiance of
+/// a closed scene with the area-mean albedo ρ̄ (largest channels), and
+/// B̂_s = Le_s + ρ_s B̄. A scene without emitters weighs every surface by
+/// its albedo.
+fn source_weights(scene: &Scene, patches: &PatchSet) -> (Vec<f64>, f64) {
+    let max = |x: Rgb| x.iter().copied().fold(0.0, f64::max);
+    let area: f64 = patches.patches.iter().map(|p| p.area).sum();
+    let power: f64 = patches
+        .patches
+        .iter()
+        .map(|p| p.area * max(p.emission))
+        .sum();
+    let rho_mean = patches
+        .patches
+        .iter()
+        .map(|p| p.area * max(p.albedo))
+        .sum::<f64>()
+        / area;
+    let ambient = power / area / (1.0 - rho_mean.min(0.99));
+    let w = (0..scene.surfaces.len())
+        .map(|s| {
+            let p = &patches.patches[patches.of_surface(crate::scene::SurfaceId(s as u32)).start];
+            if ambient > 0.0 {
+                max(p.emission) / ambient + max(p.albedo)
+            } else {
+                max(p.albedo)
+            }
         })
         .collect();
-    bar.finish_and_clear();
-    // Both directions of each link, by receiver: F_{p←q} = G/A_p.
-    let m = elements.len();
-    let mut count = vec![0usize; m + 1];
-    for (&(p, q, _), &gv) in kept.iter().zip(&g) {
-        if gv > 0.0 {
-            count[p as usize] += 1;
-            count[q as usize] += 1;
-        }
-    }
-    let mut start = vec![0usize; m + 1];
-    for e in 0..m {
-        start[e + 1] = start[e] + count[e];
-    }
-    let total = start[m];
-    let mut fill = start.clone();
-    let mut source = vec![0u32; total];
-    let mut factor = vec![0f32; total];
-    let (mut leaf_links, mut sampled, mut links) = (0, 0, 0);
-    for (&(p, q, partial), &gv) in kept.iter().zip(&g) {
-        if gv <= 0.0 {
-            continue;
-        }
-        links += 1;
-        leaf_links +=
-            usize::from(elements[p as usize].patch != NONE && elements[q as usize].patch != NONE);
-        sampled += usize::from(partial);
-        for (r, s) in [(p, q), (q, p)] {
-            let k = fill[r as usize];
-            source[k] = s;
-            factor[k] = (gv / elements[r as usize].area) as f32;
-            fill[r as usize] += 1;
-        }
-    }
-    let mut leaf_of = vec![NONE; n];
-    for (e, el) in elements.iter().enumerate() {
-        if el.patch != NONE {
-            leaf_of[el.patch as usize] = e as u32;
-        }
-    }
-    let bytes = m * ELEMENT_BYTES + total * 8 + start.len() * 8;
-    let stats = HierarchicalStats {
-        eps: hcfg.eps,
-        elements: m,
-        leaves: n,
-        links,
-        leaf_links,
-        links_sampled: sampled,
-        pairs_examined: examined,
-        bytes,
-        seconds: start_time.elapsed().as_secs_f64(),
-    };
-    Ok(HierarchicalOperator {
-        elements,
-        leaf_of,
-        start,
-        source,
-        factor,
-        rho: patches.patches.iter().map(|p| p.albedo).collect(),
-        stats,
-    })
+    (w, ambient)
 }
 
 /// The elements of every surface, parents before children.
@@ -480,6 +619,11 @@ struct Refiner<'a> {
     cfg: &'a OperatorConfig,
     eps: f64,
     exact_max: usize,
+    /// Per surface: ρ_s and B̂_s/B̄ of (H1).
+    rho: Vec<f64>,
+    weight: Vec<f64>,
+    /// Per element: s_e of (H3) (empty in the first pass).
+    spread: Vec<f64>,
 }
 
 impl Refiner<'_> {
@@ -514,7 +658,114 @@ impl Refiner<'_> {
         }
     }
 
-    /// One step of the refinement of the pair (p, q), by (H1).
+    /// Refines `frontier` level by level (in parallel, in a fixed order):
+    /// the links kept, or None past `max_links`.
+    fn refine(
+        &self,
+        mut frontier: Vec<(u32, u32)>,
+        mut kept: Vec<(u32, u32, bool)>,
+        max_links: usize,
+        examined: &mut usize,
+        bar: &indicatif::ProgressBar,
+    ) -> Option<Vec<(u32, u32, bool)>> {
+        while !frontier.is_empty() {
+            *examined += frontier.len();
+            let steps: Vec<Step> = frontier
+                .par_iter()
+                .map_init(Vec::new, |cands, &(p, q)| self.judge(p, q, cands))
+                .collect();
+            let mut next = Vec::new();
+            for s in steps {
+                match s {
+                    Step::Drop => {}
+                    Step::Link(p, q, partial) => kept.push((p, q, partial)),
+                    Step::Split(children, k) => next.extend_from_slice(&children[..k]),
+                }
+            }
+            if kept.len() > max_links {
+                return None;
+            }
+            bar.set_message(format!("{} links", kept.len()));
+            frontier = next;
+        }
+        Some(kept)
+    }
+
+    /// G of each kept link, in parallel.
+    fn factors(&self, kept: &[(u32, u32, bool)], bar: &indicatif::ProgressBar) -> Vec<f64> {
+        bar.set_length(kept.len() as u64);
+        bar.set_position(0);
+        kept.par_iter()
+            .map_init(Vec::new, |cands, &(p, q, partial)| {
+                let g = self.link_g(p, q, partial, cands);
+                bar.inc(1);
+                g
+            })
+            .collect()
+    }
+
+    /// (ρ_p F̂_{p←q}, ρ_q F̂_{q←p}, δ) of (H1).
+    fn estimate(&self, ep: &Element, eq: &Element) -> (f64, f64, f64) {
+        let d = eq.centroid - ep.centroid;
+        let r2 = d.length_squared();
+        let r = r2.sqrt();
+        let cp = (ep.normal.dot(d) / r).max(0.0);
+        let cq = (-eq.normal.dot(d) / r).max(0.0);
+        let k = cp * cq / std::f64::consts::PI;
+        let (sp, sq) = (ep.surface as usize, eq.surface as usize);
+        let disc = |a: f64| k * a / (r2 + a / std::f64::consts::PI);
+        // tan θ, capped at 10 (84°), for the grazing term of δ.
+        let tan = |c: f64| (1.0 - c * c).max(0.0).sqrt() / c.max(0.0995);
+        let delta = (ep.diameter + eq.diameter) / r * (1.0 + 0.5 * (tan(cp) + tan(cq)));
+        (
+            self.rho[sp] * disc(eq.area),
+            self.rho[sq] * disc(ep.area),
+            delta,
+        )
+    }
+
+    /// (H3): e_B = max(ρ_p F̂_{p←q} s_q, ρ_q F̂_{q←p} s_p), s the radiance
+    /// spread of [`HierarchicalOperator::radiance_spread`]; zero in the
+    /// first pass.
+    fn spread_error(&self, p: u32, q: u32, fp: f64, fq: f64) -> (f64, f64) {
+        if self.spread.is_empty() {
+            return (0.0, 0.0);
+        }
+        (fp * self.spread[q as usize], fq * self.spread[p as usize])
+    }
+
+    /// The children pairs of (p, q) with `p` split (else `q`).
+    fn split(&self, p: u32, q: u32, split_p: bool) -> Step {
+        let s = &self.el[if split_p { p } else { q } as usize];
+        let mut out = [(0, 0); 4];
+        for (k, o) in out.iter_mut().enumerate().take(s.n_children as usize) {
+            let c = s.first_child + k as u32;
+            *o = if split_p { (c, q) } else { (p, c) };
+        }
+        Step::Split(out, s.n_children as usize)
+    }
+
+    /// A kept link of the first pass that (H3) splits: its children pairs.
+    fn spread_split(&self, p: u32, q: u32) -> Option<([(u32, u32); 4], usize)> {
+        let (ep, eq) = (&self.el[p as usize], &self.el[q as usize]);
+        if ep.n_children == 0 && eq.n_children == 0 {
+            return None;
+        }
+        let (fp, fq, _) = self.estimate(ep, eq);
+        let (bq, bp) = self.spread_error(p, q, fp, fq);
+        if bq.max(bp) <= self.eps {
+            return None;
+        }
+        // Split the element whose spread dominates (a leaf has none).
+        let split_p = eq.n_children == 0 || (ep.n_children > 0 && bp >= bq);
+        match self.split(p, q, split_p) {
+            Step::Split(c, k) => Some((c, k)),
+            _ => None,
+        }
+    }
+
+    /// One step of the refinement of the pair (p, q), by (H1) and, in the
+    /// second pass, (H3).
     fn judge(&self, p: u32, q: u32, cands: &mut Vec<u32>) -> Step {
         let (ep, eq) = (&self.el[p as usize], &self.el[q as usize]);
         let scale = ep.diameter + eq.diameter + (ep.centroid - eq.centroid).length();
@@ -542,28 +793,18 @@ impl Refiner<'_> {
         }
         let straddles = q_lo < -tol || p_lo < -tol;
         if !straddles {
-            let d = eq.centroid - ep.centroid;
-            let r2 = d.length_squared();
-            let r = r2.sqrt();
-            let cp = (ep.normal.dot(d) / r).max(0.0);
-            let cq = (-eq.normal.dot(d) / r).max(0.0);
-            let k = cp * cq / std::f64::consts::PI;
-            let f = (k * eq.area / (r2 + eq.area / std::f64::consts::PI))
-                .max(k * ep.area / (r2 + ep.area / std::f64::consts::PI));
-            let delta = (ep.diameter + eq.diameter) / r + f64::from(u8::from(partial));
-            if f * delta <= self.eps {
+            let (fp, fq, kernel) = self.estimate(ep, eq);
+            let (sp, sq) = (ep.surface as usize, eq.surface as usize);
+            let f = (fp * self.weight[sq]).max(fq * self.weight[sp]);
+            let delta = kernel + f64::from(u8::from(partial));
+            let (bq, bp) = self.spread_error(p, q, fp, fq);
+            if f * delta <= self.eps && bq.max(bp) <= self.eps {
                 return Step::Link(p, q, partial);
             }
         }
         // Split the larger element (a leaf cannot be: the other).
         let split_p = eq.n_children == 0 || (ep.n_children > 0 && ep.area >= eq.area);
-        let (s, other) = if split_p { (ep, q) } else { (eq, p) };
-        let mut out = [(0, 0); 4];
-        for k in 0..s.n_children as usize {
-            let c = s.first_child + k as u32;
-            out[k] = if split_p { (c, other) } else { (other, c) };
-        }
-        Step::Split(out, s.n_children as usize)
+        self.split(p, q, split_p)
     }
 
     /// G = ∫_p ∫_q V k of a kept link, as the dense path integrates a patch
