@@ -27,7 +27,7 @@ fi
 
 if [[ -z "${SKIP_EXPERIMENTS:-}" ]]; then
     for name in e01_bounce_decomposition e02_neumann_convergence e03_speed_vs_accuracy \
-        e04_stability e05_mesh_refinement e06_direct_lighting_strategies e07_spp_convergence e09_materials e10_directional; do
+        e04_stability e05_mesh_refinement e06_direct_lighting_strategies e07_spp_convergence e09_materials e10_directional e11_scaling; do
         echo "== cargo run --release --example $name -- --quick"
         cargo run --release --quiet --example "$name" -- --quick
     done

@@ -532,7 +532,9 @@ pub fn row_sum_warning(scene: &Scene, prep: &Prepared) -> Option<String> {
         .take(5)
         .map(|&(i, r)| format!("{} {r:.4}", row(i)))
         .collect();
-    let why = if cells.is_some() {
+    let why = if prep.op.hierarchical().is_some() {
+        "with the hierarchical operator a leaf takes its coarse elements' average of each far link, so a leaf at a corner or edge of a coarse element can sum above 1 (docs/hierarchical.md); a smaller --eps links it more finely"
+    } else if cells.is_some() {
         "a cell cannot see more than its measure; where patches nearly touch, the fit that splits each pair's transport among bins cannot reach its targets (docs/directional.md), or surfaces there coincide or overlap, and the results count some light twice"
     } else {
         "a patch cannot see more than its hemisphere, so surfaces there coincide or overlap and the results count some light twice"

@@ -84,6 +84,7 @@ mod experiments_e07;
 mod experiments_e08;
 mod experiments_e09;
 mod experiments_e10;
+mod experiments_e11;
 mod export;
 mod form_factors;
 mod furnace;
