@@ -14,7 +14,7 @@ one or more `neumann solve --json` files.
 
 Usage:
   .venv-mitsuba/bin/python scripts/walls_mitsuba.py SOLVE.json [SOLVE2.json ...]
-      [--spp 262144] [--seeds 4] [--out walls.json]
+      [--spp 262144] [--seeds 4] [--out walls.json] [--scene scenes/cornell.toml]
 Prints, per wall and channel, Mitsuba's mean and standard error and each
 JSON's relative difference; exits 0.
 """
@@ -31,14 +31,14 @@ import mitsuba_scene  # noqa: E402
 WALLS = ["floor", "ceiling", "back", "green_wall", "red_wall"]
 
 
-def mitsuba_walls(spp, seeds):
+def mitsuba_walls(spp, seeds, scene_path):
     import mitsuba as mi
     import numpy as np
     sys.path.insert(0, os.path.join(ROOT, "scripts"))
     from compare_mitsuba import pick_variant
     variant, _ = pick_variant()
     mi.set_variant(variant)
-    desc = mitsuba_scene.describe(os.path.join(ROOT, "scenes", "cornell.toml"))
+    desc = mitsuba_scene.describe(scene_path)
     names = [s["name"] for s in desc["shapes"]]
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -85,8 +85,10 @@ def main():
     ap.add_argument("--spp", type=int, default=262144)
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--out")
+    ap.add_argument("--scene", default=os.path.join(ROOT, "scenes", "cornell.toml"),
+                    help="the TOML scene the solve JSONs were made from (default scenes/cornell.toml)")
     a = ap.parse_args()
-    ref, variant = mitsuba_walls(a.spp, a.seeds)
+    ref, variant = mitsuba_walls(a.spp, a.seeds, a.scene)
     result = {"mitsuba": ref, "variant": variant, "spp": a.spp, "seeds": a.seeds, "neumann": {}}
     for path in a.solve_json:
         walls, info = neumann_walls(path)
