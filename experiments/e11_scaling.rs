@@ -81,14 +81,11 @@ fn wall_means(scene: &neumann::scene::Scene, p: &Prepared, total: &[Rgb]) -> Vec
             .expect("a Cornell wall");
         let r = p.patches.of_surface(neumann::scene::SurfaceId(s as u32));
         let area: f64 = r.clone().map(|i| p.patches.patches[i].area).sum();
-        for c in 0..3 {
-            out.push(
-                r.clone()
-                    .map(|i| p.patches.patches[i].area * total[i][c])
-                    .sum::<f64>()
-                    / area,
-            );
+        let mut sum = Rgb::ZERO;
+        for i in r {
+            sum += p.patches.patches[i].area * total[i];
         }
+        out.extend(sum.iter().map(|x| x / area));
     }
     out
 }
