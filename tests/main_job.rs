@@ -102,3 +102,21 @@ fn main_job_runs_the_glossy_cornell_box() {
         assert!(dir.path().join(f).exists(), "{f}");
     }
 }
+
+#[test]
+fn main_job_scene_and_out_options_are_checked_before_work() {
+    use crate::common::{neumann_in, temp_dir};
+    let dir = temp_dir();
+    // An unknown scene: exit 2, the name and the built-ins in the message,
+    // nothing written.
+    let r = neumann_in(dir.path(), &["--scene", "nosuch.toml", "--out", "o"], &[]);
+    r.expect_no_panic()
+        .expect_code(2)
+        .expect_stderr(&["nosuch.toml", "cornell-glossy"]);
+    assert!(!dir.path().join("o").exists(), "output written");
+    // The main job's options do not mix with a command.
+    let r = neumann_in(dir.path(), &["--scene", "cornell", "solve", "cornell"], &[]);
+    r.expect_no_panic()
+        .expect_code(2)
+        .expect_stderr(&["--scene"]);
+}
