@@ -9,10 +9,25 @@
 //! misses theirs. Pairs with no remaining candidate get V = 1 exactly.
 //! Each remaining candidate then gets an exact shaft test ([`classify`]):
 //! proved clear (dropped), proved blocking (V = 0), or partial. Only pairs
-//! with a partial occluder are sampled: V is the kernel-weighted visible
-//! fraction over stratified point pairs, V̄ = Σ k V / Σ k with k = cosθₓ cosθᵧ / r², a ratio estimator
-//! that converges to ∫∫ k V / ∫∫ k. Segment tests are exact f64 plane crossings of
-//! the candidate polygons: no ray offsets are involved. Pairs with few
+//! with a partial occluder are sampled, with shadow segments that follow
+//! the kernel k = cosθₓ cosθᵧ / r² ([`visible_fraction`]):
+//!
+//!   V̄ = Σₛ wₛ V(xₛ, yₛ) / Σₛ wₛ,   wₛ = Ω(xₛ) cosθₓ(ωₛ),
+//!
+//! xₛ uniform and stratified on the smaller patch a, ωₛ uniform in the
+//! solid angle Ω(xₛ) that the other patch b subtends at xₛ (spherical
+//! triangle sampling, Arvo 1995; a quad is two triangles, one picked with
+//! probability ∝ its solid angle), yₛ where ωₛ meets b. Since
+//! k dy = cosθₓ dω, E[w V] = (1/A_a) ∫∫ k V dy dx and E[w] =
+//! (1/A_a) ∫∫ k dy dx, so V̄ is the ratio estimator of the kernel-weighted
+//! visible fraction ∫∫ k V / ∫∫ k: consistent, with a bias of order 1/n
+//! (n = segments; exact when V is constant: 0 stays 0, 1 stays 1), and
+//! the weight no longer carries 1/r², only Ω·cos, which varies little
+//! across a pair. Sampling y uniformly on b instead (the estimator before
+//! 2026-12-16) leaves the part of a 10 m² triangle next to a chair leg,
+//! where most of the kernel is, to the one or two samples that land there
+//! (README "Meshes"). Segment tests are exact f64 plane crossings of the
+//! candidate polygons: no ray offsets are involved. Pairs with few
 //! candidates skip the sampling: [`super::exact_visibility`] integrates them
 //! exactly (`VisibilityConfig::exact_max_occluders`).
 
@@ -200,8 +215,15 @@ pub fn candidates(
 }
 
 /// Kernel-weighted visible fraction between two patches (polygons `a`, `b`
-/// with normals) against the given candidate occluders, with `rays`
-/// stratified segment pairs; returns (fraction, segments cast).
+/// with unit normals) against the given candidate occluders, with `rays`
+/// shadow segments; returns (fraction, segments cast).
+///
+/// The estimator follows the kernel (module docs): x uniform and stratified
+/// on the smaller patch, the direction ω uniform in the solid angle Ω(x)
+/// that the other patch subtends at x ([`SphericalTriangle`], Arvo 1995;
+/// a quad is two triangles, one chosen ∝ its solid angle), y where ω meets
+/// it, weight w = Ω(x)·cosθₓ(ω), and V̄ = Σ w V(x, y) / Σ w. The same
+/// value for (a, b) and (b, a): the roles follow the areas.
 #[allow(clippy::needless_range_loop)] // stratum index k drives both patches
 pub fn visible_fraction(
     occ: &[Occluder],
@@ -211,40 +233,152 @@ pub fn visible_fraction(
     rays: usize,
     rng: &mut Pcg32,
 ) -> (f64, usize) {
+    // Points on the smaller patch (ties keep a), directions to the larger.
+    let (src, dst) = if Polygon::new(a.0).area() <= Polygon::new(b.0).area() {
+        (a, b)
+    } else {
+        (b, a)
+    };
     let m = (rays as f64).sqrt().ceil().max(1.0) as usize;
     let total = m * m;
-    // Latin-style pairing: stratum k on a with a random permutation stratum on b.
+    // Latin-style pairing: stratum k of x with a random permutation stratum
+    // of the direction's unit square.
     let mut perm: Vec<usize> = (0..total).collect();
     for k in (1..total).rev() {
         perm.swap(k, rng.below(k as u32 + 1) as usize);
     }
-    let (mut sum_k, mut sum_kv) = (0.0, 0.0);
+    let (d0, n_d) = (dst.0[0], dst.1);
+    let fan = dst.0.len() - 2;
+    assert!(
+        fan <= MAX_FAN,
+        "a patch has at most {} corners",
+        MAX_FAN + 2
+    );
+    let (mut sum_w, mut sum_wv) = (0.0, 0.0);
     for k in 0..total {
         let (ia, ja) = (k % m, k / m);
         let (ib, jb) = (perm[k] % m, perm[k] / m);
         let x = sample_uniform_polygon(
-            a.0,
+            src.0,
             (ia as f64 + rng.next_f64()) / m as f64,
             (ja as f64 + rng.next_f64()) / m as f64,
         );
-        let y = sample_uniform_polygon(
-            b.0,
+        let (u1, u2) = (
             (ib as f64 + rng.next_f64()) / m as f64,
             (jb as f64 + rng.next_f64()) / m as f64,
         );
-        let d = y - x;
-        let r2 = d.length_squared();
-        let kernel = (a.1.dot(d) * -b.1.dot(d)).max(0.0) / (r2 * r2);
-        if kernel == 0.0 {
+        // Seen from behind (one-sided surfaces), the kernel is zero.
+        let h = n_d.dot(x - d0);
+        if h <= 0.0 {
             continue;
         }
-        sum_k += kernel;
+        // The fan (d0, d_t, d_t+1) of the other patch: one triangle or two.
+        let mut tris = [None; MAX_FAN];
+        let mut omega = 0.0;
+        for t in 0..fan {
+            tris[t] = SphericalTriangle::new(x, d0, dst.0[t + 1], dst.0[t + 2]);
+            omega += tris[t].as_ref().map_or(0.0, |s| s.area);
+        }
+        if omega <= 0.0 {
+            continue;
+        }
+        // A triangle ∝ its solid angle, u1 rescaled within it so the strata
+        // stay strata.
+        let (mut t, mut rest) = (0, u1 * omega);
+        while t + 1 < fan && rest >= tris[t].as_ref().map_or(0.0, |s| s.area) {
+            rest -= tris[t].as_ref().map_or(0.0, |s| s.area);
+            t += 1;
+        }
+        let Some(tri) = &tris[t] else { continue };
+        let u1 = (rest / tri.area).clamp(0.0, 1.0);
+        let w_dir = tri.sample(u1, u2);
+        let cos_x = src.1.dot(w_dir);
+        let cos_y = -n_d.dot(w_dir);
+        if cos_x <= 0.0 || cos_y <= 0.0 {
+            continue;
+        }
+        let y = x + w_dir * (h / cos_y);
+        let w = omega * cos_x;
+        sum_w += w;
         if !cands.iter().any(|&s| occ[s as usize].blocks(x, y)) {
-            sum_kv += kernel;
+            sum_wv += w;
         }
     }
-    let frac = if sum_k > 0.0 { sum_kv / sum_k } else { 1.0 };
+    let frac = if sum_w > 0.0 { sum_wv / sum_w } else { 1.0 };
     (frac, total)
+}
+
+/// Corners of a patch (or clipped polygon) less two: triangles of its fan.
+const MAX_FAN: usize = 6;
+
+/// A spherical triangle: the directions from a point x toward a planar
+/// triangle, with what Arvo's (1995) uniform sampling needs.
+#[derive(Clone, Copy, Debug)]
+pub struct SphericalTriangle {
+    /// Unit vectors from x to the three corners.
+    a: DVec3,
+    b: DVec3,
+    c: DVec3,
+    /// Interior angle at a, and its cosine and sine.
+    alpha: f64,
+    cos_alpha: f64,
+    sin_alpha: f64,
+    /// Solid angle Ω = α + β + γ − π (Girard), steradians.
+    pub area: f64,
+}
+
+impl SphericalTriangle {
+    /// The triangle (p, q, r) seen from x; `None` when x lies in its plane
+    /// (zero solid angle).
+    pub fn new(x: DVec3, p: DVec3, q: DVec3, r: DVec3) -> Option<Self> {
+        let (a, b, c) = (
+            (p - x).normalize_or_zero(),
+            (q - x).normalize_or_zero(),
+            (r - x).normalize_or_zero(),
+        );
+        // |(a×b)×(a×c)| = |a·(b×c)|, so each angle is an atan2 of the
+        // triple product and a dot product of edge-plane normals.
+        let det = a.dot(b.cross(c)).abs();
+        if !(det > 1e-300) {
+            return None;
+        }
+        let angle = |u: DVec3, v: DVec3, w: DVec3| det.atan2(u.cross(v).dot(u.cross(w)));
+        let alpha = angle(a, b, c);
+        let area = alpha + angle(b, c, a) + angle(c, a, b) - std::f64::consts::PI;
+        if !(area > 0.0) {
+            return None;
+        }
+        Some(SphericalTriangle {
+            a,
+            b,
+            c,
+            alpha,
+            cos_alpha: alpha.cos(),
+            sin_alpha: alpha.sin(),
+            area,
+        })
+    }
+
+    /// The direction for (u1, u2) ∈ [0,1)², uniform in solid angle (Arvo
+    /// 1995): u1 fixes the sub-triangle (a, b, ĉ) of area u1·Ω, ĉ on the
+    /// arc a→c, and u2 places the point on the arc b→ĉ so that the area
+    /// it sweeps grows linearly (z = 1 − u2(1 − ĉ·b)).
+    pub fn sample(&self, u1: f64, u2: f64) -> DVec3 {
+        let (a, b, c) = (self.a, self.b, self.c);
+        let (s, t) = (u1 * self.area - self.alpha).sin_cos();
+        let u = t - self.cos_alpha;
+        let v = s + self.sin_alpha * a.dot(b);
+        let den = (v * s + u * t) * self.sin_alpha;
+        let q = if den != 0.0 {
+            (((v * t - u * s) * self.cos_alpha - v) / den).clamp(-1.0, 1.0)
+        } else {
+            1.0
+        };
+        let c_hat = a * q + (c - a * c.dot(a)).normalize_or_zero() * (1.0 - q * q).max(0.0).sqrt();
+        let z = (1.0 - u2 * (1.0 - c_hat.dot(b))).clamp(-1.0, 1.0);
+        let perp = (c_hat - b * c_hat.dot(b)).normalize_or_zero();
+        (b * z + perp * (1.0 - z * z).max(0.0).sqrt()).normalize()
+    }
 }
 
 /// What one occluder does to the segments between two patches.
@@ -362,5 +496,139 @@ mod tests {
         let mut rng = Pcg32::new(1, 2);
         let (v, _) = visible_fraction(&occ, &c, (&a, DVec3::Z), (&b, -DVec3::Z), 64, &mut rng);
         assert_eq!(v, 0.0);
+    }
+
+    #[test]
+    fn spherical_triangle_samples_are_uniform_in_solid_angle() {
+        // Ω against the point lights' closed form (Van Oosterom–Strackee),
+        // and Ω·E[cosθ] against Lambert's contour formula, π F(x → T):
+        // 40 000 stratified samples of a smooth integrand, error ~1e-6;
+        // tolerance 1e-4 relative. The share landing in the corner
+        // sub-triangle (a, mid ab, mid ac) must be its share of Ω: a binomial
+        // with σ ≈ 2.4e-3 at p ≈ 0.3, tolerance 1e-2 (> 4σ).
+        use crate::operator::form_factor::point_to_polygon;
+        use crate::operator::point_lights::polygon_solid_angle;
+        let x = DVec3::new(0.1, -0.2, 0.0);
+        let (p, q, r) = (
+            DVec3::new(-0.5, 0.3, 0.2),
+            DVec3::new(1.5, 0.1, 0.9),
+            DVec3::new(0.2, 1.2, 0.05),
+        );
+        let n_t = (q - p).cross(r - p).normalize();
+        let (p, q, r, n_t) = if n_t.dot(x - p) > 0.0 {
+            (p, q, r, n_t)
+        } else {
+            (p, r, q, -n_t)
+        };
+        let tri = SphericalTriangle::new(x, p, q, r).unwrap();
+        let omega = polygon_solid_angle(&[p, q, r], n_t, x);
+        assert!(
+            (tri.area / omega - 1.0).abs() < 1e-12,
+            "{} vs {omega}",
+            tri.area
+        );
+        let m = 200;
+        let (mut cos_sum, mut inside) = (0.0, 0usize);
+        let n_sub = [
+            (p, (p + q) * 0.5),
+            ((p + q) * 0.5, (p + r) * 0.5),
+            ((p + r) * 0.5, p),
+        ];
+        for i in 0..m {
+            for j in 0..m {
+                let w = tri.sample((i as f64 + 0.5) / m as f64, (j as f64 + 0.5) / m as f64);
+                cos_sum += w.z;
+                // Inside the sub-triangle's cone: on the inner side of each
+                // plane through x and an edge.
+                let c = (p * 4.0 + q + r) / 6.0 - x; // the sub-triangle's centroid
+                inside += n_sub.iter().all(|(e0, e1)| {
+                    let nrm = (*e0 - x).cross(*e1 - x);
+                    nrm.dot(w) * nrm.dot(c) >= 0.0
+                }) as usize;
+            }
+        }
+        let f = point_to_polygon(x, DVec3::Z, &Polygon::new(&[p, q, r]));
+        let est = tri.area * cos_sum / (m * m) as f64 / std::f64::consts::PI;
+        assert!((est / f - 1.0).abs() < 1e-4, "Ω E[cos]/π = {est}, F = {f}");
+        let share = inside as f64 / (m * m) as f64;
+        let expect = SphericalTriangle::new(x, p, (p + q) * 0.5, (p + r) * 0.5)
+            .unwrap()
+            .area
+            / tri.area;
+        assert!((share - expect).abs() < 1e-2, "share {share} vs {expect}");
+    }
+
+    #[test]
+    fn kernel_sampling_resolves_a_small_face_beside_a_large_one() {
+        // A 1 cm × 1 cm vertical face standing on the edge of a 4 m × 4 m
+        // floor, a 2 cm high wall 1 cm in front of it hiding the floor near
+        // the face: most of the kernel is within a few cm of the face. The
+        // visible fraction against exact visibility
+        // ([`super::super::exact_visibility`], 0.5886): 64 kernel-sampled
+        // segments land where the kernel is. Measured over 256 seeds: mean
+        // 0.5890, standard deviation 0.047 per seed, so the mean's σ is
+        // 0.003 (0.5%); tolerance 2% on the mean (4σ) and 0.1 on the
+        // spread. The uniform segment pairs of the estimator before
+        // 2026-12-16 gave mean 0.044 ± 0.13: they almost never land in the
+        // few cm of floor next to the face, which carry most of the kernel.
+        use crate::operator::exact_visibility::exact_area_form_factor;
+        use crate::operator::form_factor::{area_form_factor, FormFactorConfig};
+        let mut s = builtin::plates([0.5; 3], [1.0; 3]);
+        let face = vec![
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(0.0, 0.01, 0.0),
+            DVec3::new(0.0, 0.01, 0.01),
+            DVec3::new(0.0, 0.0, 0.01),
+        ];
+        let n_face = DVec3::X;
+        let floor = vec![
+            DVec3::new(0.0, -2.0, 0.0),
+            DVec3::new(4.0, -2.0, 0.0),
+            DVec3::new(4.0, 2.0, 0.0),
+            DVec3::new(0.0, 2.0, 0.0),
+        ];
+        let n_floor = DVec3::Z;
+        // The blocking wall faces the face (−x), at x = 0.01.
+        s.surfaces.truncate(0);
+        for (name, origin, u, v) in [
+            ("face", face[0], DVec3::Y * 0.01, DVec3::Z * 0.01),
+            ("floor", floor[0], DVec3::X * 4.0, DVec3::Y * 4.0),
+            (
+                "wall",
+                DVec3::new(0.01, -0.05, 0.0),
+                DVec3::Z * 0.02,
+                DVec3::Y * 0.1,
+            ),
+        ] {
+            s.surfaces.push(crate::scene::Surface {
+                name: name.into(),
+                shape: crate::scene::Shape::Quad { origin, u, v },
+                material: crate::scene::MaterialId(0),
+            });
+        }
+        let occ = occluders_of(&s);
+        assert!((occ[0].normal - n_face).length() < 1e-12);
+        assert!((occ[1].normal - n_floor).length() < 1e-12);
+        let mut c = Vec::new();
+        candidates(&occ, &[0, 1, 2], &face, 0, &floor, 1, &mut c);
+        assert_eq!(c, vec![2]);
+        let cfg = FormFactorConfig::default();
+        let (pf, pl) = (Polygon::new(&face), Polygon::new(&floor));
+        let g = area_form_factor(&pf, n_face, &pl, n_floor, &cfg);
+        let exact = exact_area_form_factor(&[&occ[2]], &pf, n_face, &pl, n_floor, &cfg, 1e-9 * g);
+        let v_exact = exact / g;
+        let seeds = 256;
+        let v: Vec<f64> = (0..seeds)
+            .map(|k| {
+                let mut rng = Pcg32::for_item(11, k, 0);
+                visible_fraction(&occ, &c, (&face, n_face), (&floor, n_floor), 64, &mut rng).0
+            })
+            .collect();
+        let mean = v.iter().sum::<f64>() / seeds as f64;
+        let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (seeds - 1) as f64).sqrt();
+        assert!(
+            (mean / v_exact - 1.0).abs() < 0.02 && sd < 0.1,
+            "sampled {mean} ± {sd} vs exact {v_exact}"
+        );
     }
 }
