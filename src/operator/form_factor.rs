@@ -104,8 +104,11 @@ impl Polygon {
     /// touches the plane is empty, one that only touches it from the front is
     /// kept whole.
     pub fn clip_front(&self, p: DVec3, n: DVec3, tol: f64) -> Polygon {
-        let d: Vec<f64> = self.vertices().iter().map(|x| n.dot(*x - p)).collect();
-        let (lo, hi) = d
+        let mut d = [0.0; 8];
+        for (dk, x) in d.iter_mut().zip(self.vertices()) {
+            *dk = n.dot(*x - p);
+        }
+        let (lo, hi) = d[..self.n]
             .iter()
             .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
         if hi <= tol {
@@ -114,18 +117,24 @@ impl Polygon {
         if lo >= -tol {
             return *self;
         }
-        let mut out = Vec::with_capacity(8);
+        let mut out = Polygon::new(&[]);
+        let mut push = |q: DVec3| {
+            if out.n < 8 {
+                out.v[out.n] = q;
+                out.n += 1;
+            }
+        };
         for k in 0..self.n {
             let (a, b) = (self.v[k], self.v[(k + 1) % self.n]);
             let (da, db) = (d[k], d[(k + 1) % self.n]);
             if da >= 0.0 {
-                out.push(a);
+                push(a);
             }
             if (da >= 0.0) != (db >= 0.0) {
-                out.push(a + (b - a) * (da / (da - db)));
+                push(a + (b - a) * (da / (da - db)));
             }
         }
-        Polygon::new(&out[..out.len().min(8)])
+        out
     }
 }
 
@@ -323,12 +332,53 @@ pub fn area_form_factor(
     if outer_c.is_empty() {
         return 0.0;
     }
+    // Far pairs (F3): the point kernel by the product rule, no contour.
+    let diam = 2.0 * outer_c.radius().max(inner_c.radius());
+    let gap = (outer_c.vertex_mean() - inner_c.vertex_mean()).length()
+        - outer_c.radius()
+        - inner_c.radius();
+    if cfg.order_scale * diam <= gap {
+        return far_pair_factor(&outer_c, n_outer, &inner_c, n_inner, cfg.min_order);
+    }
     let mut f = |x: DVec3| point_to_polygon(x, n_outer, &inner_c);
     let mut total = 0.0;
     for cell in cells_of(&outer_c) {
         total += integrate_cell(cell, &inner_c, cfg, 0, &mut f);
     }
     total
+}
+
+/// ∫∫ cosθₓ cosθᵧ / (π r²) dy dx by an order×order Gauss–Legendre rule on
+/// each polygon (order⁴ kernel evaluations, no transcendental function):
+/// for a far pair, where every distance is at least `order_scale` times the
+/// larger diameter, the kernel is smooth over both patches and the product
+/// rule is as accurate as the contour formula under the outer rule of the
+/// same order (measured in the tests over random pairs 3–20 diameters
+/// apart: worst 4.8e-4 relative at the default order 2, against 4.9e-4 for
+/// the contour formula), at a fraction of the cost (no atan2, no sqrt).
+fn far_pair_factor(
+    outer: &Polygon,
+    n_outer: DVec3,
+    inner: &Polygon,
+    n_inner: DVec3,
+    order: usize,
+) -> f64 {
+    let inner_cells = cells_of(inner);
+    let mut total = 0.0;
+    for cell in cells_of(outer) {
+        total += cell.integrate(order, &mut |x: DVec3| {
+            let mut g = 0.0;
+            for c in &inner_cells {
+                g += c.integrate(order, &mut |y: DVec3| {
+                    let d = y - x;
+                    let r2 = d.length_squared();
+                    (n_outer.dot(d) * -n_inner.dot(d)).max(0.0) / (r2 * r2)
+                });
+            }
+            g
+        });
+    }
+    total / PI
 }
 
 pub(crate) fn integrate_cell(
@@ -566,5 +616,84 @@ mod tests {
         assert!((polygon_distance(&a, &c) - 2.0).abs() < 1e-14);
         let (d, _) = square(DVec3::new(3.0, 0.0, 0.0), DVec3::Y, DVec3::Z);
         assert!((polygon_distance(&a, &d) - 2.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn far_pairs_by_the_point_kernel_match_the_contour_formula() {
+        // Random squares and triangles (size ≤ 1, random orientation, both
+        // facing each other) whose bounding spheres are 3 … 20 diameters
+        // apart: the default rule (F3, order 2 on both) against the contour
+        // formula under an order-16 outer rule. Worst relative error over
+        // 400 pairs, measured: 4.8e-4, and 4.9e-4 for the contour formula
+        // under the order-2 outer rule that the defaults used for these
+        // pairs before F3; the test asks for no worse than that (10%
+        // margin) and below 1e-3 (a wrong kernel or weight is off by O(1)).
+        use crate::sampling::{Pcg32, RandomStream};
+        let mut rng = Pcg32::new(3, 5);
+        let reference = FormFactorConfig {
+            min_order: 16,
+            max_order: 16,
+            order_scale: 1e12,
+            ..FormFactorConfig::default()
+        };
+        let cfg = FormFactorConfig::default();
+        let mut unit = |rng: &mut Pcg32| {
+            let v = DVec3::new(
+                rng.next_f64() - 0.5,
+                rng.next_f64() - 0.5,
+                rng.next_f64() - 0.5,
+            );
+            v.normalize()
+        };
+        let (mut worst, mut tested, mut worst_old) = (0.0f64, 0, 0.0f64);
+        while tested < 400 {
+            let shape = |rng: &mut Pcg32, unit: &mut dyn FnMut(&mut Pcg32) -> DVec3, c: DVec3| {
+                let (u, w) = (unit(rng) * 0.5, unit(rng) * 0.5);
+                if rng.next_f64() < 0.5 {
+                    (
+                        Polygon::new(&[c - u - w, c + u - w, c + u + w, c - u + w]),
+                        u.cross(w).normalize(),
+                    )
+                } else {
+                    (
+                        Polygon::new(&[c - u, c + u, c + w]),
+                        (2.0 * u).cross(w + u).normalize(),
+                    )
+                }
+            };
+            let (a, na) = shape(&mut rng, &mut unit, DVec3::ZERO);
+            let dist = 3.0 + 17.0 * rng.next_f64();
+            let dir = unit(&mut rng);
+            let (b, nb) = shape(
+                &mut rng,
+                &mut unit,
+                dir * (dist * 2.0 * a.radius().max(0.5) + 2.0),
+            );
+            let g_ref = area_form_factor(&a, na, &b, nb, &reference);
+            let diam = 2.0 * a.radius().max(b.radius());
+            let gap = (a.vertex_mean() - b.vertex_mean()).length() - a.radius() - b.radius();
+            if g_ref <= 0.0
+                || cfg.order_scale * diam > gap
+                || a.clip_front(b.v[0], nb, 0.0).n != a.n
+                || b.clip_front(a.v[0], na, 0.0).n != b.n
+            {
+                continue;
+            }
+            tested += 1;
+            let g = area_form_factor(&a, na, &b, nb, &cfg);
+            worst = worst.max((g / g_ref - 1.0).abs());
+            let old = FormFactorConfig {
+                max_order: 2,
+                order_scale: 1e12,
+                ..cfg
+            };
+            let g_old = area_form_factor(&a, na, &b, nb, &old);
+            worst_old = worst_old.max((g_old / g_ref - 1.0).abs());
+        }
+        eprintln!("far pairs: worst relative error {worst:e}, contour order 2: {worst_old:e}");
+        assert!(
+            worst <= 1.1 * worst_old && worst < 1e-3,
+            "{worst:e} vs {worst_old:e}"
+        );
     }
 }

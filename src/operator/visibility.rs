@@ -233,20 +233,25 @@ pub fn visible_fraction(
     rays: usize,
     rng: &mut Pcg32,
 ) -> (f64, usize) {
-    // Points on the smaller patch (ties keep a), directions to the larger.
-    let (src, dst) = if Polygon::new(a.0).area() <= Polygon::new(b.0).area() {
-        (a, b)
-    } else {
-        (b, a)
-    };
+    let (pa, pb) = (Polygon::new(a.0), Polygon::new(b.0));
     let m = (rays as f64).sqrt().ceil().max(1.0) as usize;
     let total = m * m;
     // Latin-style pairing: stratum k of x with a random permutation stratum
-    // of the direction's unit square.
+    // of y's (or the direction's) unit square.
     let mut perm: Vec<usize> = (0..total).collect();
     for k in (1..total).rev() {
         perm.swap(k, rng.below(k as u32 + 1) as usize);
     }
+    let gap = (pa.vertex_mean() - pb.vertex_mean()).length() - pa.radius() - pb.radius();
+    if gap >= FAR_GAP * 2.0 * pa.radius().max(pb.radius()) {
+        return (uniform_pairs(occ, cands, a, b, m, &perm, rng), total);
+    }
+    // Points on the smaller patch (ties keep a), directions to the larger.
+    let (src, dst) = if pa.area() <= pb.area() {
+        (a, b)
+    } else {
+        (b, a)
+    };
     let (d0, n_d) = (dst.0[0], dst.1);
     let fan = dst.0.len() - 2;
     assert!(
@@ -308,6 +313,56 @@ pub fn visible_fraction(
     (frac, total)
 }
 
+/// Far pairs (module docs): both bounding spheres at least `FAR_GAP`
+/// larger diameters apart, so r varies by at most a factor 2 over the pair.
+const FAR_GAP: f64 = 2.0;
+
+/// V̄ = Σ k V / Σ k over stratified uniform point pairs (x, y), k =
+/// cosθₓ cosθᵧ / r², stratum k of a paired with stratum `perm[k]` of b:
+/// for far pairs, whose kernel varies little.
+#[allow(clippy::needless_range_loop)] // stratum index k drives both patches
+fn uniform_pairs(
+    occ: &[Occluder],
+    cands: &[u32],
+    a: (&[DVec3], DVec3),
+    b: (&[DVec3], DVec3),
+    m: usize,
+    perm: &[usize],
+    rng: &mut Pcg32,
+) -> f64 {
+    let total = m * m;
+    let (mut sum_k, mut sum_kv) = (0.0, 0.0);
+    for k in 0..total {
+        let (ia, ja) = (k % m, k / m);
+        let (ib, jb) = (perm[k] % m, perm[k] / m);
+        let x = sample_uniform_polygon(
+            a.0,
+            (ia as f64 + rng.next_f64()) / m as f64,
+            (ja as f64 + rng.next_f64()) / m as f64,
+        );
+        let y = sample_uniform_polygon(
+            b.0,
+            (ib as f64 + rng.next_f64()) / m as f64,
+            (jb as f64 + rng.next_f64()) / m as f64,
+        );
+        let d = y - x;
+        let r2 = d.length_squared();
+        let kernel = (a.1.dot(d) * -b.1.dot(d)).max(0.0) / (r2 * r2);
+        if kernel == 0.0 {
+            continue;
+        }
+        sum_k += kernel;
+        if !cands.iter().any(|&s| occ[s as usize].blocks(x, y)) {
+            sum_kv += kernel;
+        }
+    }
+    if sum_k > 0.0 {
+        sum_kv / sum_k
+    } else {
+        1.0
+    }
+}
+
 /// Corners of a patch (or clipped polygon) less two: triangles of its fan.
 const MAX_FAN: usize = 6;
 
@@ -319,11 +374,10 @@ pub struct SphericalTriangle {
     a: DVec3,
     b: DVec3,
     c: DVec3,
-    /// Interior angle at a, and its cosine and sine.
-    alpha: f64,
+    /// Cosine and sine of the interior angle α at a.
     cos_alpha: f64,
     sin_alpha: f64,
-    /// Solid angle Ω = α + β + γ − π (Girard), steradians.
+    /// Solid angle Ω (= α + β + γ − π, Girard), steradians.
     pub area: f64,
 }
 
@@ -336,25 +390,25 @@ impl SphericalTriangle {
             (q - x).normalize_or_zero(),
             (r - x).normalize_or_zero(),
         );
-        // |(a×b)×(a×c)| = |a·(b×c)|, so each angle is an atan2 of the
-        // triple product and a dot product of edge-plane normals.
+        // Ω by Van Oosterom & Strackee (1983), tan(Ω/2) = |a·(b×c)| /
+        // (1 + a·b + b·c + c·a) for unit vectors: one atan2, no
+        // cancellation in α + β + γ − π for small triangles.
         let det = a.dot(b.cross(c)).abs();
-        if !(det > 1e-300) {
+        let area = 2.0 * det.atan2(1.0 + a.dot(b) + b.dot(c) + c.dot(a));
+        // The angle at a between the planes (a, b) and (a, c): since
+        // |(a×b)×(a×c)| = |a·(b×c)|, cos α and sin α need no trigonometry.
+        let (n_ab, n_ac) = (a.cross(b), a.cross(c));
+        let norm = n_ab.length() * n_ac.length();
+        if !(det > 1e-300 && area > 0.0 && norm > 0.0) {
             return None;
         }
-        let angle = |u: DVec3, v: DVec3, w: DVec3| det.atan2(u.cross(v).dot(u.cross(w)));
-        let alpha = angle(a, b, c);
-        let area = alpha + angle(b, c, a) + angle(c, a, b) - std::f64::consts::PI;
-        if !(area > 0.0) {
-            return None;
-        }
+        let (cos_alpha, sin_alpha) = (n_ab.dot(n_ac) / norm, det / norm);
         Some(SphericalTriangle {
             a,
             b,
             c,
-            alpha,
-            cos_alpha: alpha.cos(),
-            sin_alpha: alpha.sin(),
+            cos_alpha,
+            sin_alpha,
             area,
         })
     }
@@ -365,7 +419,10 @@ impl SphericalTriangle {
     /// it sweeps grows linearly (z = 1 − u2(1 − ĉ·b)).
     pub fn sample(&self, u1: f64, u2: f64) -> DVec3 {
         let (a, b, c) = (self.a, self.b, self.c);
-        let (s, t) = (u1 * self.area - self.alpha).sin_cos();
+        // sin and cos of Â − α, Â = u1·Ω the sub-triangle's area.
+        let (sa, ca) = (u1 * self.area).sin_cos();
+        let s = sa * self.cos_alpha - ca * self.sin_alpha;
+        let t = ca * self.cos_alpha + sa * self.sin_alpha;
         let u = t - self.cos_alpha;
         let v = s + self.sin_alpha * a.dot(b);
         let den = (v * s + u * t) * self.sin_alpha;
