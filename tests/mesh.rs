@@ -198,13 +198,16 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     // bounce 1 comes from the pairs with an emitting patch alone, which get
     // 16 × 256 = 4096 shadow segments (as the crosscheck command's default),
     // the rest 16, which keeps T to about a minute of CPU. Bounce 2 needs
-    // the accurate visibility everywhere: measured with the command on
-    // 2026-12-16, it fails at 16 and 256 segments per pair (relative L2
-    // 1.0e-1, 3.2e-2, shrinking with the segments: T's sampled visibility
-    // between tiny and huge patches, README "Meshes"). 2000 paths per patch
-    // make bounce 1 testable (about 240 needed); measured p(sum) 0.33,
-    // p(max) 0.10 on the 2144-triangle room (before its legs stood on the
-    // rug and its books against the shelf's back, 2026-12-16).
+    // accurate visibility everywhere. Measured with the command on
+    // 2026-12-16 at 64 segments per pair: with uniform segment pairs it
+    // failed bounces 2 and 3 (relative L2 7.7e-2, 5.1e-2: a bias, the
+    // kernel next to a small face missed); with the kernel-sampled
+    // segments (docs/equations.md "Visibility sampled by the kernel") it
+    // still fails them (3.0e-2, 3.6e-2), now by T's noise, not a bias: at
+    // 1024 segments the rows of T above 1.01 fall from 324 (max 1.107) to
+    // 47 (max 1.019), and a minute of CPU cannot buy a T whose noise is
+    // below that of 2000 paths per patch. 2000 paths per patch make bounce
+    // 1 testable (about 240 needed); measured p(sum) 0.23, p(max) 0.23.
     let mut cfg = CrossCheckConfig {
         samples: 2000,
         bounces: 1,

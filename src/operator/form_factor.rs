@@ -11,6 +11,13 @@
 //! recursively, a geometric grading that keeps the error of adjacent pairs at
 //! the level of distant ones.
 //!
+//! Far pairs (F3), whose bounding spheres are at least `order_scale` larger
+//! diameters apart (where the order rule gives 1 and `min_order` applies),
+//! skip the contour formula: both integrals by the `min_order`² product
+//! rule of the point kernel cosθₓ cosθᵧ / (π r²), no atan2 and no square
+//! root, as accurate as the contour formula under the same outer rule
+//! (tests: worst 4.8e-4 against 4.9e-4 relative, 3–20 diameters apart).
+//!
 //! Everything here is f64 and unoccluded; visibility is in [`super::visibility`].
 
 use glam::DVec3;

@@ -26,7 +26,13 @@
 //! across a pair. Sampling y uniformly on b instead (the estimator before
 //! 2026-12-16) leaves the part of a 10 m² triangle next to a chair leg,
 //! where most of the kernel is, to the one or two samples that land there
-//! (README "Meshes"). Segment tests are exact f64 plane crossings of the
+//! (README "Meshes"). Far pairs — bounding spheres at least 2 larger
+//! diameters apart, so r varies by at most a factor 2 and the kernel by
+//! about 4 over the pair — keep stratified uniform point pairs, V̄ = Σ k V /
+//! Σ k with k itself the weight (the same ratio estimator, the same
+//! random stream as before): there solid-angle sampling gains little and
+//! costs about three times as much per segment (a spherical triangle per
+//! point). Segment tests are exact f64 plane crossings of the
 //! candidate polygons: no ray offsets are involved. Pairs with few
 //! candidates skip the sampling: [`super::exact_visibility`] integrates them
 //! exactly (`VisibilityConfig::exact_max_occluders`).
@@ -183,7 +189,11 @@ pub fn candidates(
     out: &mut Vec<u32>,
 ) {
     out.clear();
-    let pts: Vec<DVec3> = a.iter().chain(b.iter()).copied().collect();
+    let mut pts_ = [DVec3::ZERO; 16];
+    for (q, p) in pts_.iter_mut().zip(a.iter().chain(b)) {
+        *q = *p;
+    }
+    let pts = &pts_[..(a.len() + b.len()).min(16)];
     let lo = pts.iter().copied().fold(DVec3::splat(f64::MAX), DVec3::min);
     let hi = pts.iter().copied().fold(DVec3::splat(f64::MIN), DVec3::max);
     let scale = (hi - lo).length().max(1e-300);
@@ -199,7 +209,7 @@ pub fn candidates(
             continue;
         }
         // (b) a and b on one side of S's plane
-        let (l, h) = side_range(&pts, o.normal, o.offset);
+        let (l, h) = side_range(pts, o.normal, o.offset);
         if l >= -tol || h <= tol {
             continue;
         }
@@ -459,24 +469,27 @@ pub enum ShaftClass {
 /// overlap partly) the answer is [`ShaftClass::Partial`].
 pub fn classify(o: &Occluder, a: &[DVec3], b: &[DVec3]) -> ShaftClass {
     let side = |p: &DVec3| o.normal.dot(*p) - o.offset;
-    let da: Vec<f64> = a.iter().map(side).collect();
-    let db: Vec<f64> = b.iter().map(side).collect();
+    let (mut da_, mut db_) = ([0.0; 8], [0.0; 8]);
+    for (d, p) in da_.iter_mut().zip(a).chain(db_.iter_mut().zip(b)) {
+        *d = side(p);
+    }
+    let (da, db) = (&da_[..a.len()], &db_[..b.len()]);
     // Both in one closed half-space of the occluder's plane: no segment
     // crosses it.
-    let all = |f: &dyn Fn(f64) -> bool| da.iter().chain(&db).all(|&x| f(x));
+    let all = |f: &dyn Fn(f64) -> bool| da.iter().chain(db).all(|&x| f(x));
     if all(&|x| x >= 0.0) || all(&|x| x <= 0.0) {
         return ShaftClass::Clear;
     }
     let strictly = |d: &[f64], pos: bool| d.iter().all(|&x| if pos { x > 0.0 } else { x < 0.0 });
-    let opposite = (strictly(&da, true) && strictly(&db, false))
-        || (strictly(&da, false) && strictly(&db, true));
+    let opposite =
+        (strictly(da, true) && strictly(db, false)) || (strictly(da, false) && strictly(db, true));
     if !opposite {
         return ShaftClass::Partial;
     }
     let mut crossings = [DVec3::ZERO; 64]; // up to 8 × 8 corners (clipped polygons)
     let mut n = 0;
-    for (x, dx) in a.iter().zip(&da) {
-        for (y, dy) in b.iter().zip(&db) {
+    for (x, dx) in a.iter().zip(da) {
+        for (y, dy) in b.iter().zip(db) {
             crossings[n] = *x + (*y - *x) * (dx / (dx - dy));
             n += 1;
         }
