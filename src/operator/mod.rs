@@ -192,8 +192,9 @@ impl Operator {
     }
 
     /// Memory of an N-patch operator plus `dense_views` single-channel dense
-    /// N×N views a method materialises at once (LU factorises one channel of
-    /// I − K at a time: one view). Today's storage is the dense T, 8·N² bytes.
+    /// N×N views (8·N² bytes each) a method materialises at once (LU holds
+    /// the three channels' f32 factors of I − K, 12·N² bytes: two views,
+    /// [`crate::solve::Solver::dense_views`]). The dense T is 8·N² bytes.
     pub fn memory_needed(n: usize, dense_views: u128) -> MemoryNeed {
         let matrices = 1 + dense_views;
         MemoryNeed {
