@@ -304,12 +304,7 @@ pub fn run_main_job(cfg: &MainJobConfig, progress: bool) -> Result<MainJobReport
     let directional = prep.op.cells().map(|c| DirectionalSummary {
         cells: c.len(),
         bins: c.layout.bins_by_material(&scene, &prep.patches),
-        mirror_cells: c
-            .layout
-            .owner
-            .iter()
-            .filter(|o| matches!(o, crate::operator::directional::CellOwner::Mirror { .. }))
-            .count(),
+        mirror_cells: c.layout.mirror_cells(),
         crosscheck_cells: cc_cells.unwrap_or(0),
     });
     let mut timings = BTreeMap::new();

@@ -207,13 +207,7 @@ pub fn prepare_hierarchical(
     let t1 = Instant::now();
     let h = assemble_hierarchical(scene, &patches, cfg, hcfg, budget, progress)?;
     let op = Operator::from_hierarchical(h, &patches);
-    let le = patches.patches.iter().map(|p| p.emission).collect();
-    let direct = crate::operator::point_lights::direct_from_point_lights(
-        scene,
-        &patches,
-        cfg.point_light_samples,
-        cfg.seed,
-    );
+    let (le, direct) = patch_sources(scene, &patches, cfg);
     let t_form_factors = t1.elapsed().as_secs_f64();
     let spectral_radius = op.spectral_radius(cfg.spectral_tol, cfg.spectral_max_iterations);
     Ok(Prepared {
@@ -226,6 +220,19 @@ pub fn prepare_hierarchical(
         t_patches,
         t_form_factors,
     })
+}
+
+/// The sources of a one-cell-per-patch operator: the emission Le of each
+/// patch and the point lights' first-bounce source E₁.
+fn patch_sources(scene: &Scene, patches: &PatchSet, cfg: &OperatorConfig) -> (Vec<Rgb>, Vec<Rgb>) {
+    let le = patches.patches.iter().map(|p| p.emission).collect();
+    let direct = crate::operator::point_lights::direct_from_point_lights(
+        scene,
+        patches,
+        cfg.point_light_samples,
+        cfg.seed,
+    );
+    (le, direct)
 }
 
 fn prepare_checked(
@@ -252,13 +259,7 @@ fn prepare_checked(
     }
     let (op, le, direct) = if crate::operator::directional::all_diffuse(scene) {
         let op = Operator::new(t, &patches);
-        let le = patches.patches.iter().map(|p| p.emission).collect();
-        let direct = crate::operator::point_lights::direct_from_point_lights(
-            scene,
-            &patches,
-            cfg.point_light_samples,
-            cfg.seed,
-        );
+        let (le, direct) = patch_sources(scene, &patches, cfg);
         (op, le, direct)
     } else {
         let c = crate::operator::directional::assemble_cells(scene, &patches, &t, cfg)?;
@@ -436,12 +437,7 @@ pub fn solve_json(
         directional: prep.op.cells().map(|c| DirectionalJson {
             cells: c.len(),
             bins: c.layout.bins_by_material(scene, &prep.patches),
-            mirror_cells: c
-                .layout
-                .owner
-                .iter()
-                .filter(|o| matches!(o, crate::operator::directional::CellOwner::Mirror { .. }))
-                .count(),
+            mirror_cells: c.layout.mirror_cells(),
             transport_nonzeros: c.t_nonzeros().count(),
             build_seconds: c.seconds,
             cell_total: report.total.clone(),

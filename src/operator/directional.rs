@@ -202,6 +202,14 @@ impl CellLayout {
             .collect()
     }
 
+    /// How many cells mirrors own, for the JSON.
+    pub fn mirror_cells(&self) -> usize {
+        self.owner
+            .iter()
+            .filter(|o| matches!(o, CellOwner::Mirror { .. }))
+            .count()
+    }
+
     /// Bins per hemisphere of each binned material, for the JSON.
     pub fn bins_by_material(
         &self,

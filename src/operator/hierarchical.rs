@@ -70,9 +70,7 @@
 use super::exact_visibility::{exact_area_form_factor, MAX_OCCLUDERS};
 use super::form_factor::{area_form_factor, Polygon};
 use super::transport::surface_pools;
-use super::visibility::{
-    candidates, classify, occluder, occluders_of, visible_fraction, Occluder, ShaftClass,
-};
+use super::visibility::{occluder, occluders_of, shaft_test, visible_fraction, Occluder};
 use super::OperatorConfig;
 use crate::error::{Error, Result};
 use crate::patches::{PatchSet, SurfaceGrid};
@@ -635,27 +633,8 @@ impl Refiner<'_> {
             &self.pools[p.surface as usize],
             &self.pools[q.surface as usize],
         );
-        let pool = if pa.len() <= pb.len() { pa } else { pb };
-        if pool.is_empty() {
-            cands.clear();
-            return Some(false);
-        }
         let (a, b) = (p.poly.vertices(), q.poly.vertices());
-        candidates(self.occ, pool, a, p.surface, b, q.surface, cands);
-        let mut blocked = false;
-        cands.retain(|&s| match classify(occluder(self.occ, s), a, b) {
-            ShaftClass::Clear => false,
-            ShaftClass::Blocked => {
-                blocked = true;
-                true
-            }
-            ShaftClass::Partial => true,
-        });
-        if blocked {
-            None
-        } else {
-            Some(!cands.is_empty())
-        }
+        shaft_test(self.occ, pa, pb, a, p.surface, b, q.surface, cands)
     }
 
     /// Refines `frontier` level by level (in parallel, in a fixed order):

@@ -13,8 +13,7 @@
 use super::exact_visibility::{exact_area_form_factor, MAX_OCCLUDERS};
 use super::form_factor::{area_form_factor, FormFactorConfig, Polygon};
 use super::visibility::{
-    candidates, classify, occluder, occluders_of, visible_fraction, Occluder, ShaftClass,
-    VisibilityConfig,
+    occluder, occluders_of, shaft_test, visible_fraction, Occluder, VisibilityConfig,
 };
 use crate::patches::PatchSet;
 use crate::progress::progress_bar;
@@ -365,26 +364,12 @@ impl PairIntegrator<'_> {
         c.facing += 1;
         let (sa, sb) = (pi.surface.0, pj.surface.0);
         let (pa, pb) = (&self.pools[sa as usize], &self.pools[sb as usize]);
-        let pool = if pa.len() <= pb.len() { pa } else { pb };
-        if pool.is_empty() {
-            return g;
-        }
-        candidates(occ, pool, pi.vertices(), sa, pj.vertices(), sb, cands);
         // Exact shaft test per candidate; sample only what stays partial.
-        let mut blocked = false;
-        cands.retain(
-            |&s| match classify(occluder(occ, s), pi.vertices(), pj.vertices()) {
-                ShaftClass::Clear => false,
-                ShaftClass::Blocked => {
-                    blocked = true;
-                    true
-                }
-                ShaftClass::Partial => true,
-            },
-        );
-        if blocked {
-            0.0
-        } else if cands.is_empty() {
+        let shaft = shaft_test(occ, pa, pb, pi.vertices(), sa, pj.vertices(), sb, cands);
+        let Some(partial) = shaft else {
+            return 0.0;
+        };
+        if !partial {
             g
         } else if cands.len() <= self.exact_max {
             // Few occluders: exact visibility, G integrated whole.

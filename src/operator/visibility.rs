@@ -177,6 +177,44 @@ fn side_range(points: &[DVec3], n: DVec3, c: f64) -> (f64, f64) {
     })
 }
 
+/// The exact shaft test of a pair: polygons a (on surface sa) and b (on sb),
+/// candidate occluders ([`candidates`]) drawn from the smaller of the two
+/// surfaces' pools, each classified ([`classify`]). `None` when one occluder
+/// fills the shaft (V = 0); otherwise whether any leaves it partly occluded,
+/// with exactly those partial occluders in `cands`.
+#[allow(clippy::too_many_arguments)]
+pub fn shaft_test(
+    occ: &[Occluder],
+    pool_a: &[u32],
+    pool_b: &[u32],
+    a: &[DVec3],
+    sa: u32,
+    b: &[DVec3],
+    sb: u32,
+    cands: &mut Vec<u32>,
+) -> Option<bool> {
+    let pool = if pool_a.len() <= pool_b.len() {
+        pool_a
+    } else {
+        pool_b
+    };
+    if pool.is_empty() {
+        cands.clear();
+        return Some(false);
+    }
+    candidates(occ, pool, a, sa, b, sb, cands);
+    let mut blocked = false;
+    cands.retain(|&s| match classify(occluder(occ, s), a, b) {
+        ShaftClass::Clear => false,
+        ShaftClass::Blocked => {
+            blocked = true;
+            true
+        }
+        ShaftClass::Partial => true,
+    });
+    (!blocked).then_some(!cands.is_empty())
+}
+
 /// Surfaces (from `pool`) that might block a segment between polygons a and
 /// b lying on surfaces sa and sb (see module docs for the tests).
 pub fn candidates(
