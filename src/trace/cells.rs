@@ -23,9 +23,8 @@ use crate::operator::directional::{CellOperator, CellOwner};
 use crate::patches::PatchId;
 use crate::radiance::Rgb;
 use crate::sampling::{Pcg32, RandomStream};
-use crate::stats::moments::{MomentSummary, Moments3};
-use crate::trace::probe::ProbeResult;
-use rayon::prelude::*;
+use crate::stats::moments::MomentSummary;
+use crate::trace::probe::{moments_per_item, ProbeResult};
 use std::f64::consts::PI;
 
 /// The chain over the cells of one directional operator.
@@ -273,6 +272,9 @@ impl<'a> CellChain<'a> {
         }
     }
 
+    /// Per item i of n, `samples` chains ([`moments_per_item`]) from the
+    /// stream `item(i).0`, started in the cell `item(i).1` or, without one,
+    /// from patch i's (D8) start.
     fn moments(
         &self,
         n: usize,
@@ -281,37 +283,23 @@ impl<'a> CellChain<'a> {
         progress: bool,
         label: &str,
     ) -> (Vec<Vec<MomentSummary>>, u64) {
-        let nb = self.tracer.cfg.max_bounces + 2;
-        let bar = crate::progress::progress_bar(progress, n as u64, label);
-        let seed = self.tracer.cfg.seed;
-        let out: Vec<(Vec<MomentSummary>, u64)> = (0..n)
-            .into_par_iter()
-            .map(|i| {
-                let mut acc = vec![Moments3::default(); nb];
-                let mut bins = vec![Rgb::ZERO; nb];
-                let mut stats = PathStats::default();
-                let (stream, cell) = item(i);
-                for s in 0..samples {
-                    let mut rng = Pcg32::for_item(seed, stream, s as u64);
-                    bins.iter_mut().for_each(|b| *b = Rgb::ZERO);
-                    let start = match cell {
-                        Some(c) => Some((c, 1.0)),
-                        None => self.start(i, &mut rng),
-                    };
-                    if let Some((c, w)) = start {
-                        self.trace_cell(c, w, &mut rng, &mut bins, &mut stats);
-                    }
-                    for (a, b) in acc.iter_mut().zip(&bins) {
-                        a.push(*b);
-                    }
+        moments_per_item(
+            self.tracer,
+            n,
+            samples,
+            |i| item(i).0,
+            |i, rng, bins, stats| {
+                let start = match item(i).1 {
+                    Some(c) => Some((c, 1.0)),
+                    None => self.start(i, rng),
+                };
+                if let Some((c, w)) = start {
+                    self.trace_cell(c, w, rng, bins, stats);
                 }
-                bar.inc(1);
-                (acc.iter().map(Moments3::summary).collect(), stats.rays)
-            })
-            .collect();
-        bar.finish_and_clear();
-        let rays = out.iter().map(|p| p.1).sum();
-        (out.into_iter().map(|p| p.0).collect(), rays)
+            },
+            progress,
+            label,
+        )
     }
 
     /// The patch probe over cells: per patch, `samples` chains from its

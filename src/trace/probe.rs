@@ -40,20 +40,50 @@ pub struct ProbeResult {
 pub fn probe_patches(tracer: &Tracer, samples: usize, progress: bool) -> ProbeResult {
     let start = std::time::Instant::now();
     let n = tracer.patches.len();
+    let (moments, rays) = moments_per_item(
+        tracer,
+        n,
+        samples,
+        |i| i as u64,
+        |i, rng, bins, stats| {
+            let v = tracer.uniform_point_on_patch(PatchId(i as u32), rng);
+            tracer.trace_from(v, rng, bins, stats);
+        },
+        progress,
+        "patch probe",
+    );
+    ProbeResult::from_moments(moments, samples, rays, start.elapsed().as_secs_f64())
+}
+
+/// The Monte Carlo driver of every probe: for each item i of n, `samples`
+/// independent paths, sample s drawing from the stream (seed, stream(i), s)
+/// and traced by `path(i, rng, bins, stats)` into per-bounce bins
+/// (K+2 of them, `rest` last). Returns, per item and bin, the moments of one
+/// path's 3-channel contribution, and the rays cast; independent of the
+/// thread count.
+pub(crate) fn moments_per_item(
+    tracer: &Tracer,
+    n: usize,
+    samples: usize,
+    stream: impl Fn(usize) -> u64 + Sync,
+    path: impl Fn(usize, &mut Pcg32, &mut [Rgb], &mut PathStats) + Sync,
+    progress: bool,
+    label: &str,
+) -> (Vec<Vec<MomentSummary>>, u64) {
     let nb = tracer.cfg.max_bounces + 2;
-    let bar = crate::progress::progress_bar(progress, n as u64, "patch probe");
-    // Per patch and bin: the moments of the path's 3-channel contribution.
-    let per_patch: Vec<(Vec<MomentSummary>, u64)> = (0..n)
+    let seed = tracer.cfg.seed;
+    let bar = crate::progress::progress_bar(progress, n as u64, label);
+    let per_item: Vec<(Vec<MomentSummary>, u64)> = (0..n)
         .into_par_iter()
         .map(|i| {
             let mut acc = vec![Moments3::default(); nb];
             let mut bins = vec![Rgb::ZERO; nb];
             let mut stats = PathStats::default();
+            let item_stream = stream(i);
             for s in 0..samples {
-                let mut rng = Pcg32::for_item(tracer.cfg.seed, i as u64, s as u64);
+                let mut rng = Pcg32::for_item(seed, item_stream, s as u64);
                 bins.iter_mut().for_each(|b| *b = Rgb::ZERO);
-                let v = tracer.uniform_point_on_patch(PatchId(i as u32), &mut rng);
-                tracer.trace_from(v, &mut rng, &mut bins, &mut stats);
+                path(i, &mut rng, &mut bins, &mut stats);
                 for (a, b) in acc.iter_mut().zip(&bins) {
                     a.push(*b);
                 }
@@ -63,9 +93,8 @@ pub fn probe_patches(tracer: &Tracer, samples: usize, progress: bool) -> ProbeRe
         })
         .collect();
     bar.finish_and_clear();
-    let rays = per_patch.iter().map(|p| p.1).sum();
-    let moments: Vec<Vec<MomentSummary>> = per_patch.into_iter().map(|p| p.0).collect();
-    ProbeResult::from_moments(moments, samples, rays, start.elapsed().as_secs_f64())
+    let rays = per_item.iter().map(|p| p.1).sum();
+    (per_item.into_iter().map(|p| p.0).collect(), rays)
 }
 
 impl ProbeResult {
