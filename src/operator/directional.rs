@@ -763,8 +763,8 @@ pub fn assemble_cells(
             };
             let pp = &patches.patches[p];
             let w = PI * pp.area / bins.per_side() as f64 / (pts[p].len() * r * r) as f64;
-            let mut acc: std::collections::HashMap<(u32, u32), f64> =
-                std::collections::HashMap::new();
+            let mut acc: std::collections::BTreeMap<(u32, u32), f64> =
+                std::collections::BTreeMap::new();
             for x in &pts[p] {
                 for a in 0..bins.count() {
                     for k in 0..r * r {
@@ -811,7 +811,7 @@ pub fn assemble_cells(
         },
         CellOwner::Mirror { .. } => false,
     };
-    let mut pairs: std::collections::HashMap<(u32, u32), f64> = std::collections::HashMap::new();
+    let mut pairs: std::collections::BTreeMap<(u32, u32), f64> = std::collections::BTreeMap::new();
     for (a, b, v) in cast.into_iter().flatten() {
         // Both ends binned: the two casts' mean (an entry one cast missed
         // counts as 0 there).
@@ -823,8 +823,8 @@ pub fn assemble_cells(
         *pairs.entry((a.min(b), a.max(b))).or_insert(0.0) += v * half;
     }
     type BlockKey = (usize, bool, usize, bool);
-    let mut blocks: std::collections::HashMap<BlockKey, Vec<(u32, u32, f64)>> =
-        std::collections::HashMap::new();
+    let mut blocks: std::collections::BTreeMap<BlockKey, Vec<(u32, u32, f64)>> =
+        std::collections::BTreeMap::new();
     for ((a, b), v) in pairs {
         let (a, b) = if owner_patch(a) <= owner_patch(b) {
             (a, b)
@@ -1022,11 +1022,11 @@ pub fn assemble_cells(
         }
     };
     // Per group: the rows' targets and the blocks' exact totals.
-    type Fit = (Vec<f64>, std::collections::HashMap<(u32, u32), f64>);
+    type Fit = (Vec<f64>, std::collections::BTreeMap<(u32, u32), f64>);
     let fit: Vec<Fit> = groups
         .iter()
         .map(|g| {
-            let mut blocks = std::collections::HashMap::new();
+            let mut blocks = std::collections::BTreeMap::new();
             let mut tot = 0.0;
             for c in g.clone() {
                 for &k in &touch[c] {
@@ -1048,8 +1048,8 @@ pub fn assemble_cells(
                         touch[c].iter().for_each(|&k| val[k as usize] *= f);
                     }
                 }
-                let mut now: std::collections::HashMap<(u32, u32), f64> =
-                    std::collections::HashMap::new();
+                let mut now: std::collections::BTreeMap<(u32, u32), f64> =
+                    std::collections::BTreeMap::new();
                 for c in g.clone() {
                     for &k in &touch[c] {
                         *now.entry(side_of(other(k as usize, c))).or_insert(0.0) += val[k as usize];
