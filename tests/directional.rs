@@ -437,3 +437,29 @@ fn directional_discrete_crosscheck_passes_and_catches_planted_faults() {
     assert!(!check(Some(Fault::PdfMix(0.05))));
     assert!(!check(Some(Fault::RouletteNoReweight)));
 }
+
+/// The cell operator of the glossy Cornell box is the same bits at 1 and 2
+/// threads (its assembly merges per-patch casts; an unordered map there
+/// once varied the solution at 1e-16 from run to run).
+#[test]
+fn directional_glossy_operator_is_bit_identical_with_one_and_two_threads() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/cornell_materials.toml"
+    ))
+    .unwrap();
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        pool.install(|| {
+            let (_, prep) = build(&text, 150, &OperatorConfig::default());
+            let s = SolveConfig::default();
+            solve(&prep.op, &prep.le, &prep.spectral_radius, &s).unwrap()
+        })
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.bounces, b.bounces);
+    assert_eq!(a.total, b.total);
+}
