@@ -183,6 +183,45 @@ fn lu_in_pool(op: &Operator, le: &[Rgb], threads: usize) -> SolveReport {
 }
 
 #[test]
+fn solvers_lu_is_bit_identical_at_one_and_two_threads_where_faer_runs_in_parallel() {
+    // solve::lu factors channel 2 with faer's parallel LU at a fixed degree
+    // of 2 (channels 0 and 1 side by side, sequential each). 310 patches
+    // may sit below faer's parallel thresholds, so this is a dense K of
+    // 1,200 unknowns: seeded random rows of T summing to 0.95, a
+    // different albedo per channel. The same bits at 1 and 2 threads, and
+    // the refinement still reaches the residual of an f64 solve.
+    use neumann::operator::transport::TransportMatrix;
+    use neumann::sampling::{Pcg32, RandomStream};
+    let n = 1200;
+    let mut data = vec![0.0; n * n];
+    for (i, row) in data.chunks_mut(n).enumerate() {
+        let mut rng = Pcg32::for_item(11, i as u64, 0);
+        for (j, f) in row.iter_mut().enumerate() {
+            *f = if i == j { 0.0 } else { rng.next_f64() };
+        }
+        let s: f64 = row.iter().sum();
+        row.iter_mut().for_each(|f| *f *= 0.95 / s);
+    }
+    let rho = vec![Rgb::new(0.9, 0.6, 0.3); n];
+    let op = Operator::from_parts(TransportMatrix::from_row_major(n, data), rho, vec![1.0; n]);
+    let le: Vec<Rgb> = (0..n)
+        .map(|i| {
+            if i % 97 == 0 {
+                Rgb::new(1.0, 2.0, 3.0)
+            } else {
+                Rgb::ZERO
+            }
+        })
+        .collect();
+    let two = lu_in_pool(&op, &le, 2);
+    let one = lu_in_pool(&op, &le, 1);
+    assert!(two.total == one.total, "LU differs between 1 and 2 threads");
+    assert!(two.converged);
+    let res = residual_from_entries(&op, &le, &two.total);
+    assert!(res <= 1e-12, "LU residual {res:e}");
+}
+
+#[test]
 fn solvers_mixed_precision_lu_matches_neumann_at_any_thread_count() {
     // The blocked f32 LU refined in f64 (solve::lu) against Neumann summed
     // to a residual of 1e-13 on the Cornell box (310 patches).

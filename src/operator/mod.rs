@@ -230,12 +230,25 @@ impl Operator {
         &self.area
     }
 
-    /// The form factor Fᵢⱼ = Tᵢⱼ.
+    /// The form factor Fᵢⱼ = Tᵢⱼ. One entry: the hierarchical backend builds
+    /// the whole row for it, so whole rows go through [`Operator::t_row`].
     pub fn form_factor(&self, i: usize, j: usize) -> f64 {
         match &self.storage {
             Storage::Dense { t, .. } => t.get(i, j),
             Storage::Cells(c) => c.t_get(i, j),
             Storage::Hierarchical(h) => h.leaf_row(i)[j],
+        }
+    }
+
+    /// Row i of T, Fᵢⱼ for every j: borrowed from the dense matrix, built
+    /// once from the links for the hierarchical backend (docs/hierarchical.md
+    /// (H2)), entry by entry for cells.
+    pub fn t_row(&self, i: usize) -> std::borrow::Cow<'_, [f64]> {
+        use std::borrow::Cow;
+        match &self.storage {
+            Storage::Dense { t, .. } => Cow::Borrowed(t.row(i)),
+            Storage::Cells(c) => Cow::Owned((0..self.len()).map(|j| c.t_get(i, j)).collect()),
+            Storage::Hierarchical(h) => Cow::Owned(h.leaf_row(i)),
         }
     }
 
@@ -361,8 +374,9 @@ impl Operator {
                     .map(move |(j, &f)| (i, j, f))
             })),
             Storage::Cells(c) => Box::new(c.t_nonzeros()),
-            Storage::Hierarchical(h) => Box::new((0..self.len()).flat_map(move |i| {
-                h.leaf_row(i)
+            Storage::Hierarchical(_) => Box::new((0..self.len()).flat_map(move |i| {
+                self.t_row(i)
+                    .into_owned()
                     .into_iter()
                     .enumerate()
                     .filter(|&(_, f)| f != 0.0)
@@ -422,7 +436,7 @@ impl Operator {
                 let mut m = DMatrix::zeros(n, n);
                 for i in 0..n {
                     let r = h.albedo(i)[channel];
-                    for (j, f) in h.leaf_row(i).into_iter().enumerate() {
+                    for (j, &f) in self.t_row(i).iter().enumerate() {
                         m[(i, j)] = r * f;
                     }
                 }

@@ -413,11 +413,21 @@ fn lu(op: &Operator, le: &[Rgb], cfg: &SolveConfig, history: &mut Vec<f64>) -> R
     let le_norm = norm2(le).max(1e-300);
     // Per channel: the target of the refinement, and what converged means.
     let target = 1e-3 * cfg.tol.min(cfg.lu_residual_floor) * le_norm / (CHANNELS as f64).sqrt();
-    let mut factors: Vec<Vec<f32>> = (0..CHANNELS).map(|c| i_minus_k_f32(op, c)).collect();
-    let perms: Vec<Option<Vec<usize>>> = factors
-        .par_iter_mut()
-        .map(|a| dense_lu::factor(a, n))
-        .collect();
+    let mut factors = i_minus_k_f32(op);
+    // Three channels on two cores: channels 0 and 1 side by side, each
+    // sequential, then channel 2 with faer's parallel LU at a fixed degree
+    // of 2 (its blocking follows the degree, not the pool, so the bits do
+    // not depend on the thread count; a 1-thread pool runs both halves in
+    // turn).
+    let perms: Vec<Option<Vec<usize>>> = {
+        let [a0, a1, a2] = &mut factors;
+        let (p0, p1) = rayon::join(
+            || dense_lu::factor(a0, n, faer::Par::Seq),
+            || dense_lu::factor(a1, n, faer::Par::Seq),
+        );
+        let p2 = dense_lu::factor(a2, n, LAST_CHANNEL_PAR);
+        vec![p0, p1, p2]
+    };
     let mut x = vec![Rgb::ZERO; n];
     // r = Le + K x − x, which is Le at x = 0.
     let mut r = le.to_vec();
@@ -458,7 +468,7 @@ fn lu(op: &Operator, le: &[Rgb], cfg: &SolveConfig, history: &mut Vec<f64>) -> R
             continue;
         }
         let mut m = op.i_minus_k_matrix(c);
-        let perm = dense_lu::factor(m.as_mut_slice(), n).ok_or_else(|| {
+        let perm = dense_lu::factor(m.as_mut_slice(), n, faer::Par::Seq).ok_or_else(|| {
             Error::refused("LU: I − K is singular to working precision (a closed scene with albedo 1 in this channel?)")
         })?;
         let mut b: Vec<f64> = le.iter().map(|v| v[c]).collect();
@@ -484,23 +494,41 @@ fn residual_into(op: &Operator, le: &[Rgb], x: &[Rgb], r: &mut [Rgb]) {
     }
 }
 
-/// One channel of I − K in f32, column-major: from the entries of T for the
-/// patch operator, through the f64 dense view for the directional one.
-fn i_minus_k_f32(op: &Operator, c: usize) -> Vec<f32> {
+/// The parallelism of channel 2's factorisation in [`lu`]: two halves,
+/// whatever the thread count.
+const LAST_CHANNEL_PAR: faer::Par = faer::Par::Rayon(std::num::NonZeroUsize::new(2).unwrap());
+
+/// Each channel of I − K in f32, column-major: from the rows of T for the
+/// patch operator (read once for the three channels, in blocks of rows so
+/// that the column-major writes stay in cache), through the f64 dense view
+/// for the directional one.
+fn i_minus_k_f32(op: &Operator) -> [Vec<f32>; CHANNELS] {
+    const ROWS: usize = 64;
     let n = op.len();
-    let mut a = vec![0f32; n * n];
+    let mut a: [Vec<f32>; CHANNELS] = std::array::from_fn(|_| vec![0f32; n * n]);
     if op.cells().is_none() {
-        for i in 0..n {
-            let rho = op.albedo(i)[c];
-            for j in 0..n {
-                a[j * n + i] = (-rho * op.form_factor(i, j)) as f32;
+        for i0 in (0..n).step_by(ROWS) {
+            let i1 = (i0 + ROWS).min(n);
+            let rows: Vec<_> = (i0..i1).map(|i| op.t_row(i)).collect();
+            for (c, ac) in a.iter_mut().enumerate() {
+                let rho: Vec<f64> = (i0..i1).map(|i| op.albedo(i)[c]).collect();
+                for j in 0..n {
+                    let col = &mut ac[j * n + i0..j * n + i1];
+                    for ((out, row), r) in col.iter_mut().zip(&rows).zip(&rho) {
+                        *out = (-r * row[j]) as f32;
+                    }
+                }
+                for i in i0..i1 {
+                    ac[i * n + i] += 1.0;
+                }
             }
-            a[i * n + i] += 1.0;
         }
     } else {
-        let m = op.i_minus_k_matrix(c);
-        for (ai, mi) in a.iter_mut().zip(m.as_slice()) {
-            *ai = *mi as f32;
+        for (c, ac) in a.iter_mut().enumerate() {
+            let m = op.i_minus_k_matrix(c);
+            for (ai, mi) in ac.iter_mut().zip(m.as_slice()) {
+                *ai = *mi as f32;
+            }
         }
     }
     a
@@ -533,21 +561,21 @@ mod dense_lu {
     /// U upper, both in `a`); returns the permutation (forward then
     /// inverse), or None when a pivot is zero or not finite (singular to
     /// working precision).
-    pub fn factor<T: Real>(a: &mut [T], n: usize) -> Option<Vec<usize>> {
+    pub fn factor<T: Real>(a: &mut [T], n: usize, par: Par) -> Option<Vec<usize>> {
         let mut fwd = vec![0usize; n];
         let mut inv = vec![0usize; n];
         let m = MatMut::from_column_major_slice_mut(a, n, n);
         let mut buf = MemBuffer::new(lu_factor::lu_in_place_scratch::<usize, T>(
             n,
             n,
-            Par::Seq,
+            par,
             Default::default(),
         ));
         lu_factor::lu_in_place(
             m,
             &mut fwd,
             &mut inv,
-            Par::Seq,
+            par,
             MemStack::new(&mut buf),
             Default::default(),
         );
