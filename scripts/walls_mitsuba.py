@@ -9,12 +9,22 @@ Russian roulette from depth 5. A meter estimates the wall's area-averaged
 irradiance E; a diffuse wall's outgoing radiance is rho E / pi. Several seeds
 give the mean and its standard error.
 
+The meter finds the direct light only where a cosine-sampled ray happens to
+hit the small light, so its estimate is heavy-tailed, and with llvm_ad_rgb
+the seeds must be far apart. Measured on 2026-12-16 on the floor and the
+light alone (closed form 0.17027 red): 4 consecutive seeds 0..3 at 65,536
+samples read 0.1802 +- 0.0020 (+5.8%, the "floor 4% darker" of an earlier
+run), at 262,144 0.1740 (+2.2%); seeds spaced by SEED_STRIDE read 0.1727 +-
+0.0018 at 65,536 (16 seeds), and 4 seeds at 2,097,152 read 0.17025 +-
+0.00047. scalar_rgb read 0.1708 +- 0.0018 at 65,536. Hence the defaults:
+2,097,152 samples, seeds SEED_STRIDE apart.
+
 neumann's side: the area average over each wall's patches of `total` from
 one or more `neumann solve --json` files.
 
 Usage:
   .venv-mitsuba/bin/python scripts/walls_mitsuba.py SOLVE.json [SOLVE2.json ...]
-      [--spp 262144] [--seeds 4] [--out walls.json] [--scene scenes/cornell.toml]
+      [--spp 2097152] [--seeds 4] [--out walls.json] [--scene scenes/cornell.toml]
 Prints, per wall and channel, Mitsuba's mean and standard error and each
 JSON's relative difference; exits 0.
 """
@@ -29,6 +39,9 @@ sys.path.insert(0, os.path.join(ROOT, "scripts"))
 import mitsuba_scene  # noqa: E402
 
 WALLS = ["floor", "ceiling", "back", "green_wall", "red_wall"]
+# Seeds this far apart: consecutive seeds of llvm_ad_rgb's independent
+# sampler gave correlated meter readings (see the docstring).
+SEED_STRIDE = 7919
 
 
 def mitsuba_walls(spp, seeds, scene_path):
@@ -46,7 +59,8 @@ def mitsuba_walls(spp, seeds, scene_path):
             k = names.index(wall)
             rho = desc["materials"][desc["shapes"][k]["material"]]["params"]["reflectance"]
             vals = []
-            for seed in range(seeds):
+            for k_seed in range(seeds):
+                seed = 12345 + SEED_STRIDE * k_seed
                 d = mitsuba_scene.to_dict(desc, mi, tmp, max_depth=65, rr_depth=5, spp=spp, seed=seed)
                 del d["sensor"]
                 d[f"shape_{k}"]["sensor"] = {
@@ -82,7 +96,7 @@ def neumann_walls(path):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("solve_json", nargs="+")
-    ap.add_argument("--spp", type=int, default=262144)
+    ap.add_argument("--spp", type=int, default=2097152)
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--out")
     ap.add_argument("--scene", default=os.path.join(ROOT, "scenes", "cornell.toml"),
