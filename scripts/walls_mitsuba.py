@@ -15,9 +15,10 @@ the seeds must be far apart. Measured on 2026-12-16 on the floor and the
 light alone (closed form 0.17027 red): 4 consecutive seeds 0..3 at 65,536
 samples read 0.1802 +- 0.0020 (+5.8%, the "floor 4% darker" of an earlier
 run), at 262,144 0.1740 (+2.2%); seeds spaced by SEED_STRIDE read 0.1727 +-
-0.0018 at 65,536 (16 seeds), and 4 seeds at 2,097,152 read 0.17025 +-
-0.00047. scalar_rgb read 0.1708 +- 0.0018 at 65,536. Hence the defaults:
-2,097,152 samples, seeds SEED_STRIDE apart.
+0.0018 at 65,536 (16 seeds); at 2,097,152 samples 4 consecutive seeds read
+0.17025 +- 0.00047 and 4 spaced ones 0.17061 +- 0.00061 (+0.2%). scalar_rgb
+read 0.1708 +- 0.0018 at 65,536. Hence the defaults: 2,097,152 samples,
+seeds SEED_STRIDE apart.
 
 neumann's side: the area average over each wall's patches of `total` from
 one or more `neumann solve --json` files.
