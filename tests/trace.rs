@@ -505,3 +505,62 @@ fn point_light_with_occluders_passes_the_cornell_discrete_crosscheck() {
         save_artifact("cornell_point_light", &r)
     );
 }
+
+/// The wavefront integrator (the default of `render`) against the scalar
+/// one, path after path: every sample has its own random stream and every
+/// batched ray query returns the scalar query's hit, so the images must be
+/// equal bit for bit — in every strategy and both modes, with the glossy
+/// BSDFs and glass, with the environment, with a planted fault, at a square
+/// spp (stratified) and at one that leaves a partial batch.
+#[test]
+fn wavefront_render_equals_the_scalar_render_bit_for_bit() {
+    use neumann::trace::render::{render_with, Integrator};
+    use neumann::trace::DirectStrategy;
+    let env = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/env_sun.toml");
+    let mut cases: Vec<(&str, TraceConfig, usize)> = Vec::new();
+    for (strategy, _) in DirectStrategy::ALL {
+        for mode in [Mode::Continuous, Mode::Discrete] {
+            let cfg = TraceConfig {
+                strategy,
+                mode,
+                seed: 5,
+                ..Default::default()
+            };
+            cases.push(("cornell", cfg, 16));
+        }
+    }
+    let plain = TraceConfig {
+        seed: 7,
+        ..Default::default()
+    };
+    cases.push(("cornell", plain, 5));
+    cases.push(("cornell-glossy", plain, 9));
+    cases.push((env, plain, 4));
+    #[cfg(feature = "faults")]
+    cases.push((
+        "cornell",
+        TraceConfig {
+            fault: Some(neumann::trace::Fault::WrongPdf),
+            ..plain
+        },
+        4,
+    ));
+    for (name, cfg, spp) in cases {
+        let s = load_scene(name, &[], false).expect("scene");
+        let p = discretise(&s, Discretisation::Count(200)).expect("patches");
+        let mut cam = s.camera.clone().expect("camera");
+        cam.resolution = [20, 12];
+        let tracer = Tracer::new(&s, &p, cfg);
+        let a = render_with(&tracer, &cam, spp, Integrator::Scalar, false);
+        let b = render_with(&tracer, &cam, spp, Integrator::Wavefront, false);
+        let what = format!("{name} {} {} spp {spp}", cfg.strategy, cfg.mode);
+        assert!(a.total.data.iter().any(|t| t[0] > 0.0), "{what}: black");
+        assert_eq!(a.rays, b.rays, "{what}: rays");
+        assert_eq!(a.total.data, b.total.data, "{what}: total");
+        assert_eq!(a.stderr_total.data, b.stderr_total.data, "{what}");
+        for k in 0..a.bounce.len() {
+            assert_eq!(a.bounce[k].data, b.bounce[k].data, "{what}: bounce {k}");
+            assert_eq!(a.stderr[k].data, b.stderr[k].data, "{what}: bounce {k}");
+        }
+    }
+}

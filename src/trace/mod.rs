@@ -21,6 +21,7 @@ pub mod cells;
 pub mod lights;
 pub mod probe;
 pub mod render;
+mod wavefront;
 
 use crate::accel::{offset_point, Accel};
 use crate::bsdf::{Bsdf, Frame};
@@ -228,6 +229,73 @@ pub struct PathStats {
     pub vertices: u64,
 }
 
+/// A path between its ray queries (the state [`Tracer::trace_path`]'s
+/// loop carries from one step to the next).
+#[derive(Clone, Copy, Debug)]
+struct PathState {
+    /// Where the path is.
+    v: Vertex,
+    /// Unit direction back along the path (toward the camera).
+    wi: DVec3,
+    /// Throughput.
+    beta: Rgb,
+    /// Scattering events so far.
+    depth: usize,
+    /// The bin of the current event (depth, or `rest` beyond K).
+    bin: usize,
+    /// Index of the `rest` bin (K + 1).
+    rest: usize,
+}
+
+/// A scattered ray: from the offset point of a vertex ([`offset_point`])
+/// along `dir`, skipping the vertex's own surface, with the pdf it was
+/// sampled with (solid angle) and whether a delta lobe chose it.
+#[derive(Clone, Copy, Debug)]
+struct PathRay {
+    o: glam::Vec3A,
+    d: glam::Vec3A,
+    dir: DVec3,
+    exclude: u32,
+    pdf: f64,
+    delta: bool,
+}
+
+impl PathRay {
+    fn from_vertex(v: &Vertex, dir: DVec3) -> PathRay {
+        PathRay {
+            o: offset_point(v.p, v.n, dir),
+            d: dir.as_vec3a(),
+            dir,
+            exclude: v.surface.0,
+            pdf: 0.0,
+            delta: false,
+        }
+    }
+}
+
+/// The shadow ray of one next-event sample: its contribution counts only
+/// when nothing blocks it.
+#[derive(Clone, Copy, Debug)]
+enum Shadow {
+    /// Between two surface points ([`Accel::occluded_between`]).
+    Between {
+        p: DVec3,
+        n_p: DVec3,
+        id_p: u32,
+        q: DVec3,
+        n_q: DVec3,
+        id_q: u32,
+    },
+    /// From an offset origin along `dir` up to `t_max`, skipping surface
+    /// `id` ([`Accel::occluded`]).
+    Ray {
+        o: glam::Vec3A,
+        dir: glam::Vec3A,
+        t_max: f32,
+        id: u32,
+    },
+}
+
 fn power_heuristic(a: f64, b: f64) -> f64 {
     let (a2, b2) = (a * a, b * b);
     if a2 + b2 == 0.0 {
@@ -305,17 +373,23 @@ impl<'a> Tracer<'a> {
 
     /// Closest front-or-back hit along a ray from a vertex.
     fn intersect(&self, from: &Vertex, dir: DVec3) -> Option<(Vertex, bool, DVec3)> {
-        let o = offset_point(from.p, from.n, dir);
+        let ray = PathRay::from_vertex(from, dir);
         let hit = self
             .accel
-            .closest_hit(o, dir.as_vec3a(), f32::INFINITY, from.surface.0)?;
+            .closest_hit(ray.o, ray.d, f32::INFINITY, ray.exclude)?;
+        Some(self.vertex_at(&ray, &hit))
+    }
+
+    /// The vertex a hit of `ray` found: (vertex, front side, the hit point
+    /// along the offset ray).
+    fn vertex_at(&self, ray: &PathRay, hit: &crate::accel::Hit) -> (Vertex, bool, DVec3) {
         let surface = SurfaceId(hit.id);
         let patch = self
             .patches
             .locate(surface, hit.s as f64, hit.t_param as f64);
-        let p = o.as_dvec3() + dir * hit.t as f64;
+        let p = ray.o.as_dvec3() + ray.dir * hit.t as f64;
         let n = self.patches.patches[patch.0 as usize].normal;
-        Some((
+        (
             Vertex {
                 p,
                 n,
@@ -324,7 +398,7 @@ impl<'a> Tracer<'a> {
             },
             hit.front,
             p,
-        ))
+        )
     }
 
     /// Follows one path from `start` and adds its contributions to `bins`:
@@ -347,6 +421,10 @@ impl<'a> Tracer<'a> {
     /// `wi` points from `start` back toward the camera (needed where the
     /// material is not diffuse; `None` from a patch, where only diffuse
     /// materials have a patch-averaged outgoing radiance).
+    ///
+    /// The loop is the path's steps ([`PathState`]) with each ray query
+    /// answered at once; the wavefront renderer (`wavefront`) runs the same
+    /// steps with the queries of many paths batched.
     pub fn trace_path(
         &self,
         start: Vertex,
@@ -355,107 +433,180 @@ impl<'a> Tracer<'a> {
         bins: &mut [Rgb],
         stats: &mut PathStats,
     ) {
-        let cfg = &self.cfg;
-        let rest = bins.len() - 1;
-        let mut v = start;
-        let mut wi = wi.unwrap_or(start.n);
-        let mut beta = Rgb::ONE;
-        // Emission of the first vertex: bounce 0.
-        add(bins, 0, self.patches.patches[v.patch.0 as usize].emission);
-        let mut depth = 0usize; // scattering events so far
+        let mut st = self.path_start(start, wi, bins);
         loop {
-            // Scatter at v: this is event depth+1 (specular events count too).
-            depth += 1;
-            stats.vertices += 1;
-            let bin = if depth <= cfg.max_bounces {
-                depth
-            } else {
-                rest
-            };
-            let scatter = match self.scene.material_of(v.surface).bsdf {
-                None => {
-                    let rho = self.patches.patches[v.patch.0 as usize].albedo;
-                    if rho.is_black() {
-                        break;
-                    }
-                    Scatter::Diffuse(rho)
-                }
-                Some(bsdf) => {
-                    let frame = Frame::from_normal(v.n);
-                    Scatter::Bsdf {
-                        bsdf,
-                        frame,
-                        wi: frame.to_local(wi),
-                    }
-                }
-            };
-            // Direct light by light sampling (not at a purely specular vertex).
-            if matches!(cfg.strategy, DirectStrategy::Light | DirectStrategy::Mis)
-                && scatter.has_smooth_part()
-            {
-                let contrib = self.sample_direct(&v, &scatter, rng, stats);
-                add(bins, bin, beta * contrib);
-            }
-            // Russian roulette before extending the path.
-            if !self.roulette(depth, &mut beta, rng) {
+            let Some(scatter) = self.path_vertex(&mut st, stats) else {
                 break;
+            };
+            if self.samples_lights(&scatter) {
+                let mut sum = Rgb::ZERO;
+                self.sample_direct(&st.v, &scatter, rng, stats, |q, c| {
+                    if !self.shadowed(&q) {
+                        sum += c;
+                    }
+                });
+                add(bins, st.bin, st.beta * sum);
             }
-            if depth >= cfg.max_depth {
-                break;
-            }
-            // Sample a direction: throughput f·cos/pdf.
-            let Some((dir, pdf, delta)) = self.sample_scatter(&v, &scatter, &mut beta, rng) else {
+            let Some(ray) = self.path_extend(&mut st, &scatter, rng) else {
                 break;
             };
             stats.rays += 1;
-            let Some((hit, front, actual)) = self.intersect(&v, dir) else {
-                // The ray leaves the scene: the environment's radiance,
-                // MIS-weighted against its light sample (bounce `depth`).
-                if let Some(env) = &self.scene.environment {
-                    let w = match cfg.strategy {
-                        _ if delta => 1.0,
-                        DirectStrategy::Light => 0.0,
-                        DirectStrategy::Mis => power_heuristic(pdf, env.pdf(dir)),
-                        _ => 1.0,
-                    };
-                    if w > 0.0 {
-                        add(bins, bin, beta * env.eval(dir) * w);
-                    }
-                }
-                break;
-            };
-            if !front && self.absorbs_at_back(hit.surface) {
-                // One-sided surfaces: light reaching a back face is absorbed,
-                // and a back face emits nothing (only glass is entered).
+            let hit = self
+                .accel
+                .closest_hit(ray.o, ray.d, f32::INFINITY, ray.exclude);
+            if !self.path_arrive(&mut st, &ray, hit.as_ref(), rng, bins) {
                 break;
             }
-            // Emission found by the scattered ray: bounce `depth`.
-            let le = self.patches.patches[hit.patch.0 as usize].emission;
-            if front && !le.is_black() {
+        }
+    }
+
+    /// A path at its first vertex: the emission of `start` to bin 0.
+    fn path_start(&self, start: Vertex, wi: Option<DVec3>, bins: &mut [Rgb]) -> PathState {
+        add(
+            bins,
+            0,
+            self.patches.patches[start.patch.0 as usize].emission,
+        );
+        PathState {
+            v: start,
+            wi: wi.unwrap_or(start.n),
+            beta: Rgb::ONE,
+            depth: 0,
+            bin: 0,
+            rest: bins.len() - 1,
+        }
+    }
+
+    /// Scattering event depth+1 at the path's vertex (specular events count
+    /// too): how it scatters, or `None` where the path ends (a black
+    /// diffuse surface).
+    fn path_vertex(&self, st: &mut PathState, stats: &mut PathStats) -> Option<Scatter> {
+        st.depth += 1;
+        stats.vertices += 1;
+        st.bin = if st.depth <= self.cfg.max_bounces {
+            st.depth
+        } else {
+            st.rest
+        };
+        let v = &st.v;
+        Some(match self.scene.material_of(v.surface).bsdf {
+            None => {
+                let rho = self.patches.patches[v.patch.0 as usize].albedo;
+                if rho.is_black() {
+                    return None;
+                }
+                Scatter::Diffuse(rho)
+            }
+            Some(bsdf) => {
+                let frame = Frame::from_normal(v.n);
+                Scatter::Bsdf {
+                    bsdf,
+                    frame,
+                    wi: frame.to_local(st.wi),
+                }
+            }
+        })
+    }
+
+    /// Whether the vertex estimates direct light by light sampling (not at
+    /// a purely specular vertex).
+    fn samples_lights(&self, scatter: &Scatter) -> bool {
+        matches!(
+            self.cfg.strategy,
+            DirectStrategy::Light | DirectStrategy::Mis
+        ) && scatter.has_smooth_part()
+    }
+
+    /// Russian roulette, the depth cap and the next direction: the ray to
+    /// trace, or `None` where the path ends.
+    fn path_extend(&self, st: &mut PathState, sc: &Scatter, rng: &mut Pcg32) -> Option<PathRay> {
+        if !self.roulette(st.depth, &mut st.beta, rng) || st.depth >= self.cfg.max_depth {
+            return None;
+        }
+        // Sample a direction: throughput f·cos/pdf.
+        let (dir, pdf, delta) = self.sample_scatter(&st.v, sc, &mut st.beta, rng)?;
+        let mut ray = PathRay::from_vertex(&st.v, dir);
+        (ray.pdf, ray.delta) = (pdf, delta);
+        Some(ray)
+    }
+
+    /// What the scattered `ray` found (`hit`): the environment's or an
+    /// emitter's radiance, MIS-weighted, to the path's bin, and the path
+    /// moved to the hit; false where the path ends.
+    fn path_arrive(
+        &self,
+        st: &mut PathState,
+        ray: &PathRay,
+        hit: Option<&crate::accel::Hit>,
+        rng: &mut Pcg32,
+        bins: &mut [Rgb],
+    ) -> bool {
+        let cfg = &self.cfg;
+        let (dir, pdf, delta) = (ray.dir, ray.pdf, ray.delta);
+        let Some(hit) = hit else {
+            // The ray leaves the scene: the environment's radiance,
+            // MIS-weighted against its light sample (bounce `depth`).
+            if let Some(env) = &self.scene.environment {
                 let w = match cfg.strategy {
-                    _ if delta => 1.0, // light sampling cannot find a delta direction
+                    _ if delta => 1.0,
                     DirectStrategy::Light => 0.0,
-                    DirectStrategy::Mis => {
-                        let p_light = self.lights.pdf_solid_angle(
-                            v.p,
-                            actual,
-                            hit.n,
-                            hit.surface,
-                            cfg.all_lights,
-                        );
-                        power_heuristic(pdf, p_light * cfg.light_samples as f64)
-                    }
+                    DirectStrategy::Mis => power_heuristic(pdf, env.pdf(dir)),
                     _ => 1.0,
                 };
                 if w > 0.0 {
-                    add(bins, bin, beta * le * w);
+                    add(bins, st.bin, st.beta * env.eval(dir) * w);
                 }
             }
-            wi = -dir;
-            v = match cfg.mode {
-                Mode::Continuous => hit,
-                Mode::Discrete => self.uniform_point_on_patch(hit.patch, rng),
+            return false;
+        };
+        let (hit, front, actual) = self.vertex_at(ray, hit);
+        if !front && self.absorbs_at_back(hit.surface) {
+            // One-sided surfaces: light reaching a back face is absorbed,
+            // and a back face emits nothing (only glass is entered).
+            return false;
+        }
+        // Emission found by the scattered ray: bounce `depth`.
+        let le = self.patches.patches[hit.patch.0 as usize].emission;
+        if front && !le.is_black() {
+            let w = match cfg.strategy {
+                _ if delta => 1.0, // light sampling cannot find a delta direction
+                DirectStrategy::Light => 0.0,
+                DirectStrategy::Mis => {
+                    let p_light = self.lights.pdf_solid_angle(
+                        st.v.p,
+                        actual,
+                        hit.n,
+                        hit.surface,
+                        cfg.all_lights,
+                    );
+                    power_heuristic(pdf, p_light * cfg.light_samples as f64)
+                }
+                _ => 1.0,
             };
+            if w > 0.0 {
+                add(bins, st.bin, st.beta * le * w);
+            }
+        }
+        st.wi = -dir;
+        st.v = match cfg.mode {
+            Mode::Continuous => hit,
+            Mode::Discrete => self.uniform_point_on_patch(hit.patch, rng),
+        };
+        true
+    }
+
+    /// Whether a next-event estimate's shadow ray is blocked.
+    fn shadowed(&self, q: &Shadow) -> bool {
+        match *q {
+            Shadow::Between {
+                p,
+                n_p,
+                id_p,
+                q,
+                n_q,
+                id_q,
+            } => self.accel.occluded_between(p, n_p, id_p, q, n_q, id_q),
+            Shadow::Ray { o, dir, t_max, id } => self.accel.occluded(o, dir, t_max, id, u32::MAX),
         }
     }
 
@@ -533,16 +684,18 @@ impl<'a> Tracer<'a> {
     }
 
     /// Next-event estimate at v of (ρ/π) ∫ Le V cos cos'/r² dA over the
-    /// lights, MIS-weighted against cosine sampling when the strategy is Mis.
+    /// lights, MIS-weighted against cosine sampling when the strategy is Mis:
+    /// each sample's shadow ray and its contribution (to count where the
+    /// ray is unblocked) go to `emit`, in the order they are drawn.
     fn sample_direct(
         &self,
         v: &Vertex,
         sc: &Scatter,
         rng: &mut Pcg32,
         stats: &mut PathStats,
-    ) -> Rgb {
+        mut emit: impl FnMut(Shadow, Rgb),
+    ) {
         let cfg = &self.cfg;
-        let mut sum = Rgb::ZERO;
         let m = cfg.light_samples.max(1);
         // One light chosen ∝ power (usize::MAX), or every light in turn.
         let n_lights = if cfg.all_lights { self.lights.len() } else { 1 };
@@ -565,22 +718,26 @@ impl<'a> Tracer<'a> {
                     let o = offset_point(v.p, v.n, d);
                     let to = ls.p.as_vec3a() - o;
                     let len = to.length();
-                    if self.accel.occluded(o, to / len, len, v.surface.0, u32::MAX) {
-                        continue;
-                    }
                     #[allow(unused_mut)]
                     let mut choice = ls.pdf_area;
                     #[cfg(feature = "faults")]
                     if cfg.fault == Some(Fault::LightChoiceNoPdf) {
                         choice = 1.0;
                     }
-                    sum += match sc {
+                    let c = match sc {
                         Scatter::Diffuse(rho) => {
                             let g = cos_x / (std::f64::consts::PI * r2) / choice / m as f64;
                             *rho * ls.intensity * g
                         }
                         _ => sc.f_cos(d / r) * ls.intensity * (1.0 / (r2 * choice * m as f64)),
                     };
+                    let q = Shadow::Ray {
+                        o,
+                        dir: to / len,
+                        t_max: len,
+                        id: v.surface.0,
+                    };
+                    emit(q, c);
                     continue;
                 }
                 if ls.surface == v.surface {
@@ -595,12 +752,6 @@ impl<'a> Tracer<'a> {
                     continue;
                 }
                 stats.rays += 1;
-                if self
-                    .accel
-                    .occluded_between(v.p, v.n, v.surface.0, ls.p, ls.n, ls.surface.0)
-                {
-                    continue;
-                }
                 // Emission is constant over a surface (its material's).
                 let le = self.scene.material_of(ls.surface).emission;
                 // pdf of the light point per unit area, with the choice probability.
@@ -616,25 +767,34 @@ impl<'a> Tracer<'a> {
                 } else {
                     1.0
                 };
-                sum += match sc {
+                let c = match sc {
                     Scatter::Diffuse(rho) => {
                         let g = cos_x / std::f64::consts::PI / pdf_sa * w / m as f64;
                         *rho * le * g
                     }
                     _ => sc.f_cos(dir) * le * (w / (pdf_sa * m as f64)),
                 };
+                let q = Shadow::Between {
+                    p: v.p,
+                    n_p: v.n,
+                    id_p: v.surface.0,
+                    q: ls.p,
+                    n_q: ls.n,
+                    id_q: ls.surface.0,
+                };
+                emit(q, c);
             }
         }
         if let Some(env) = &self.scene.environment {
-            sum += self.sample_environment(env, v, sc, rng, stats);
+            self.sample_environment(env, v, sc, rng, stats, emit);
         }
-        sum
     }
 
     /// Next-event estimate at v of (ρ/π) ∫ L_env(ω) V(v, ω) cos θ dω: one
     /// direction from the environment's importance sampler, a shadow ray to
-    /// infinity, MIS-weighted against cosine sampling when the strategy is
-    /// Mis (docs/environment.md (E5)–(E7)).
+    /// infinity (to `emit` with its contribution), MIS-weighted against
+    /// cosine sampling when the strategy is Mis (docs/environment.md
+    /// (E5)–(E7)).
     fn sample_environment(
         &self,
         env: &crate::environment::Environment,
@@ -642,28 +802,29 @@ impl<'a> Tracer<'a> {
         sc: &Scatter,
         rng: &mut Pcg32,
         stats: &mut PathStats,
-    ) -> Rgb {
+        mut emit: impl FnMut(Shadow, Rgb),
+    ) {
         let s = env.sample([rng.next_f64(), rng.next_f64()]);
         let cos = v.n.dot(s.dir);
         if cos <= 0.0 || s.pdf <= 0.0 {
-            return Rgb::ZERO;
+            return;
         }
         stats.rays += 1;
-        let o = offset_point(v.p, v.n, s.dir);
-        if self
-            .accel
-            .occluded(o, s.dir.as_vec3a(), f32::INFINITY, v.surface.0, u32::MAX)
-        {
-            return Rgb::ZERO;
-        }
         let w = if self.cfg.strategy == DirectStrategy::Mis {
             power_heuristic(s.pdf, sc.pdf(s.dir, cos))
         } else {
             1.0
         };
-        match sc {
+        let c = match sc {
             Scatter::Diffuse(rho) => *rho * s.radiance * (cos / std::f64::consts::PI / s.pdf * w),
             _ => sc.f_cos(s.dir) * s.radiance * (w / s.pdf),
-        }
+        };
+        let q = Shadow::Ray {
+            o: offset_point(v.p, v.n, s.dir),
+            dir: s.dir.as_vec3a(),
+            t_max: f32::INFINITY,
+            id: v.surface.0,
+        };
+        emit(q, c);
     }
 }

@@ -1,16 +1,19 @@
 //! Camera renders: a pinhole camera, box-filtered pixels, stratified
 //! samples, one image per bounce k = 0..=K plus `rest` and the total.
 //!
-//! Pixel (x, y) draws all its samples from the stream (seed, pixel index),
+//! Sample s of pixel (x, y) draws from the stream (seed, pixel index, s),
 //! and rows are rendered in parallel, so the images are bit-identical
-//! whatever the thread count.
+//! whatever the thread count, and the same from the scalar and the
+//! wavefront integrator ([`Integrator`]).
 
-use super::{Mode, PathStats, Tracer};
+use super::{Mode, PathStats, Tracer, Vertex};
+use crate::accel::Hit;
 use crate::camera::{Image, RayGen};
 use crate::radiance::{Rgb, CHANNELS};
 use crate::sampling::{Pcg32, RandomStream};
 use crate::scene::{Camera, SurfaceId};
 use crate::stats::accum::{stderr_of_mean, PowerSums, Welford};
+use glam::DVec3;
 use rayon::prelude::*;
 
 /// The images of one render.
@@ -94,10 +97,33 @@ pub fn check_render_memory(
     )))
 }
 
+/// How a render traces its paths. Both give the same images bit for bit
+/// (each sample has its own random stream); they differ in speed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Integrator {
+    /// One path after another ([`Tracer::trace_path`]).
+    Scalar,
+    /// Batches of paths advanced bounce by bounce with batched ray queries
+    /// (`trace::wavefront`); the default.
+    Wavefront,
+}
+
 /// Renders the camera's view with `spp` samples per pixel (stratified on a
-/// √spp × √spp grid when spp is a square, else independent uniform).
+/// √spp × √spp grid when spp is a square, else independent uniform), with
+/// the wavefront integrator.
 pub fn render(tracer: &Tracer, cam: &Camera, spp: usize, progress: bool) -> RenderResult {
-    render_impl(tracer, cam, spp, None, progress).0
+    render_with(tracer, cam, spp, Integrator::Wavefront, progress)
+}
+
+/// [`render`] with a chosen integrator.
+pub fn render_with(
+    tracer: &Tracer,
+    cam: &Camera,
+    spp: usize,
+    integrator: Integrator,
+    progress: bool,
+) -> RenderResult {
+    render_impl(tracer, cam, spp, None, integrator, progress).0
 }
 
 /// A render that also checks itself against the operator's terms
@@ -112,7 +138,7 @@ pub fn render_paired(
     op: &[Vec<Rgb>],
     progress: bool,
 ) -> (RenderResult, Vec<ImageCheck>) {
-    render_impl(tracer, cam, spp, Some(op), progress)
+    render_impl(tracer, cam, spp, Some(op), Integrator::Wavefront, progress)
 }
 
 /// Fewest contributing samples for a pixel of the camera check to enter its
@@ -125,6 +151,7 @@ fn render_impl(
     cam: &Camera,
     spp: usize,
     op: Option<&[Vec<Rgb>]>,
+    integrator: Integrator,
     progress: bool,
 ) -> (RenderResult, Vec<ImageCheck>) {
     let start = std::time::Instant::now();
@@ -146,10 +173,23 @@ fn render_impl(
         .into_par_iter()
         .map(|y| {
             let mut stats = PathStats::default();
-            let mut bins = vec![Rgb::ZERO; nb];
-            let row = (0..w)
-                .map(|x| ctx.pixel(x, y, &mut bins, &mut stats))
-                .collect();
+            let row = match integrator {
+                Integrator::Scalar => {
+                    let mut bins = vec![Rgb::ZERO; nb];
+                    (0..w)
+                        .map(|x| ctx.pixel(x, y, &mut bins, &mut stats))
+                        .collect()
+                }
+                Integrator::Wavefront => {
+                    let mut wf = super::wavefront::Wavefront::new(&ctx);
+                    let step = wf.batch_pixels();
+                    let mut row = Vec::with_capacity(w);
+                    for x0 in (0..w).step_by(step) {
+                        row.extend(wf.pixels(x0..(x0 + step).min(w), y, &mut stats));
+                    }
+                    row
+                }
+            };
             bar.inc(1);
             (row, stats.rays)
         })
@@ -189,7 +229,7 @@ fn render_impl(
 /// One pixel's result: per bin and for the total, mean and standard error
 /// per channel (f32, as the images store them), and the paired z per bounce
 /// and channel against the operator (NaN where untested).
-struct Pixel {
+pub(super) struct Pixel {
     mean: Vec<[f32; 3]>,
     stderr: Vec<[f32; 3]>,
     total: [f32; 3],
@@ -226,69 +266,84 @@ fn image_checks<'a>(pixels: impl Iterator<Item = &'a Pixel>, n_op: usize) -> Vec
 }
 
 /// What rendering one pixel needs.
-struct PixelRenderer<'a> {
-    tracer: &'a Tracer<'a>,
+pub(super) struct PixelRenderer<'a> {
+    pub(super) tracer: &'a Tracer<'a>,
     gen: RayGen,
     /// Image width in pixels.
-    width: usize,
-    spp: usize,
+    pub(super) width: usize,
+    pub(super) spp: usize,
     root: usize,
     stratified: bool,
-    nb: usize,
+    pub(super) nb: usize,
     /// The operator's terms op[k][patch] for the paired check.
     op: Option<&'a [Vec<Rgb>]>,
 }
 
-impl PixelRenderer<'_> {
-    /// All samples of pixel (x, y) from the stream (seed, pixel index).
-    fn pixel(&self, x: usize, y: usize, bins: &mut [Rgb], stats: &mut PathStats) -> Pixel {
-        let w = self.width;
-        let mut rng = Pcg32::for_item(self.tracer.cfg.seed, (y * w + x) as u64, 0x5eed);
-        let n_op = self.op.map_or(0, |o| o.len());
-        // Sums and sums of squares of the bins and the total (PowerSums: f64
-        // keeps the cancellation harmless at these magnitudes), Welford for
-        // the paired differences, and the samples that contributed to each.
-        let mut sums = vec![[PowerSums::default(); 3]; self.nb];
-        let mut tot_sums = [PowerSums::default(); 3];
-        let mut diff = vec![[Welford::new(); 3]; n_op];
-        let mut events = vec![0u32; n_op];
-        for s in 0..self.spp {
-            bins.iter_mut().for_each(|b| *b = Rgb::ZERO);
-            let seen = self.sample(x, y, s, &mut rng, bins, stats);
-            // A black bin adds exactly +0 to Σx and Σx² (the count is the
-            // spp, passed to `moments`), so it is skipped: most of a path's
-            // K + 2 bins are black, and the sums are bit-identical.
-            let mut t = Rgb::ZERO;
-            for (sk, b) in sums.iter_mut().zip(bins.iter()) {
-                if b.is_black() {
-                    continue;
-                }
-                for c in 0..CHANNELS {
-                    sk[c].push(b[c]);
-                }
-                t += *b;
+/// One pixel's sums over its samples, in sample order: the power sums of
+/// every bin and of the total, and the paired differences against the
+/// operator.
+pub(super) struct PixelSums<'a> {
+    ctx: &'a PixelRenderer<'a>,
+    /// Sums and sums of squares of the bins and the total (PowerSums: f64
+    /// keeps the cancellation harmless at these magnitudes), Welford for
+    /// the paired differences, and the samples that contributed to each.
+    sums: Vec<[PowerSums; 3]>,
+    tot_sums: [PowerSums; 3],
+    diff: Vec<[Welford; 3]>,
+    events: Vec<u32>,
+}
+
+impl<'a> PixelSums<'a> {
+    pub(super) fn new(ctx: &'a PixelRenderer<'a>) -> Self {
+        let n_op = ctx.op.map_or(0, |o| o.len());
+        PixelSums {
+            ctx,
+            sums: vec![[PowerSums::default(); 3]; ctx.nb],
+            tot_sums: [PowerSums::default(); 3],
+            diff: vec![[Welford::new(); 3]; n_op],
+            events: vec![0u32; n_op],
+        }
+    }
+
+    /// Adds one sample: its bins and the patch its camera ray saw.
+    pub(super) fn push(&mut self, bins: &[Rgb], seen: Option<usize>) {
+        // A black bin adds exactly +0 to Σx and Σx² (the count is the
+        // spp, passed to `moments`), so it is skipped: most of a path's
+        // K + 2 bins are black, and the sums are bit-identical.
+        let mut t = Rgb::ZERO;
+        for (sk, b) in self.sums.iter_mut().zip(bins.iter()) {
+            if b.is_black() {
+                continue;
             }
             for c in 0..CHANNELS {
-                tot_sums[c].push(t[c]);
+                sk[c].push(b[c]);
             }
-            if let Some(op) = self.op {
-                for k in 0..n_op {
-                    if !bins[k].is_black() {
-                        events[k] += 1;
-                    }
-                    let o = seen.map_or(Rgb::ZERO, |p| op[k][p]);
-                    for c in 0..CHANNELS {
-                        diff[k][c].push(bins[k][c] - o[c]);
-                    }
+            t += *b;
+        }
+        for c in 0..CHANNELS {
+            self.tot_sums[c].push(t[c]);
+        }
+        if let Some(op) = self.ctx.op {
+            for k in 0..self.diff.len() {
+                if !bins[k].is_black() {
+                    self.events[k] += 1;
+                }
+                let o = seen.map_or(Rgb::ZERO, |p| op[k][p]);
+                for c in 0..CHANNELS {
+                    self.diff[k][c].push(bins[k][c] - o[c]);
                 }
             }
         }
-        let z = (0..n_op)
+    }
+
+    /// The pixel's means, standard errors and paired z.
+    pub(super) fn finish(self) -> Pixel {
+        let z = (0..self.diff.len())
             .map(|k| {
                 std::array::from_fn(|c| {
-                    let se = diff[k][c].stderr();
-                    if se > 0.0 && events[k] >= MIN_EVENTS {
-                        diff[k][c].mean() / se
+                    let se = self.diff[k][c].stderr();
+                    if se > 0.0 && self.events[k] >= MIN_EVENTS {
+                        self.diff[k][c].mean() / se
                     } else {
                         f64::NAN
                     }
@@ -296,7 +351,7 @@ impl PixelRenderer<'_> {
             })
             .collect();
         // Sums → (mean, standard error) per channel, as f32.
-        let n = self.spp as u64;
+        let n = self.ctx.spp as u64;
         let moments = |p: &[PowerSums; 3]| -> ([f32; 3], [f32; 3]) {
             let m = p.map(|q| q.moments(n));
             (
@@ -304,8 +359,8 @@ impl PixelRenderer<'_> {
                 m.map(|(_, m2)| stderr_of_mean(m2, n) as f32),
             )
         };
-        let (mean, stderr) = sums.iter().map(moments).unzip();
-        let (total, stderr_total) = moments(&tot_sums);
+        let (mean, stderr) = self.sums.iter().map(moments).unzip();
+        let (total, stderr_total) = moments(&self.tot_sums);
         Pixel {
             mean,
             stderr,
@@ -314,20 +369,39 @@ impl PixelRenderer<'_> {
             z,
         }
     }
+}
 
-    /// Sample s of pixel (x, y): a jittered camera ray (stratified on the
-    /// √spp grid when spp is a square) and the path from its first hit,
-    /// added to `bins`; returns the patch the camera ray saw.
-    fn sample(
+impl PixelRenderer<'_> {
+    /// The random stream of sample s of pixel (x, y): (seed, pixel index,
+    /// sample), so that a sample's numbers do not depend on which samples
+    /// are traced before it (the wavefront traces them side by side).
+    pub(super) fn stream(&self, x: usize, y: usize, s: usize) -> Pcg32 {
+        let pixel = (y * self.width + x) as u64;
+        Pcg32::for_item(self.tracer.cfg.seed, pixel, 0x5eed_0000_0000 | s as u64)
+    }
+
+    /// All samples of pixel (x, y), one path after another.
+    fn pixel(&self, x: usize, y: usize, bins: &mut [Rgb], stats: &mut PathStats) -> Pixel {
+        let mut sums = PixelSums::new(self);
+        for s in 0..self.spp {
+            bins.iter_mut().for_each(|b| *b = Rgb::ZERO);
+            let mut rng = self.stream(x, y, s);
+            let seen = self.sample(x, y, s, &mut rng, bins, stats);
+            sums.push(bins, seen);
+        }
+        sums.finish()
+    }
+
+    /// The camera ray of sample s of pixel (x, y): jittered in the pixel,
+    /// stratified on the √spp grid when spp is a square.
+    pub(super) fn camera_ray(
         &self,
         x: usize,
         y: usize,
         s: usize,
         rng: &mut Pcg32,
-        bins: &mut [Rgb],
-        stats: &mut PathStats,
-    ) -> Option<usize> {
-        let (tracer, root) = (self.tracer, self.root);
+    ) -> (DVec3, DVec3) {
+        let root = self.root;
         let (jx, jy) = if self.stratified {
             (
                 ((s % root) as f64 + rng.next_f64()) / root as f64,
@@ -336,13 +410,22 @@ impl PixelRenderer<'_> {
         } else {
             (rng.next_f64(), rng.next_f64())
         };
-        let (o, d) = self.gen.ray(x as f64 + jx, y as f64 + jy);
-        stats.rays += 1;
-        let Some(hit) =
-            tracer
-                .accel
-                .closest_hit(o.as_vec3a(), d.as_vec3a(), f32::INFINITY, u32::MAX)
-        else {
+        self.gen.ray(x as f64 + jx, y as f64 + jy)
+    }
+
+    /// What the camera ray (o, d) found (`hit`): the path's first vertex
+    /// and the patch it lies on, or `None` (the environment seen directly,
+    /// bounce 0, added to `bins`; or a one-sided back face, black).
+    pub(super) fn first_vertex(
+        &self,
+        o: DVec3,
+        d: DVec3,
+        hit: Option<&Hit>,
+        rng: &mut Pcg32,
+        bins: &mut [Rgb],
+    ) -> Option<(Vertex, usize)> {
+        let tracer = self.tracer;
+        let Some(hit) = hit else {
             // The environment seen directly is bounce 0.
             if let Some(env) = &tracer.scene.environment {
                 bins[0] += env.eval(d);
@@ -357,7 +440,7 @@ impl PixelRenderer<'_> {
             .patches
             .locate(surface, hit.s as f64, hit.t_param as f64);
         let v = match tracer.cfg.mode {
-            Mode::Continuous => super::Vertex {
+            Mode::Continuous => Vertex {
                 p: o + d * hit.t as f64,
                 n: tracer.patches.patches[patch.0 as usize].normal,
                 surface,
@@ -365,7 +448,28 @@ impl PixelRenderer<'_> {
             },
             Mode::Discrete => tracer.uniform_point_on_patch(patch, rng),
         };
-        tracer.trace_path(v, Some(-d), rng, bins, stats);
-        Some(patch.0 as usize)
+        Some((v, patch.0 as usize))
+    }
+
+    /// Sample s of pixel (x, y): the camera ray and the path from its first
+    /// hit, added to `bins`; returns the patch the camera ray saw.
+    fn sample(
+        &self,
+        x: usize,
+        y: usize,
+        s: usize,
+        rng: &mut Pcg32,
+        bins: &mut [Rgb],
+        stats: &mut PathStats,
+    ) -> Option<usize> {
+        let (o, d) = self.camera_ray(x, y, s, rng);
+        stats.rays += 1;
+        let hit =
+            self.tracer
+                .accel
+                .closest_hit(o.as_vec3a(), d.as_vec3a(), f32::INFINITY, u32::MAX);
+        let (v, patch) = self.first_vertex(o, d, hit.as_ref(), rng, bins)?;
+        self.tracer.trace_path(v, Some(-d), rng, bins, stats);
+        Some(patch)
     }
 }

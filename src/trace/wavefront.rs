@@ -1,0 +1,274 @@
+//! The wavefront renderer: the paths of a batch of pixels advanced side by
+//! side, one bounce at a time, with each bounce's ray queries batched.
+//!
+//! A batch holds the `spp` samples of a few pixels of one row (about
+//! [`BATCH_PATHS`] paths). Each step of [`Tracer::trace_path`]'s loop
+//! ([`PathState`]) runs over every live path of the batch, and the ray
+//! queries it needs go to structure-of-arrays `f32` batches
+//! ([`crate::accel::RayBatch`]) answered together:
+//!
+//! 1. camera rays for every path, one batched closest-hit query;
+//! 2. per bounce: each live path scatters (BSDF, next-event light samples
+//!    with their shadow rays queued, roulette, the next direction); the
+//!    shadow rays of the whole batch are one any-hit query
+//!    ([`crate::accel::Accel::occluded_many`]); the scattered rays one
+//!    closest-hit query ([`crate::accel::Accel::closest_hits`]); each path
+//!    takes what its ray found (emission and environment, MIS-weighted) and
+//!    the survivors are compacted into the next bounce's list, so ended
+//!    paths occupy no lanes;
+//! 3. each pixel's samples are summed in sample order ([`PixelSums`]).
+//!
+//! The Flat backend answers a batched query ray-major: [`crate::accel::LANES`] rays in
+//! the ymm lanes against one primitive at a time (the per-ray loop of the
+//! scalar query puts 8 primitives in the lanes and reduces horizontally).
+//!
+//! Precision: the ray queries are `f32` with the robust offsets of
+//! [`crate::accel::offset_point`], exactly as in the scalar tracer; the
+//! shading (sampling, BSDFs, MIS weights, throughput) stays `f64`, the same
+//! code as [`Tracer::trace_path`], and so do the per-pixel sums (f64
+//! power sums). Every sample draws from its own stream (seed, pixel,
+//! sample) in the same order as the scalar loop and every query returns
+//! the scalar query's hit bit for bit, so the images equal
+//! [`super::render::Integrator::Scalar`]'s bit for bit (tests/trace.rs),
+//! in every strategy, mode, BSDF, with the environment and the planted
+//! faults, at any thread count.
+
+use super::render::{Pixel, PixelRenderer, PixelSums};
+use super::{add, PathRay, PathState, PathStats, Shadow};
+use crate::accel::{between_ray, Hit, RayBatch};
+use crate::radiance::Rgb;
+use crate::sampling::Pcg32;
+
+/// Paths per batch (rounded to whole pixels): enough to fill the lanes
+/// after most paths have ended, few enough to stay in L1/L2.
+pub const BATCH_PATHS: usize = 256;
+
+/// One path of the batch.
+struct Lane {
+    rng: Pcg32,
+    st: PathState,
+    /// The scattered ray of this bounce.
+    ray: Option<PathRay>,
+    /// This bounce's next-event estimate: Σ of its unblocked samples, the
+    /// throughput and bin it is added with.
+    direct: Option<(Rgb, Rgb, usize)>,
+}
+
+/// Reused storage of one thread's batches.
+pub(super) struct Wavefront<'a> {
+    ctx: &'a PixelRenderer<'a>,
+    bins: Vec<Rgb>,
+    seen: Vec<Option<usize>>,
+    lanes: Vec<Option<Lane>>,
+    alive: Vec<usize>,
+    next: Vec<usize>,
+    rays: RayBatch,
+    hits: Vec<Option<Hit>>,
+    shadow: RayBatch,
+    /// Per queued next-event sample: (path, its shadow ray's index in
+    /// `shadow` or `None` when it cannot be blocked, its contribution).
+    pending: Vec<(usize, Option<usize>, Rgb)>,
+    blocked: Vec<bool>,
+}
+
+impl<'a> Wavefront<'a> {
+    pub(super) fn new(ctx: &'a PixelRenderer<'a>) -> Self {
+        Wavefront {
+            ctx,
+            bins: Vec::new(),
+            seen: Vec::new(),
+            lanes: Vec::new(),
+            alive: Vec::new(),
+            next: Vec::new(),
+            rays: RayBatch::default(),
+            hits: Vec::new(),
+            shadow: RayBatch::default(),
+            pending: Vec::new(),
+            blocked: Vec::new(),
+        }
+    }
+
+    /// Pixels per batch.
+    pub(super) fn batch_pixels(&self) -> usize {
+        (BATCH_PATHS / self.ctx.spp.max(1)).max(1)
+    }
+
+    /// Renders pixels `xs` of row y.
+    pub(super) fn pixels(
+        &mut self,
+        xs: std::ops::Range<usize>,
+        y: usize,
+        stats: &mut PathStats,
+    ) -> Vec<Pixel> {
+        let ctx = self.ctx;
+        let (spp, nb) = (ctx.spp, ctx.nb);
+        let n = xs.len() * spp;
+        self.bins.clear();
+        self.bins.resize(n * nb, Rgb::ZERO);
+        self.seen.clear();
+        self.seen.resize(n, None);
+        self.camera(xs.clone(), y, stats);
+        while !self.alive.is_empty() {
+            self.scatter(stats);
+            self.resolve_shadows();
+            self.arrive(stats);
+        }
+        xs.enumerate()
+            .map(|(i, _)| {
+                let mut sums = PixelSums::new(ctx);
+                for j in i * spp..(i + 1) * spp {
+                    sums.push(&self.bins[j * nb..(j + 1) * nb], self.seen[j]);
+                }
+                sums.finish()
+            })
+            .collect()
+    }
+
+    /// Step 1: camera rays of every path, their first vertices, bounce 0.
+    fn camera(&mut self, xs: std::ops::Range<usize>, y: usize, stats: &mut PathStats) {
+        let (ctx, spp, nb) = (self.ctx, self.ctx.spp, self.ctx.nb);
+        let tracer = ctx.tracer;
+        self.rays.clear();
+        self.lanes.clear();
+        self.alive.clear();
+        let mut cam = Vec::with_capacity(xs.len() * spp);
+        for x in xs.clone() {
+            for s in 0..spp {
+                let mut rng = ctx.stream(x, y, s);
+                let (o, d) = ctx.camera_ray(x, y, s, &mut rng);
+                stats.rays += 1;
+                self.rays.push(
+                    o.as_vec3a(),
+                    d.as_vec3a(),
+                    f32::INFINITY,
+                    u32::MAX,
+                    u32::MAX,
+                );
+                cam.push((rng, o, d));
+            }
+        }
+        tracer.accel.closest_hits(&self.rays, &mut self.hits);
+        for (j, (mut rng, o, d)) in cam.into_iter().enumerate() {
+            let bins = &mut self.bins[j * nb..(j + 1) * nb];
+            let first = ctx.first_vertex(o, d, self.hits[j].as_ref(), &mut rng, bins);
+            let lane = first.map(|(v, patch)| {
+                self.seen[j] = Some(patch);
+                self.alive.push(j);
+                Lane {
+                    rng,
+                    st: tracer.path_start(v, Some(-d), bins),
+                    ray: None,
+                    direct: None,
+                }
+            });
+            self.lanes.push(lane);
+        }
+    }
+
+    /// Step 2a: every live path scatters; shadow rays and scattered rays
+    /// are queued.
+    fn scatter(&mut self, stats: &mut PathStats) {
+        let tracer = self.ctx.tracer;
+        self.shadow.clear();
+        self.pending.clear();
+        for &j in &self.alive {
+            let lane = self.lanes[j].as_mut().expect("a live path has a lane");
+            lane.direct = None;
+            lane.ray = None;
+            let Some(sc) = tracer.path_vertex(&mut lane.st, stats) else {
+                continue;
+            };
+            if tracer.samples_lights(&sc) {
+                let (shadow, pending) = (&mut self.shadow, &mut self.pending);
+                tracer.sample_direct(&lane.st.v, &sc, &mut lane.rng, stats, |q, c| {
+                    pending.push((j, queue_shadow(shadow, &q), c));
+                });
+                lane.direct = Some((Rgb::ZERO, lane.st.beta, lane.st.bin));
+            }
+            lane.ray = tracer.path_extend(&mut lane.st, &sc, &mut lane.rng);
+        }
+    }
+
+    /// Step 2b: the batch's shadow rays; each unblocked sample counts, in
+    /// the order it was drawn, and each path adds β·Σ to its bin.
+    fn resolve_shadows(&mut self) {
+        let nb = self.ctx.nb;
+        self.ctx
+            .tracer
+            .accel
+            .occluded_many(&self.shadow, &mut self.blocked);
+        for &(j, q, c) in &self.pending {
+            if q.is_none_or(|i| !self.blocked[i]) {
+                if let Some(Some(Lane {
+                    direct: Some((sum, ..)),
+                    ..
+                })) = self.lanes.get_mut(j)
+                {
+                    *sum += c;
+                }
+            }
+        }
+        for &j in &self.alive {
+            if let Some(Lane {
+                direct: Some((sum, beta, bin)),
+                ..
+            }) = self.lanes[j]
+            {
+                add(&mut self.bins[j * nb..(j + 1) * nb], bin, beta * sum);
+            }
+        }
+    }
+
+    /// Step 2c: the batch's scattered rays; each path takes what its ray
+    /// found, and the survivors form the next bounce's list.
+    fn arrive(&mut self, stats: &mut PathStats) {
+        let (tracer, nb) = (self.ctx.tracer, self.ctx.nb);
+        self.rays.clear();
+        self.next.clear();
+        for &j in &self.alive {
+            if let Some(Lane { ray: Some(r), .. }) = &self.lanes[j] {
+                stats.rays += 1;
+                self.rays.push(r.o, r.d, f32::INFINITY, r.exclude, u32::MAX);
+                self.next.push(j);
+            }
+        }
+        tracer.accel.closest_hits(&self.rays, &mut self.hits);
+        self.alive.clear();
+        for (i, &j) in self.next.iter().enumerate() {
+            let lane = self.lanes[j].as_mut().expect("a live path has a lane");
+            let ray = lane.ray.expect("queued with its ray");
+            let bins = &mut self.bins[j * nb..(j + 1) * nb];
+            if tracer.path_arrive(
+                &mut lane.st,
+                &ray,
+                self.hits[i].as_ref(),
+                &mut lane.rng,
+                bins,
+            ) {
+                self.alive.push(j);
+            }
+        }
+    }
+}
+
+/// Queues the shadow ray of a next-event sample; its index in `batch`, or
+/// `None` where the segment is empty (nothing can block it, as in
+/// [`crate::accel::Accel::occluded_between`]).
+fn queue_shadow(batch: &mut RayBatch, q: &Shadow) -> Option<usize> {
+    let (o, dir, t_max, ex_a, ex_b) = match *q {
+        Shadow::Between {
+            p,
+            n_p,
+            id_p,
+            q,
+            n_q,
+            id_q,
+        } => {
+            let (o, dir, len) = between_ray(p, n_p, q, n_q)?;
+            (o, dir, len, id_p, id_q)
+        }
+        Shadow::Ray { o, dir, t_max, id } => (o, dir, t_max, id, u32::MAX),
+    };
+    batch.push(o, dir, t_max, ex_a, ex_b);
+    Some(batch.len() - 1)
+}
