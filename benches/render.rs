@@ -1,13 +1,15 @@
 //! Criterion benchmark of the path tracer: `render cornell` at 256×256,
 //! 64 spp, paths of at most 8 bounces (Russian roulette from bounce 5, as
 //! Mitsuba's `path` integrator at max_depth 9 and rr_depth 5), reported as
-//! paths/s through criterion's throughput. The side-by-side comparison with
+//! paths/s through criterion's throughput, with the wavefront integrator
+//! (`render`'s default) and the scalar one side by side (the same images,
+//! bit for bit). The side-by-side comparison with
 //! Mitsuba 3 is `scripts/compare_mitsuba.py` (README "Performance").
 
 use criterion::{criterion_group, criterion_main, Criterion, SamplingMode, Throughput};
 use neumann::patches::{discretise, Discretisation};
 use neumann::scene::load_scene;
-use neumann::trace::render::render;
+use neumann::trace::render::{render_with, Integrator};
 use neumann::trace::{TraceConfig, Tracer};
 use std::hint::black_box;
 use std::time::Duration;
@@ -32,9 +34,14 @@ fn bench_render(c: &mut Criterion) {
     group.measurement_time(Duration::from_secs(30));
     let paths = cam.resolution[0] as u64 * cam.resolution[1] as u64 * spp as u64;
     group.throughput(Throughput::Elements(paths));
-    group.bench_function(format!("cornell/256x256/{spp}spp/8bounces"), |b| {
-        b.iter(|| black_box(render(&tracer, &cam, spp, false)))
-    });
+    for (integrator, label) in [
+        (Integrator::Wavefront, "wavefront"),
+        (Integrator::Scalar, "scalar"),
+    ] {
+        group.bench_function(format!("cornell/256x256/{spp}spp/8bounces/{label}"), |b| {
+            b.iter(|| black_box(render_with(&tracer, &cam, spp, integrator, false)))
+        });
+    }
     group.finish();
 }
 

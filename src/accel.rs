@@ -508,78 +508,92 @@ pub fn between_ray(p: DVec3, n_p: DVec3, q: DVec3, n_q: DVec3) -> Option<(Vec3A,
 }
 
 /// Rays in structure-of-arrays `f32` form for the batched queries
-/// [`Accel::closest_hits`] and [`Accel::occluded_many`]: each ray has an origin, a
-/// direction (need not be unit), a `t_max` and up to two excluded primitive ids.
+/// [`Accel::closest_hits`] and [`Accel::occluded_many`], stored as packets of
+/// [`LANES`] rays: each ray has an origin, a direction (need not be unit), a `t_max`
+/// and up to two excluded primitive ids.
 #[derive(Clone, Debug, Default)]
 pub struct RayBatch {
-    o: [Vec<f32>; 3],
-    d: [Vec<f32>; 3],
-    t_max: Vec<f32>,
-    par_eps: Vec<f32>,
-    ex_a: Vec<u32>,
-    ex_b: Vec<u32>,
+    packets: Vec<Packet>,
+    len: usize,
+}
+
+/// [`LANES`] rays, one array per coordinate; unused lanes accept nothing (`t_max` = 0).
+#[derive(Clone, Copy, Debug)]
+struct Packet {
+    o: [[f32; LANES]; 3],
+    d: [[f32; LANES]; 3],
+    t_max: [f32; LANES],
+    par_eps: [f32; LANES],
+    ex_a: [u32; LANES],
+    ex_b: [u32; LANES],
+}
+
+impl Packet {
+    const EMPTY: Packet = Packet {
+        o: [[0.0; LANES]; 3],
+        d: [[0.0; LANES]; 3],
+        t_max: [0.0; LANES],
+        par_eps: [0.0; LANES],
+        ex_a: [u32::MAX; LANES],
+        ex_b: [u32::MAX; LANES],
+    };
+
+    /// Lane k as the plane test wants it.
+    #[inline(always)]
+    fn ray(&self, k: usize) -> RayF {
+        RayF {
+            o: [self.o[0][k], self.o[1][k], self.o[2][k]],
+            d: [self.d[0][k], self.d[1][k], self.d[2][k]],
+            t_max: self.t_max[k],
+            par_eps: self.par_eps[k],
+        }
+    }
 }
 
 impl RayBatch {
     /// Removes every ray (keeps the storage).
     pub fn clear(&mut self) {
-        self.o.iter_mut().chain(&mut self.d).for_each(Vec::clear);
-        self.t_max.clear();
-        self.par_eps.clear();
-        self.ex_a.clear();
-        self.ex_b.clear();
+        self.packets.clear();
+        self.len = 0;
     }
 
     /// Number of rays.
     pub fn len(&self) -> usize {
-        self.t_max.len()
+        self.len
     }
 
     /// True when there are no rays.
     pub fn is_empty(&self) -> bool {
-        self.t_max.is_empty()
+        self.len == 0
     }
 
     /// Adds a ray with t in (0, t_max) that ignores primitives `ex_a` and `ex_b`
     /// (`u32::MAX` = none); closest-hit queries use `ex_a` only.
     pub fn push(&mut self, origin: Vec3A, dir: Vec3A, t_max: f32, ex_a: u32, ex_b: u32) {
+        let k = self.len % LANES;
+        if k == 0 {
+            self.packets.push(Packet::EMPTY);
+        }
+        self.len += 1;
         let r = RayF::new(origin, dir, t_max);
+        let p = self.packets.last_mut().expect("a packet was pushed");
         for c in 0..3 {
-            self.o[c].push(r.o[c]);
-            self.d[c].push(r.d[c]);
+            p.o[c][k] = r.o[c];
+            p.d[c][k] = r.d[c];
         }
-        self.t_max.push(r.t_max);
-        self.par_eps.push(r.par_eps);
-        self.ex_a.push(ex_a);
-        self.ex_b.push(ex_b);
+        p.t_max[k] = r.t_max;
+        p.par_eps[k] = r.par_eps;
+        p.ex_a[k] = ex_a;
+        p.ex_b[k] = ex_b;
     }
 
-    /// Ray i as the plane test wants it.
-    fn ray(&self, i: usize) -> RayF {
-        RayF {
-            o: [self.o[0][i], self.o[1][i], self.o[2][i]],
-            d: [self.d[0][i], self.d[1][i], self.d[2][i]],
-            t_max: self.t_max[i],
-            par_eps: self.par_eps[i],
-        }
-    }
-
-    /// Rays `first..first + LANES` as one packet, lanes past the end padded
-    /// with rays that accept nothing (`t_max` = 0).
-    fn packet(&self, first: usize) -> [RayF; LANES] {
-        std::array::from_fn(|k| {
-            let i = first + k;
-            if i < self.len() {
-                self.ray(i)
-            } else {
-                RayF {
-                    o: [0.0; 3],
-                    d: [0.0; 3],
-                    t_max: 0.0,
-                    par_eps: 0.0,
-                }
-            }
-        })
+    /// The packets with the number of rays in each.
+    fn packets(&self) -> impl Iterator<Item = (&Packet, usize)> {
+        let len = self.len;
+        self.packets
+            .iter()
+            .enumerate()
+            .map(move |(i, p)| (p, LANES.min(len - i * LANES)))
     }
 }
 
@@ -593,28 +607,19 @@ impl Accel {
     /// horizontal reduction. The Bvh backend answers ray by ray.
     pub fn closest_hits(&self, rays: &RayBatch, out: &mut Vec<Option<Hit>>) {
         out.clear();
-        let Inner::Flat(_) = &self.inner else {
-            out.extend((0..rays.len()).map(|i| {
-                let r = rays.ray(i);
-                self.closest_hit(
-                    Vec3A::from_array(r.o),
-                    Vec3A::from_array(r.d),
-                    r.t_max,
-                    rays.ex_a[i],
-                )
-            }));
-            return;
-        };
-        for first in (0..rays.len()).step_by(LANES) {
-            let packet = rays.packet(first);
-            let ex: [u32; LANES] =
-                std::array::from_fn(|k| rays.ex_a.get(first + k).copied().unwrap_or(u32::MAX));
-            let best = packet_closest(&self.prims, &packet, &ex);
-            let n = LANES.min(rays.len() - first);
-            out.extend((0..n).map(|k| {
-                let (i, t, s, tp, den) = best[k];
-                (i != u32::MAX).then(|| self.prims[i as usize].hit(t, s, tp, den))
-            }));
+        for (p, n) in rays.packets() {
+            if let Inner::Flat(_) = &self.inner {
+                let best = packet_closest(&self.prims, p);
+                out.extend(best[..n].iter().map(|&(i, t, s, tp, den)| {
+                    (i != u32::MAX).then(|| self.prims[i as usize].hit(t, s, tp, den))
+                }));
+            } else {
+                out.extend((0..n).map(|k| {
+                    let r = p.ray(k);
+                    let (o, d) = (Vec3A::from_array(r.o), Vec3A::from_array(r.d));
+                    self.closest_hit(o, d, r.t_max, p.ex_a[k])
+                }));
+            }
         }
     }
 
@@ -623,37 +628,23 @@ impl Accel {
     /// [`Accel::closest_hits`], stopping once every lane is blocked.
     pub fn occluded_many(&self, rays: &RayBatch, out: &mut Vec<bool>) {
         out.clear();
-        let Inner::Flat(_) = &self.inner else {
-            out.extend((0..rays.len()).map(|i| {
-                let r = rays.ray(i);
-                self.occluded(
-                    Vec3A::from_array(r.o),
-                    Vec3A::from_array(r.d),
-                    r.t_max,
-                    rays.ex_a[i],
-                    rays.ex_b[i],
-                )
-            }));
-            return;
-        };
-        for first in (0..rays.len()).step_by(LANES) {
-            let packet = rays.packet(first);
-            let ex = |v: &Vec<u32>| -> [u32; LANES] {
-                std::array::from_fn(|k| v.get(first + k).copied().unwrap_or(u32::MAX))
-            };
-            let blocked = packet_any(&self.prims, &packet, &ex(&rays.ex_a), &ex(&rays.ex_b));
-            out.extend_from_slice(&blocked[..LANES.min(rays.len() - first)]);
+        for (p, n) in rays.packets() {
+            if let Inner::Flat(_) = &self.inner {
+                out.extend_from_slice(&packet_any(&self.prims, p)[..n]);
+            } else {
+                out.extend((0..n).map(|k| {
+                    let r = p.ray(k);
+                    let (o, d) = (Vec3A::from_array(r.o), Vec3A::from_array(r.d));
+                    self.occluded(o, d, r.t_max, p.ex_a[k], p.ex_b[k])
+                }));
+            }
         }
     }
 }
 
 /// Per lane of a ray packet: (primitive index or `u32::MAX`, t, s, t_param, denom) of
 /// its nearest accepted primitive (see [`Accel::closest_hits`]).
-fn packet_closest(
-    prims: &[PrimF32],
-    rays: &[RayF; LANES],
-    exclude: &[u32; LANES],
-) -> [(u32, f32, f32, f32, f32); LANES] {
+fn packet_closest(prims: &[PrimF32], rays: &Packet) -> [(u32, f32, f32, f32, f32); LANES] {
     let mut lane_t = [f32::INFINITY; LANES];
     let mut lane_s = [0.0f32; LANES];
     let mut lane_tp = [0.0f32; LANES];
@@ -661,8 +652,8 @@ fn packet_closest(
     let mut lane_i = [u32::MAX; LANES];
     for (i, p) in prims.iter().enumerate() {
         for k in 0..LANES {
-            let (t, s, tp, den, ok) = p.test(&rays[k]);
-            let better = ok & (p.id != exclude[k]) & (t < lane_t[k]);
+            let (t, s, tp, den, ok) = p.test(&rays.ray(k));
+            let better = ok & (p.id != rays.ex_a[k]) & (t < lane_t[k]);
             lane_t[k] = if better { t } else { lane_t[k] };
             lane_s[k] = if better { s } else { lane_s[k] };
             lane_tp[k] = if better { tp } else { lane_tp[k] };
@@ -675,18 +666,13 @@ fn packet_closest(
 
 /// Per lane of a ray packet: whether a primitive other than its two excluded ones
 /// blocks it; checks after every [`LANES`] primitives whether all lanes are blocked.
-fn packet_any(
-    prims: &[PrimF32],
-    rays: &[RayF; LANES],
-    ex_a: &[u32; LANES],
-    ex_b: &[u32; LANES],
-) -> [bool; LANES] {
+fn packet_any(prims: &[PrimF32], rays: &Packet) -> [bool; LANES] {
     let mut blocked = [false; LANES];
     for chunk in prims.chunks(LANES) {
         for p in chunk {
             for k in 0..LANES {
-                let (.., ok) = p.test(&rays[k]);
-                blocked[k] |= ok & (p.id != ex_a[k]) & (p.id != ex_b[k]);
+                let (.., ok) = p.test(&rays.ray(k));
+                blocked[k] |= ok & (p.id != rays.ex_a[k]) & (p.id != rays.ex_b[k]);
             }
         }
         if blocked.iter().all(|&b| b) {
