@@ -670,9 +670,9 @@ fn packet_any(prims: &[PrimF32], rays: &Packet) -> [bool; LANES] {
     let mut blocked = [false; LANES];
     for chunk in prims.chunks(LANES) {
         for p in chunk {
-            for k in 0..LANES {
+            for (k, b) in blocked.iter_mut().enumerate() {
                 let (.., ok) = p.test(&rays.ray(k));
-                blocked[k] |= ok & (p.id != rays.ex_a[k]) & (p.id != rays.ex_b[k]);
+                *b |= ok & (p.id != rays.ex_a[k]) & (p.id != rays.ex_b[k]);
             }
         }
         if blocked.iter().all(|&b| b) {

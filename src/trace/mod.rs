@@ -434,10 +434,7 @@ impl<'a> Tracer<'a> {
         stats: &mut PathStats,
     ) {
         let mut st = self.path_start(start, wi, bins);
-        loop {
-            let Some(scatter) = self.path_vertex(&mut st, stats) else {
-                break;
-            };
+        while let Some(scatter) = self.path_vertex(&mut st, stats) {
             if self.samples_lights(&scatter) {
                 let mut sum = Rgb::ZERO;
                 self.sample_direct(&st.v, &scatter, rng, stats, |q, c| {
