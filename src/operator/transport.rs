@@ -13,7 +13,8 @@
 use super::exact_visibility::{exact_area_form_factor, MAX_OCCLUDERS};
 use super::form_factor::{area_form_factor, FormFactorConfig, Polygon};
 use super::visibility::{
-    occluder, occluders_of, shaft_test, visible_fraction, Occluder, VisibilityConfig,
+    adaptive_segments, occluder, occluders_of, sample_fraction, shaft_test, Occluder,
+    VisibilityConfig,
 };
 use crate::patches::PatchSet;
 use crate::progress::progress_bar;
@@ -104,6 +105,12 @@ pub struct AssemblyStats {
     /// Pairs left partly visible by the exact shaft test and integrated
     /// with exact visibility (no sampling noise).
     pub pairs_exact: u64,
+    /// Sampled pairs whose pilot asked for more segments
+    /// (`VisibilityConfig::row_noise`) and were sampled afresh.
+    pub pairs_refined: u64,
+    /// Refined pairs that reached `VisibilityConfig::max_rays` short of
+    /// the target.
+    pub pairs_capped: u64,
     /// Shadow segments cast.
     pub segments: u64,
     /// Wall time of the assembly, seconds.
@@ -250,7 +257,7 @@ pub fn assemble_transport(
         occ,
     };
     let bar = progress_bar(progress, n as u64, "form factors");
-    let counts = [(); 4].map(|_| AtomicU64::new(0));
+    let counts = [(); 6].map(|_| AtomicU64::new(0));
     let mut data = vec![0.0f64; n * n];
     // Upper triangle: G_ij = A_i F_ij for j > i.
     data.par_chunks_mut(n.max(1))
@@ -261,10 +268,9 @@ pub fn assemble_transport(
             for j in i + 1..n {
                 row[j] = pairs.g(i, j, &mut cands, &mut c);
             }
-            for (total, v) in counts
-                .iter()
-                .zip([c.facing, c.sampled, c.segments, c.exact])
-            {
+            for (total, v) in counts.iter().zip([
+                c.facing, c.sampled, c.segments, c.exact, c.refined, c.capped,
+            ]) {
                 total.fetch_add(v, Ordering::Relaxed);
             }
             bar.inc(1);
@@ -272,12 +278,14 @@ pub fn assemble_transport(
     bar.finish_and_clear();
     let inv_area: Vec<f64> = patches.patches.iter().map(|p| 1.0 / p.area).collect();
     reciprocal_rows(&mut data, &inv_area);
-    let [facing, sampled, segments, exact] = counts.map(AtomicU64::into_inner);
+    let [facing, sampled, segments, exact, refined, capped] = counts.map(AtomicU64::into_inner);
     let stats = AssemblyStats {
         pairs: (n as u64 * n.saturating_sub(1) as u64) / 2,
         pairs_facing: facing,
         pairs_sampled: sampled,
         pairs_exact: exact,
+        pairs_refined: refined,
+        pairs_capped: capped,
         segments,
         seconds: start.elapsed().as_secs_f64(),
     };
@@ -333,6 +341,8 @@ struct PairCounts {
     sampled: u64,
     segments: u64,
     exact: u64,
+    refined: u64,
+    capped: u64,
 }
 
 /// What integrating one patch pair needs.
@@ -389,15 +399,25 @@ impl PairIntegrator<'_> {
             c.sampled += 1;
             let mut rng = Pcg32::for_item(cfg.seed, i as u64, j as u64);
             let emits = |e: Rgb| e.iter().any(|&x| x > 0.0);
-            let rays = if emits(pi.emission) || emits(pj.emission) {
-                cfg.visibility.rays * cfg.visibility.emitter_boost.max(1)
-            } else {
-                cfg.visibility.rays
-            };
+            let vis = &cfg.visibility;
+            let emitter = emits(pi.emission) || emits(pj.emission);
+            let boost = if emitter { vis.emitter_boost.max(1) } else { 1 };
             let (a, b) = ((pi.vertices(), pi.normal), (pj.vertices(), pj.normal));
-            let (v, k) = visible_fraction(occ, cands, a, b, rays, &mut rng);
-            c.segments += k as u64;
-            g * v
+            let mut f = sample_fraction(occ, cands, a, b, vis.rays * boost, &mut rng);
+            c.segments += f.segments as u64;
+            // Adaptive segments: the pilot's variance decides how many the
+            // pair needs; the pair is then sampled afresh (the pilot is
+            // dropped, so the estimate is the fixed-n estimator at that n).
+            // F⁰ of the larger entry; 1 for emitter pairs (their error
+            // counts against the entry: bounce 1 rests on it alone).
+            let f0 = if emitter { 1.0 } else { g / po.area };
+            if let Some(n) = adaptive_segments(&f, f0, vis.row_noise, vis.max_rays) {
+                f = sample_fraction(occ, cands, a, b, n, &mut rng);
+                c.segments += f.segments as u64;
+                c.refined += 1;
+                c.capped += (n >= vis.max_rays) as u64;
+            }
+            g * f.value
         }
     }
 }

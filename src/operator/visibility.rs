@@ -74,6 +74,24 @@ pub struct VisibilityConfig {
     /// cross-check (182 patches), where T's noise would enter the verdict.
     #[serde(default = "default_exact_max_patches")]
     pub exact_max_patches: usize,
+    /// Adaptive segments (0 = off, the default: every sampled pair gets
+    /// `rays`): the standard deviation asked of each row of T from its
+    /// sampled pairs, τ. A pair's `rays` become a pilot; when the pilot's
+    /// variance says the pair's entry Fᵢⱼ = F⁰ᵢⱼ·V̄ has a standard
+    /// deviation above τ·√F⁰ᵢⱼ, the pair is sampled afresh with as many
+    /// segments as that takes, up to `max_rays` ([`adaptive_segments`];
+    /// docs/equations.md "Adaptive segments"). Then Σⱼ var Fᵢⱼ ≤ τ² Σⱼ F⁰ᵢⱼ
+    /// ≤ τ² for every row. Typical 1e-3–1e-2; the cross-check asks for
+    /// `verify::calibrate::check_row_noise(samples)`.
+    #[serde(default)]
+    pub row_noise: f64,
+    /// Most segments one pair gets from `row_noise` (typical 16 384–262 144).
+    #[serde(default = "default_max_rays")]
+    pub max_rays: usize,
+}
+
+fn default_max_rays() -> usize {
+    65536
 }
 
 fn default_exact_max_patches() -> usize {
@@ -101,6 +119,8 @@ impl Default for VisibilityConfig {
             exact_max_occluders: default_exact_max_occluders(),
             exact_tolerance: default_exact_tolerance(),
             exact_max_patches: default_exact_max_patches(),
+            row_noise: 0.0,
+            max_rays: default_max_rays(),
         }
     }
 }
@@ -264,15 +284,8 @@ pub fn candidates(
 
 /// Kernel-weighted visible fraction between two patches (polygons `a`, `b`
 /// with unit normals) against the given candidate occluders, with `rays`
-/// shadow segments; returns (fraction, segments cast).
-///
-/// The estimator follows the kernel (module docs): x uniform and stratified
-/// on the smaller patch, the direction ω uniform in the solid angle Ω(x)
-/// that the other patch subtends at x ([`SphericalTriangle`], Arvo 1995;
-/// a quad is two triangles, one chosen ∝ its solid angle), y where ω meets
-/// it, weight w = Ω(x)·cosθₓ(ω), and V̄ = Σ w V(x, y) / Σ w. The same
-/// value for (a, b) and (b, a): the roles follow the areas.
-#[allow(clippy::needless_range_loop)] // stratum index k drives both patches
+/// shadow segments; returns (fraction, segments cast). [`sample_fraction`]
+/// with the estimate's variance.
 pub fn visible_fraction(
     occ: &[Occluder],
     cands: &[u32],
@@ -281,6 +294,112 @@ pub fn visible_fraction(
     rays: usize,
     rng: &mut Pcg32,
 ) -> (f64, usize) {
+    let f = sample_fraction(occ, cands, a, b, rays, rng);
+    (f.value, f.segments)
+}
+
+/// One pair's sampled visible fraction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SampledFraction {
+    /// V̄, the ratio estimator of the kernel-weighted visible fraction.
+    pub value: f64,
+    /// Segments cast (`rays` rounded up to a square).
+    pub segments: usize,
+    /// Its variance, linearised and as if the segments were independent:
+    /// Σ wₛ² (Vₛ − V̄)² / (Σ wₛ)² (an over-estimate under stratification),
+    /// at least 1/n² (as if one of the n segments had disagreed, so a pilot
+    /// whose segments all agree still asks for more on a large factor).
+    pub variance: f64,
+}
+
+/// Ratio-estimator sums Σw, ΣwV, Σw², Σw²V (V ∈ {0, 1}).
+#[derive(Clone, Copy, Default)]
+struct RatioSums {
+    w: f64,
+    wv: f64,
+    w2: f64,
+    w2v: f64,
+}
+
+impl RatioSums {
+    #[inline]
+    fn add(&mut self, w: f64, visible: bool) {
+        self.w += w;
+        self.w2 += w * w;
+        if visible {
+            self.wv += w;
+            self.w2v += w * w;
+        }
+    }
+
+    /// V̄ = ΣwV / Σw and its linearised variance Σw²(V − V̄)² / (Σw)²
+    /// (V² = V), floored at 1/n².
+    fn fraction(&self, segments: usize) -> SampledFraction {
+        let floor = 1.0 / (segments.max(1) as f64).powi(2);
+        if self.w <= 0.0 {
+            return SampledFraction {
+                value: 1.0,
+                segments,
+                variance: floor,
+            };
+        }
+        let r = self.wv / self.w;
+        let ss = self.w2v * (1.0 - r) * (1.0 - r) + (self.w2 - self.w2v) * r * r;
+        SampledFraction {
+            value: r,
+            segments,
+            variance: (ss / (self.w * self.w)).max(floor),
+        }
+    }
+}
+
+/// Segments for a pair whose pilot of `pilot.segments` gave `pilot`
+/// (DESIGN (2), docs/equations.md "Adaptive segments"): the entry
+/// F = F⁰·V̄ of the larger factor F⁰ = `f0` (= G⁰ / min(Aᵢ, Aⱼ)) must
+/// have var F ≤ τ² F⁰, i.e. var V̄ ≤ τ² / F⁰; the variance falls like
+/// 1/n, so n = ⌈n₀ · var₀ / target⌉, capped at `max_rays`. `None` when the
+/// pilot already meets the target (or τ = 0). Both entries of the pair
+/// meet it then (F⁰ⱼᵢ ≤ F⁰ᵢⱼ), so each row's variance from its sampled
+/// pairs is at most τ² Σⱼ F⁰ᵢⱼ ≤ τ². Pairs with an emitting patch pass
+/// `f0` = 1 (var V̄ ≤ τ²): bounce 1 rests on each such entry alone, so its
+/// error counts against the entry, not against the row.
+pub fn adaptive_segments(
+    pilot: &SampledFraction,
+    f0: f64,
+    tau: f64,
+    max_rays: usize,
+) -> Option<usize> {
+    if !(tau > 0.0 && f0 > 0.0) {
+        return None;
+    }
+    let target = tau * tau / f0;
+    if pilot.variance <= target {
+        return None;
+    }
+    let n = (pilot.segments as f64 * pilot.variance / target).ceil();
+    let n = n.min(max_rays as f64) as usize;
+    (n > pilot.segments).then_some(n)
+}
+
+/// Kernel-weighted visible fraction between two patches (polygons `a`, `b`
+/// with unit normals) against the given candidate occluders, with `rays`
+/// shadow segments, and its variance.
+///
+/// The estimator follows the kernel (module docs): x uniform and stratified
+/// on the smaller patch, the direction ω uniform in the solid angle Ω(x)
+/// that the other patch subtends at x ([`SphericalTriangle`], Arvo 1995;
+/// a quad is two triangles, one chosen ∝ its solid angle), y where ω meets
+/// it, weight w = Ω(x)·cosθₓ(ω), and V̄ = Σ w V(x, y) / Σ w. The same
+/// value for (a, b) and (b, a): the roles follow the areas.
+#[allow(clippy::needless_range_loop)] // stratum index k drives both patches
+pub fn sample_fraction(
+    occ: &[Occluder],
+    cands: &[u32],
+    a: (&[DVec3], DVec3),
+    b: (&[DVec3], DVec3),
+    rays: usize,
+    rng: &mut Pcg32,
+) -> SampledFraction {
     let (pa, pb) = (Polygon::new(a.0), Polygon::new(b.0));
     let m = (rays as f64).sqrt().ceil().max(1.0) as usize;
     let total = m * m;
@@ -292,7 +411,7 @@ pub fn visible_fraction(
     }
     let gap = (pa.vertex_mean() - pb.vertex_mean()).length() - pa.radius() - pb.radius();
     if gap >= FAR_GAP * 2.0 * pa.radius().max(pb.radius()) {
-        return (uniform_pairs(occ, cands, a, b, m, &perm, rng), total);
+        return uniform_pairs(occ, cands, a, b, m, &perm, rng).fraction(total);
     }
     // Points on the smaller patch (ties keep a), directions to the larger.
     let (src, dst) = if pa.area() <= pb.area() {
@@ -307,7 +426,7 @@ pub fn visible_fraction(
         "a patch has at most {} corners",
         MAX_FAN + 2
     );
-    let (mut sum_w, mut sum_wv) = (0.0, 0.0);
+    let mut sums = RatioSums::default();
     for k in 0..total {
         let (ia, ja) = (k % m, k / m);
         let (ib, jb) = (perm[k] % m, perm[k] / m);
@@ -352,13 +471,9 @@ pub fn visible_fraction(
         }
         let y = x + w_dir * (h / cos_y);
         let w = omega * cos_x;
-        sum_w += w;
-        if !cands.iter().any(|&s| occ[s as usize].blocks(x, y)) {
-            sum_wv += w;
-        }
+        sums.add(w, !cands.iter().any(|&s| occ[s as usize].blocks(x, y)));
     }
-    let frac = if sum_w > 0.0 { sum_wv / sum_w } else { 1.0 };
-    (frac, total)
+    sums.fraction(total)
 }
 
 /// Far pairs (module docs): both bounding spheres at least `FAR_GAP`
@@ -377,9 +492,9 @@ fn uniform_pairs(
     m: usize,
     perm: &[usize],
     rng: &mut Pcg32,
-) -> f64 {
+) -> RatioSums {
     let total = m * m;
-    let (mut sum_k, mut sum_kv) = (0.0, 0.0);
+    let mut sums = RatioSums::default();
     for k in 0..total {
         let (ia, ja) = (k % m, k / m);
         let (ib, jb) = (perm[k] % m, perm[k] / m);
@@ -399,16 +514,9 @@ fn uniform_pairs(
         if kernel == 0.0 {
             continue;
         }
-        sum_k += kernel;
-        if !cands.iter().any(|&s| occ[s as usize].blocks(x, y)) {
-            sum_kv += kernel;
-        }
+        sums.add(kernel, !cands.iter().any(|&s| occ[s as usize].blocks(x, y)));
     }
-    if sum_k > 0.0 {
-        sum_kv / sum_k
-    } else {
-        1.0
-    }
+    sums
 }
 
 /// Corners of a patch (or clipped polygon) less two: triangles of its fan.
@@ -738,5 +846,67 @@ mod tests {
             (mean / v_exact - 1.0).abs() < 0.02 && sd < 0.1,
             "sampled {mean} ± {sd} vs exact {v_exact}"
         );
+        // Adaptive segments on the same pair: a pilot of 64, then as many
+        // as var F ≤ τ² F⁰ asks (τ = 1e-2). Over 64 seeds the spread of
+        // F = F⁰ V̄ must be at most τ √F⁰ (the bound, times 1.3: the sample
+        // standard deviation of 64 seeds has a relative σ of 9%, so 1.3 is
+        // over 3σ; the variance estimate over-asks under stratification, so
+        // the spread is usually well below), and the mean within 1% of
+        // exact (4σ of the bound's mean, σ ≤ τ √F⁰ / 8 / F⁰). The 64-segment
+        // spread above is several times the bound, so the test needs the
+        // second stage.
+        let f0 = g / pf.area();
+        let tau = 1e-2;
+        let bound = tau * f0.sqrt();
+        assert!(sd * f0 > 2.0 * bound, "pilot spread {} vs {bound}", sd * f0);
+        let (mut refined, mut vs) = (0, Vec::new());
+        for k in 0..64 {
+            let mut rng = Pcg32::for_item(12, k, 0);
+            let (a, b) = ((&face[..], n_face), (&floor[..], n_floor));
+            let mut f = sample_fraction(&occ, &c, a, b, 64, &mut rng);
+            if let Some(n) = adaptive_segments(&f, f0, tau, 1 << 20) {
+                f = sample_fraction(&occ, &c, a, b, n, &mut rng);
+                refined += 1;
+            }
+            vs.push(f.value * f0);
+        }
+        let mean = vs.iter().sum::<f64>() / vs.len() as f64;
+        let sd = (vs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 63.0).sqrt();
+        assert_eq!(refined, 64, "every pilot asks for more");
+        assert!(sd < 1.3 * bound, "adaptive spread {sd} vs bound {bound}");
+        assert!(
+            (mean / (v_exact * f0) - 1.0).abs() < 0.01,
+            "adaptive mean {mean} vs exact {}",
+            v_exact * f0
+        );
+    }
+
+    #[test]
+    fn adaptive_segments_follow_the_pilot_variance() {
+        // n = n₀ σ̂² F⁰ / τ²: a pilot of 64 with variance 1e-3 on F⁰ = 0.5
+        // at τ = 1e-2 asks for 64·1e-3·0.5/1e-4 = 320; an emitter pair
+        // (F⁰ passed as 1) for 640, or the cap; a pilot within the target
+        // for none.
+        let pilot = SampledFraction {
+            value: 0.5,
+            segments: 64,
+            variance: 1e-3,
+        };
+        assert_eq!(adaptive_segments(&pilot, 0.5, 1e-2, 1 << 20), Some(320));
+        assert_eq!(adaptive_segments(&pilot, 1.0, 1e-2, 1 << 20), Some(640));
+        assert_eq!(adaptive_segments(&pilot, 1.0, 1e-2, 500), Some(500));
+        assert_eq!(adaptive_segments(&pilot, 0.05, 1e-2, 1 << 20), None);
+        assert_eq!(adaptive_segments(&pilot, 0.5, 0.0, 1 << 20), None);
+        // The floor 1/n²: a pilot whose 64 segments all agree.
+        let mut sums = RatioSums::default();
+        (0..64).for_each(|_| sums.add(1.0, true));
+        let f = sums.fraction(64);
+        assert_eq!((f.value, f.variance), (1.0, 1.0 / 4096.0));
+        // Binary V at 1/4 of equal weights: Σw²(V − V̄)²/(Σw)² = p(1 − p)/n.
+        let mut sums = RatioSums::default();
+        (0..64).for_each(|s| sums.add(2.0, s % 4 == 0));
+        let f = sums.fraction(64);
+        assert!((f.value - 0.25).abs() < 1e-15);
+        assert!((f.variance - 0.25 * 0.75 / 64.0).abs() < 1e-15);
     }
 }
