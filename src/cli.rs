@@ -247,8 +247,9 @@ pub struct Common {
     /// side, or back to back with glass) with a warning, instead of refusing it (exit 2).
     #[arg(long)]
     pub allow_coincident: bool,
-    /// Shadow segments per partly visible pair of patches [default: 64; 4096 for crosscheck,
-    /// whose operator must be more accurate than the tracer it checks].
+    /// Shadow segments per partly visible pair of patches [default: 64; for crosscheck 256,
+    /// the pilot of adaptive segments (--visibility-noise), whose operator must be more
+    /// accurate than the tracer it checks].
     #[arg(long)]
     pub visibility_rays: Option<usize>,
     /// Partly visible pairs with at most this many candidate occluder surfaces get exact
@@ -257,6 +258,12 @@ pub struct Common {
     /// --visibility-rays; at most 64; given, it holds at any patch count].
     #[arg(long)]
     pub exact_occluders: Option<usize>,
+    /// Adaptive shadow segments (operator, crosscheck, calibrate): the standard deviation
+    /// asked of each row of T from its sampled pairs; --visibility-rays becomes each pair's
+    /// pilot [default: 0 = off; 0.18/√samples for crosscheck and calibrate, 1e-3 at
+    /// 32000 paths; docs/equations.md "Adaptive segments"].
+    #[arg(long)]
+    pub visibility_noise: Option<f64>,
     /// Direction bins per hemisphere M (a square n², e.g. 16, 25, 64) for every glossy,
     /// plastic or glass material [default: per material, docs/directional.md (D2)].
     #[arg(long)]
@@ -327,7 +334,23 @@ impl Common {
             default_rays,
         )?;
         cfg.directional.bins = self.bins;
+        self.adaptive_visibility(&mut cfg)?;
         Ok(cfg)
+    }
+
+    /// `--visibility-noise` into the operator's configuration.
+    fn adaptive_visibility(&self, cfg: &mut OperatorConfig) -> Result<()> {
+        match self.visibility_noise {
+            Some(t) if !(t.is_finite() && t >= 0.0) => Err(Error::config(
+                "--visibility-noise",
+                format!("{t} is not a non-negative number (0 turns adaptive segments off)"),
+            )),
+            Some(t) => {
+                cfg.visibility.row_noise = t;
+                Ok(())
+            }
+            None => Ok(()),
+        }
     }
 }
 
@@ -726,7 +749,7 @@ fn crosscheck_config(
     common: &Common,
     check: &CheckArgs,
 ) -> Result<neumann::verify::calibrate::CrossCheckConfig> {
-    neumann::verify::command::crosscheck_config(
+    let mut cfg = neumann::verify::command::crosscheck_config(
         &neumann::verify::command::CheckFlags {
             mode: &check.mode,
             samples: check.samples,
@@ -739,7 +762,9 @@ fn crosscheck_config(
             exact_occluders: common.exact_occluders,
         },
         |note| eprintln!("note: {note}"),
-    )
+    )?;
+    common.adaptive_visibility(&mut cfg.operator)?;
+    Ok(cfg)
 }
 
 fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {

@@ -46,14 +46,29 @@ pub struct CrossCheckConfig {
     pub seed: u64,
 }
 
+/// The row noise τ of T (`VisibilityConfig::row_noise`) a cross-check at
+/// `samples` paths per patch asks for: τ = 0.18 / √samples (4.0e-3 at
+/// 2000, 1.0e-3 at 32 000), so T's sampling noise stays the same fraction
+/// of the tracer's standard error, which falls like 1/√samples. Measured
+/// on the furnished room at 2000 paths (README "Meshes"): τ = 8e-3 failed
+/// bounces 1–3 by the sum test, τ = 4e-3 passed every bounce.
+pub fn check_row_noise(samples: usize) -> f64 {
+    0.18 / (samples.max(1) as f64).sqrt()
+}
+
 impl Default for CrossCheckConfig {
     fn default() -> Self {
         let mut operator = OperatorConfig::default();
-        // The operator must be more accurate than the tracer it checks.
-        operator.visibility.rays = 4096;
+        // The operator must be more accurate than the tracer it checks:
+        // a pilot of 256 segments per partly visible pair, then as many as
+        // keep each row's sampling noise below check_row_noise (adaptive
+        // segments, docs/equations.md), at most 65 536.
+        let samples = 32000;
+        operator.visibility.rays = 256;
+        operator.visibility.row_noise = check_row_noise(samples);
         CrossCheckConfig {
             mode: Mode::Discrete,
-            samples: 32000,
+            samples,
             bounces: 5,
             discretisation: Discretisation::Count(200),
             operator,

@@ -184,8 +184,9 @@ pub struct CheckFlags<'a> {
     pub patch_size: Option<f64>,
     /// `--seed`.
     pub seed: u64,
-    /// `--visibility-rays` (default 4096: the operator must be more
-    /// accurate than the tracer it checks).
+    /// `--visibility-rays` (default 256, the pilot of adaptive segments
+    /// at the row noise `calibrate::check_row_noise(samples)`: the operator
+    /// must be more accurate than the tracer it checks).
     pub visibility_rays: Option<usize>,
     /// `--exact-occluders`.
     pub exact_occluders: Option<usize>,
@@ -224,17 +225,20 @@ pub fn crosscheck_config(
     };
     let mut verdict = d.verdict;
     verdict.alpha = alpha;
+    let mut operator = crate::run::operator_config(
+        flags.seed,
+        flags.visibility_rays,
+        flags.exact_occluders,
+        d.operator.visibility.rays,
+    )?;
+    operator.visibility.row_noise = crate::verify::calibrate::check_row_noise(flags.samples);
+    operator.visibility.max_rays = d.operator.visibility.max_rays;
     Ok(CrossCheckConfig {
         mode: flags.mode.parse()?,
         samples: flags.samples,
         bounces,
         discretisation: crate::run::discretisation(flags.patches, flags.patch_size, 200)?,
-        operator: crate::run::operator_config(
-            flags.seed,
-            flags.visibility_rays,
-            flags.exact_occluders,
-            d.operator.visibility.rays,
-        )?,
+        operator,
         tracer: crate::trace::TraceConfig::default(),
         verdict,
         seed: flags.seed,
