@@ -11,7 +11,8 @@ use neumann::radiance::Rgb;
 use neumann::run::{prepare, solve_prepared};
 use neumann::scene::{load_scene, Scene};
 use neumann::solve::{solve_with_direct, SolveConfig, Solver};
-use neumann::verify::calibrate::{crosscheck_prepared, CrossCheckConfig};
+use neumann::verify::calibrate::{check_row_noise, crosscheck_prepared, CrossCheckConfig};
+use neumann::verify::Outcome;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -198,28 +199,36 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     );
     assert!(ambiguous.is_empty(), "{ambiguous:?}");
     // One patch per triangle (the fewest); T once, for the solve and the
-    // cross-check (what the commands call). Bounces 0 and 1 are checked:
-    // bounce 1 comes from the pairs with an emitting patch alone, which get
-    // 16 × 256 = 4096 shadow segments (as the crosscheck command's default),
-    // the rest 16, which keeps T to about a minute of CPU. Bounce 2 needs
-    // accurate visibility everywhere. Measured with the command on
-    // 2026-12-16 at 64 segments per pair: with uniform segment pairs it
-    // failed bounces 2 and 3 (relative L2 7.7e-2, 5.1e-2: a bias, the
-    // kernel next to a small face missed); with the kernel-sampled
-    // segments (docs/equations.md "Visibility sampled by the kernel") it
-    // still fails them (3.0e-2, 3.6e-2), now by T's noise, not a bias: at
-    // 1024 segments the rows of T above 1.01 fall from 324 (max 1.107) to
-    // 47 (max 1.019), and a minute of CPU cannot buy a T whose noise is
-    // below that of 2000 paths per patch. 2000 paths per patch make bounce
-    // 1 testable (about 240 needed); measured p(sum) 0.23, p(max) 0.23.
+    // cross-check (what the commands call), which checks every bounce
+    // 0..=5. T with adaptive segments (docs/equations.md "Adaptive
+    // segments"): a pilot of 16 per partly visible pair (256 with an
+    // emitting patch), then as many as keep each row's noise below
+    // τ = check_row_noise(2000) = 4.0e-3, the cross-check's own rule at
+    // 2000 paths per patch (the command's default is a pilot of 256 and
+    // 32 000 paths). Measured with the command on 2026-12-16 (seed 1):
+    // 64 fixed segments per pair failed bounces 2 and 3 (relative L2
+    // 3.0e-2, 3.6e-2), T's noise at the near pairs where a small face meets
+    // a large triangle (the rows of T above 1.01: 324 of 1906, max 1.107);
+    // adaptive at τ = 8e-3 still failed bounces 1–3 (sum test, χ² 1067 on
+    // 772, 2684 on 2410, 2745 on 2481); at τ = 4e-3 every bounce passes
+    // (p(sum) 0.70, 0.085, 0.0009, 0.33, 0.15 for k = 1..5; T 108 s of CPU
+    // with the probe); 77 411 of the 432 132 sampled pairs refined, 15 at
+    // the cap, 58.0 M segments (29.9 M at 64 fixed), 10 rows of T above
+    // 1.01, max 1.0162 (324, max 1.107 at 64 fixed). Bounce 3's χ² excess (about 220 on 2481) and its
+    // relative L2 (3.0e-2) hardly move from τ = 8e-3 to 4e-3 or from a
+    // pilot of 16 to 64, so it is not T's row noise; README "Meshes"
+    // has what else was measured. 2000 paths per patch make bounce 1
+    // testable (about 240 needed).
     let mut cfg = CrossCheckConfig {
         samples: 2000,
-        bounces: 1,
+        bounces: 5,
         discretisation: Discretisation::Count(1),
         ..Default::default()
     };
     cfg.operator.visibility.rays = 16;
-    cfg.operator.visibility.emitter_boost = 256;
+    cfg.operator.visibility.row_noise = 4e-3; // check_row_noise(2000), rounded as measured
+    assert!((check_row_noise(cfg.samples) / 4e-3 - 1.0).abs() < 0.01);
+    cfg.operator.seed = cfg.seed; // T as the command builds it
     let prep = prepare(
         &room,
         cfg.discretisation,
@@ -229,10 +238,17 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     )
     .expect("prepare");
     assert_eq!(prep.patches.len(), 1906, "one patch per triangle");
-    // The walls face in: each vertical wall sees the room (row sums of T
-    // measured 0.85–1.03 at 16 shadow segments, whose noise lets rows
-    // stray from 1); a wall facing out would see only backs, a row of 0.
     let rows = prep.op.row_sums();
+    let high = rows.iter().filter(|r| **r > 1.01).count();
+    let max = rows.iter().copied().fold(0.0, f64::max);
+    eprintln!(
+        "furniture room T: {:?}; rows above 1.01: {high}, max {max:.4}",
+        prep.stats
+    );
+    // The pilots asked for more where the kernel meets partial occluders.
+    assert!(prep.stats.pairs_refined > 0, "{:?}", prep.stats);
+    // The walls face in: each vertical wall sees the room; a wall facing
+    // out would see only backs, a row of 0.
     let walls: Vec<f64> = (0..rows.len())
         .filter(|&i| {
             room.surfaces[prep.patches.patches[i].surface.0 as usize]
@@ -260,6 +276,14 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     assert!(floor.iter().all(|&i| report.bounces[1][i][0] > 0.0));
     let check = crosscheck_prepared(&room, &cfg, prep, false);
     assert!(check.report.pass, "{:#?}", check.report.bounces);
+    // Every bounce 0..=5 tested, and none failed.
+    let outcomes: Vec<_> = check.report.bounces.iter().map(|b| b.outcome).collect();
+    assert_eq!(
+        outcomes,
+        vec![Outcome::Pass; 6],
+        "{:#?}",
+        check.report.bounces
+    );
     // The command line renders it (the tracer needs no operator).
     let dir = temp_dir();
     ok(
