@@ -247,7 +247,7 @@ pub struct Common {
     /// side, or back to back with glass) with a warning, instead of refusing it (exit 2).
     #[arg(long)]
     pub allow_coincident: bool,
-    /// Shadow segments per partly visible pair of patches [default: 64; for crosscheck 256,
+    /// Shadow segments per partly visible pair of patches [default: 64; for crosscheck 4096,
     /// the pilot of adaptive segments (--visibility-noise), whose operator must be more
     /// accurate than the tracer it checks].
     #[arg(long)]

@@ -60,11 +60,14 @@ impl Default for CrossCheckConfig {
     fn default() -> Self {
         let mut operator = OperatorConfig::default();
         // The operator must be more accurate than the tracer it checks:
-        // a pilot of 256 segments per partly visible pair, then as many as
-        // keep each row's sampling noise below check_row_noise (adaptive
-        // segments, docs/equations.md), at most 65 536.
+        // 4096 segments per partly visible pair (65 536 with an emitter),
+        // then as many as keep each row's sampling noise below
+        // check_row_noise (adaptive segments, docs/equations.md), at most
+        // 65 536. A pilot of 256 made the Cornell box's bounce 1 fail 1 of
+        // 10 seeds (KS p 0.004 of its p-values): the emitter pairs' bound
+        // var V̄ ≤ τ² is looser than 65 536 fixed segments.
         let samples = 32000;
-        operator.visibility.rays = 256;
+        operator.visibility.rays = 4096;
         operator.visibility.row_noise = check_row_noise(samples);
         CrossCheckConfig {
             mode: Mode::Discrete,

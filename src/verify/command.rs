@@ -184,7 +184,7 @@ pub struct CheckFlags<'a> {
     pub patch_size: Option<f64>,
     /// `--seed`.
     pub seed: u64,
-    /// `--visibility-rays` (default 256, the pilot of adaptive segments
+    /// `--visibility-rays` (default 4096, the pilot of adaptive segments
     /// at the row noise `calibrate::check_row_noise(samples)`: the operator
     /// must be more accurate than the tracer it checks).
     pub visibility_rays: Option<usize>,
