@@ -253,9 +253,10 @@ pub struct Common {
     #[arg(long)]
     pub visibility_rays: Option<usize>,
     /// Partly visible pairs with at most this many candidate occluder surfaces get exact
-    /// visibility: no rays, no noise, the same T for every seed [default: 16 up to 500
-    /// patches, every pair of the built-in scenes; 0 = sample every pair with
-    /// --visibility-rays; at most 64; given, it holds at any patch count].
+    /// visibility: no rays, no noise, the same T for every seed [default: 0 = sample every
+    /// pair with --visibility-rays (exact visibility's tolerance is relative to the
+    /// unoccluded factor, too loose for mostly hidden pairs; src/operator/visibility.rs);
+    /// at most 64; given, it holds at any patch count].
     #[arg(long)]
     pub exact_occluders: Option<usize>,
     /// Adaptive shadow segments (operator, crosscheck, calibrate): the standard deviation
