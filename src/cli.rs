@@ -201,6 +201,13 @@ pub struct CheckArgs {
     /// Family-wise false-alarm rate of the verdict.
     #[arg(long, default_value_t = 0.01)]
     alpha: f64,
+    /// The backend of K checked: dense, or hierarchical (its own discrete chain,
+    /// docs/hierarchical.md (H4)–(H7); --mode discrete, BSDF sampling only).
+    #[arg(long, default_value = "dense", value_parser = ["dense", "hierarchical"])]
+    operator: String,
+    /// Link error tolerance ε of --operator hierarchical [default: 2e-4].
+    #[arg(long)]
+    eps: Option<f64>,
 }
 
 /// `neumann calibrate`.
@@ -726,7 +733,7 @@ fn crosscheck_config(
     common: &Common,
     check: &CheckArgs,
 ) -> Result<neumann::verify::calibrate::CrossCheckConfig> {
-    neumann::verify::command::crosscheck_config(
+    let cfg = neumann::verify::command::crosscheck_config(
         &neumann::verify::command::CheckFlags {
             mode: &check.mode,
             samples: check.samples,
@@ -739,7 +746,8 @@ fn crosscheck_config(
             exact_occluders: common.exact_occluders,
         },
         |note| eprintln!("note: {note}"),
-    )
+    )?;
+    neumann::verify::command::with_operator(cfg, &check.operator, check.eps)
 }
 
 fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {

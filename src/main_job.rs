@@ -70,6 +70,7 @@ impl MainCrossCheckConfig {
             tracer: self.trace,
             verdict: self.verdict,
             seed: self.trace.seed,
+            hierarchical: None,
         }
     }
 }
@@ -298,7 +299,7 @@ pub fn run_main_job(cfg: &MainJobConfig, progress: bool) -> Result<MainJobReport
         progress,
     )?;
     let cc_cells = cc_prep.op.cells().map(|c| c.len());
-    let cc_run = crosscheck_prepared(&scene, &cc_cfg, cc_prep, progress);
+    let cc_run = crosscheck_prepared(&scene, &cc_cfg, cc_prep, progress)?;
     let crosscheck = cc_run.report;
     let t_cc = t_cc.elapsed().as_secs_f64();
     let directional = prep.op.cells().map(|c| DirectionalSummary {

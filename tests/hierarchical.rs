@@ -6,13 +6,19 @@
 //! command line records the backend.
 
 use crate::common::{neumann_in, read_json, temp_dir};
-use neumann::operator::hierarchical::HierarchicalConfig;
+use neumann::operator::hierarchical::{HierarchicalConfig, DEFAULT_EPS};
 use neumann::patches::Discretisation;
 use neumann::radiance::Rgb;
 use neumann::run::{prepare, prepare_hierarchical, Prepared};
 use neumann::scene::builtin;
 use neumann::solve::{bounce_terms, solve, SolveConfig, Solver};
 use neumann::stats::norms::rel_area_diff;
+use neumann::trace::hierarchical::HierarchicalChain;
+use neumann::trace::probe::probe_patches;
+use neumann::trace::{Mode, TraceConfig, Tracer};
+use neumann::verify::calibrate::{crosscheck_prepared, CrossCheckConfig};
+use neumann::verify::command::with_operator;
+use neumann::verify::{cross_check, Outcome};
 use std::sync::OnceLock;
 
 /// Cornell at about 500 patches, dense: assembled once for the module.
@@ -209,4 +215,276 @@ fn solve_records_the_operator_and_refuses_eps_without_it() {
     )
     .expect_code(2)
     .expect_stderr(&["--eps"]);
+}
+
+// The hierarchical discrete chain (docs/hierarchical.md (H4)–(H7),
+// src/trace/hierarchical.rs): its cover, its expectation against the
+// hierarchical K, and its refusals.
+
+/// Cornell at 200 patches (the cross-check's default), hierarchical at ε.
+fn hierarchical_200(eps: f64) -> Prepared {
+    prepare_hierarchical(
+        &builtin::cornell(),
+        Discretisation::Count(200),
+        &check_config(Some(eps)).operator,
+        &HierarchicalConfig { eps },
+        Solver::Neumann,
+        false,
+    )
+    .expect("hierarchical cornell")
+}
+
+/// The cross-check's configuration (its operator settings: 4096 visibility
+/// rays, exact occluders) at 200 patches, hierarchical at ε when given.
+fn check_config(eps: Option<f64>) -> CrossCheckConfig {
+    let cfg = CrossCheckConfig {
+        samples: 8000,
+        ..Default::default()
+    };
+    match eps {
+        Some(e) => with_operator(cfg, "hierarchical", Some(e)).expect("hierarchical config"),
+        None => cfg,
+    }
+}
+
+#[test]
+fn the_links_cover_every_transporting_pair_of_leaves_exactly_once() {
+    // (H4): no pair of leaves is covered twice, and a pair is uncovered
+    // only where the dense T (same patches, same quadrature) is 0 both
+    // ways; at ε = 1e-2 most links are between coarse elements, so the
+    // cover is not trivially the leaf pairs.
+    let d = prepare(
+        &builtin::cornell(),
+        Discretisation::Count(200),
+        &check_config(None).operator,
+        Solver::Neumann,
+        false,
+    )
+    .expect("dense");
+    for eps in [DEFAULT_EPS, 1e-2] {
+        let p = hierarchical_200(eps);
+        let h = p.op.hierarchical().expect("hierarchical");
+        let index = h.link_index();
+        let n = h.len();
+        let (mut covered, mut transporting) = (0, 0);
+        for i in 0..n {
+            for l in 0..n {
+                let c = h.covering_count(&index, i, l);
+                assert!(c <= 1, "ε {eps}: leaves ({i}, {l}) covered {c} times");
+                covered += c;
+                let t = d.op.form_factor(i, l).max(d.op.form_factor(l, i));
+                if t > 0.0 {
+                    transporting += 1;
+                    assert_eq!(
+                        c, 1,
+                        "ε {eps}: ({i}, {l}) transports {t} but no link covers it"
+                    );
+                }
+                assert_eq!(
+                    c == 1,
+                    h.covering_link(&index, i, l).is_some(),
+                    "ε {eps}: ({i}, {l})"
+                );
+            }
+        }
+        assert!(transporting > n * n / 2, "{transporting} of {}", n * n);
+        assert!(covered >= transporting);
+        if eps == 1e-2 {
+            assert!(h.stats.leaf_links < h.stats.links / 2, "{:?}", h.stats);
+        }
+    }
+}
+
+#[test]
+fn a_uniform_point_of_an_element_falls_in_a_leaf_by_area() {
+    // leaf_by_area is monotone in u: leaf j's set of u is one interval of
+    // length A_j/A_e (to rounding), so K evenly spaced u hit it
+    // K·A_j/A_e ± 1 times.
+    let p = hierarchical_200(1e-2);
+    let h = p.op.hierarchical().expect("hierarchical");
+    let root = h.ancestors(0).last().expect("root");
+    let k = 200_000;
+    let mut count = vec![0usize; h.len()];
+    for s in 0..k {
+        count[h.leaf_by_area(root, (s as f64 + 0.5) / k as f64)] += 1;
+    }
+    let area = p.op.areas();
+    let total: f64 = (0..h.len())
+        .filter(|&j| h.ancestors(j).last() == Some(root))
+        .map(|j| area[j])
+        .sum();
+    assert!((total - h.element_area(root)).abs() <= 1e-9 * total);
+    for j in 0..h.len() {
+        let want = if h.ancestors(j).last() == Some(root) {
+            area[j] / total
+        } else {
+            0.0
+        };
+        let got = count[j] as f64 / k as f64;
+        assert!(
+            (got - want).abs() <= 1.0 / k as f64 + 1e-12,
+            "leaf {j}: {got} vs {want}"
+        );
+    }
+}
+
+/// Bounce terms k = 0..=bounces of a prepared operator.
+fn terms(p: &Prepared, bounces: usize) -> Vec<Vec<Rgb>> {
+    bounce_terms(&p.op, &p.le, bounces)
+}
+
+#[test]
+fn the_hierarchical_chain_checks_the_hierarchical_k_not_the_dense_one() {
+    // At ε = 1e-2 the hierarchical K differs from the dense one by a few
+    // per cent per bounce (measured below). Each chain must pass against
+    // its own K and fail against the other: the check sees which matrix
+    // it checks.
+    //
+    // Tolerances: a pass is the verdict's own, α = 0.01 family-wise,
+    // calibrated (README "calibration": 40 seeds of this check); the seeds
+    // are fixed, so this is one draw, not a flaky one. The fails: at 8000
+    // paths per patch and 200 patches the difference between the two K's
+    // (area-weighted 2–6% from bounce 1 on) is many standard errors (the
+    // bounce-1 χ² is tens of times its dof), far beyond α.
+    let eps = 1e-2;
+    let cfg = check_config(Some(eps));
+    let scene = builtin::cornell();
+    let hp = hierarchical_200(eps);
+    let dp = prepare(
+        &scene,
+        cfg.discretisation,
+        &cfg.operator,
+        Solver::Neumann,
+        false,
+    )
+    .expect("dense");
+    assert_eq!(hp.patches.len(), dp.patches.len());
+    let (th, td) = (terms(&hp, cfg.bounces), terms(&dp, cfg.bounces));
+    let area = dp.op.areas();
+    let differ = rel_area_diff(area, &th[1], &td[1]);
+    assert!(differ > 0.01, "bounce 1 differs by only {differ}");
+    let run = crosscheck_prepared(&scene, &cfg, hp.clone(), false).expect("hierarchical check");
+    assert_eq!(
+        run.report.outcome,
+        Outcome::Pass,
+        "{:#?}",
+        run.report.bounces
+    );
+    assert!(run.report.bounces_tested() >= 4);
+    // The hierarchical chain's paths against the dense K.
+    let against_dense = cross_check(&td, &run.mc, Mode::Discrete, &cfg.verdict, &cfg.checked());
+    assert_eq!(against_dense.outcome, Outcome::Fail);
+    assert!(against_dense.bounces[1].outcome == Outcome::Fail);
+    // The dense chain (the tracer's discrete mode, same strategy and seed)
+    // against the hierarchical K.
+    let tracer = Tracer::new(&scene, &dp.patches, cfg.trace_config());
+    let dense_mc = probe_patches(&tracer, cfg.samples, false);
+    let own = cross_check(&td, &dense_mc, Mode::Discrete, &cfg.verdict, &cfg.checked());
+    assert_eq!(own.outcome, Outcome::Pass, "{:#?}", own.bounces);
+    let wrong = cross_check(&th, &dense_mc, Mode::Discrete, &cfg.verdict, &cfg.checked());
+    assert_eq!(wrong.outcome, Outcome::Fail);
+    assert!(wrong.bounces[1].outcome == Outcome::Fail);
+}
+
+#[test]
+fn a_planted_error_of_the_link_factors_fails_the_check() {
+    // Every link factor 2% high: bounce k is (1.02)ᵏ high, at default ε,
+    // where the stored factors agree with the geometry (README). At 8000
+    // paths the bounce-1 bias of 2% is ≈ 2/0.6 ≈ 3 standard errors per
+    // patch over 200 patches (χ² ≈ dof + 200·9): far beyond α.
+    let cfg = check_config(Some(DEFAULT_EPS));
+    let scene = builtin::cornell();
+    let mut p = hierarchical_200(DEFAULT_EPS);
+    p.op.scale_transport(1.02);
+    let run = crosscheck_prepared(&scene, &cfg, p, false).expect("check");
+    assert_eq!(
+        run.report.outcome,
+        Outcome::Fail,
+        "{:#?}",
+        run.report.bounces
+    );
+}
+
+#[test]
+fn the_chain_refuses_what_it_cannot_check() {
+    let cfg = check_config(Some(DEFAULT_EPS));
+    let scene = builtin::cornell();
+    let p = hierarchical_200(DEFAULT_EPS);
+    let h = p.op.hierarchical().expect("hierarchical");
+    let tc = TraceConfig {
+        all_lights: true,
+        ..cfg.trace_config()
+    };
+    let tracer = Tracer::new(&scene, &p.patches, tc);
+    let e = HierarchicalChain::new(&tracer, h).err().expect("refused");
+    assert!(e.to_string().contains("--all-lights"), "{e}");
+    let cont = CrossCheckConfig {
+        mode: Mode::Continuous,
+        ..Default::default()
+    };
+    let e = with_operator(cont, "hierarchical", None).unwrap_err();
+    assert!(e.to_string().contains("--mode discrete"), "{e}");
+    let e = with_operator(CrossCheckConfig::default(), "dense", Some(1e-3)).unwrap_err();
+    assert!(e.to_string().contains("--operator hierarchical"), "{e}");
+    // The command line: refusals name the flag; a short run records the
+    // backend as solve does.
+    let dir = temp_dir();
+    let run = |args: &[&str]| neumann_in(dir.path(), args, &[]);
+    run(&[
+        "crosscheck",
+        "cornell",
+        "--operator",
+        "hierarchical",
+        "--mode",
+        "continuous",
+        "--quiet",
+    ])
+    .expect_code(2)
+    .expect_stderr(&["--mode"]);
+    run(&[
+        "calibrate",
+        "cornell",
+        "--eps",
+        "1e-3",
+        "--seeds",
+        "1",
+        "--quiet",
+    ])
+    .expect_code(2)
+    .expect_stderr(&["--eps", "--operator hierarchical"]);
+    run(&[
+        "crosscheck",
+        "cornell",
+        "--operator",
+        "hierarchical",
+        "--camera",
+        "--quiet",
+    ])
+    .expect_code(2)
+    .expect_stderr(&["--camera"]);
+    let json = dir.path().join("c.json");
+    let j = json.to_str().expect("utf-8 path");
+    let r = run(&[
+        "crosscheck",
+        "cornell",
+        "--operator",
+        "hierarchical",
+        "--eps",
+        "1e-3",
+        "--patches",
+        "60",
+        "--samples",
+        "400",
+        "--bounces",
+        "2",
+        "--json",
+        j,
+        "--quiet",
+    ]);
+    r.expect_no_panic();
+    assert!(matches!(r.code, Some(0 | 3)), "{}", r.stderr);
+    let v = read_json(&json);
+    assert_eq!(v["operator"], "hierarchical");
+    assert_eq!(v["hierarchical"]["eps"], 1e-3);
+    assert_eq!(v["config"]["hierarchical"]["eps"], 1e-3);
 }

@@ -258,7 +258,7 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
         .collect();
     assert_eq!(floor.len(), 2, "the floor is one quad, two triangles");
     assert!(floor.iter().all(|&i| report.bounces[1][i][0] > 0.0));
-    let check = crosscheck_prepared(&room, &cfg, prep, false);
+    let check = crosscheck_prepared(&room, &cfg, prep, false).expect("crosscheck");
     assert!(check.report.pass, "{:#?}", check.report.bounces);
     // The command line renders it (the tracer needs no operator).
     let dir = temp_dir();

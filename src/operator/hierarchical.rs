@@ -958,3 +958,128 @@ impl HierarchicalOperator {
         row
     }
 }
+
+/// The links of each receiver with their sources sorted, for the covering
+/// link of a (receiver element, landing leaf) pair by binary search (the
+/// hierarchical discrete chain, docs/hierarchical.md (H4)–(H7)).
+#[derive(Clone, Debug)]
+pub struct LinkIndex {
+    start: Vec<usize>,
+    source: Vec<u32>,
+}
+
+impl LinkIndex {
+    /// Whether (p←q) is a link.
+    pub fn has(&self, p: u32, q: u32) -> bool {
+        self.source[self.start[p as usize]..self.start[p as usize + 1]]
+            .binary_search(&q)
+            .is_ok()
+    }
+}
+
+/// Lookups of the hierarchical discrete chain (src/trace/hierarchical.rs):
+/// the elements above a leaf, the link that covers a pair of leaves, and a
+/// uniform point of an element (as the leaf it falls in).
+impl HierarchicalOperator {
+    /// The elements that contain leaf i, the leaf's own element first, then
+    /// its parent, …, up to its surface's root (the p ⊇ i of (H2)).
+    pub fn ancestors(&self, i: usize) -> impl Iterator<Item = u32> + '_ {
+        let mut e = self.leaf_of[i];
+        std::iter::from_fn(move || {
+            let out = (e != NONE).then_some(e)?;
+            e = self.elements[e as usize].parent;
+            Some(out)
+        })
+    }
+
+    /// Area of element e.
+    pub fn element_area(&self, e: u32) -> f64 {
+        self.elements[e as usize].area
+    }
+
+    /// The patch of element e when it is a leaf.
+    pub fn element_patch(&self, e: u32) -> Option<usize> {
+        let p = self.elements[e as usize].patch;
+        (p != NONE).then_some(p as usize)
+    }
+
+    /// The links received by element p: (source q, F_{p←q}).
+    pub fn links_of(&self, p: u32) -> impl Iterator<Item = (u32, f64)> + '_ {
+        let r = self.start[p as usize]..self.start[p as usize + 1];
+        r.map(|k| (self.source[k], self.factor[k] as f64))
+    }
+
+    /// m_p = Σ_{links (p←q)} F_{p←q}: the part of every row sum of T that
+    /// the links of p carry ((H2): Σ_{j ⊂ q} A_j/A_q = 1).
+    pub fn link_mass(&self, p: u32) -> f64 {
+        self.links_of(p).map(|(_, f)| f).sum()
+    }
+
+    /// The index of the links by receiver with sorted sources.
+    pub fn link_index(&self) -> LinkIndex {
+        let mut source = self.source.clone();
+        for p in 0..self.elements.len() {
+            source[self.start[p]..self.start[p + 1]].sort_unstable();
+        }
+        LinkIndex {
+            start: self.start.clone(),
+            source,
+        }
+    }
+
+    /// The element q ⊇ leaf l with a link (p←q), if there is one. The
+    /// refinement splits one side of a candidate at a time, starting from
+    /// one candidate per pair of surfaces, so the links with p ⊇ i and
+    /// q ⊇ l cover each pair of leaves (i, l) at most once (tested): when p
+    /// ⊇ i has such a q, (p, q) is the covering link of (i, l).
+    pub fn covering_source(&self, index: &LinkIndex, p: u32, l: usize) -> Option<u32> {
+        self.ancestors(l).find(|&q| index.has(p, q))
+    }
+
+    /// The covering link (p, q) of leaves (i, l): the link with p ⊇ i and
+    /// q ⊇ l, or None where none is (the pair is behind a plane, blocked,
+    /// or on one surface). The first found; [`Self::covering_count`] counts
+    /// them all.
+    pub fn covering_link(&self, index: &LinkIndex, i: usize, l: usize) -> Option<(u32, u32)> {
+        self.ancestors(i)
+            .find_map(|p| self.covering_source(index, p, l).map(|q| (p, q)))
+    }
+
+    /// How many links (p←q) have p ⊇ i and q ⊇ l (0 or 1 in a well-formed
+    /// hierarchy).
+    pub fn covering_count(&self, index: &LinkIndex, i: usize, l: usize) -> usize {
+        self.ancestors(i)
+            .map(|p| self.ancestors(l).filter(|&q| index.has(p, q)).count())
+            .sum()
+    }
+
+    /// The leaf (patch) in which a uniform point of element e falls, from
+    /// one uniform u ∈ [0, 1): down the children, child c with probability
+    /// A_c/Σ A_children (u rescaled at each level), so leaf j is chosen with
+    /// probability A_j/A_e to the rounding of the areas. A uniform point of
+    /// that leaf is then a uniform point of e.
+    pub fn leaf_by_area(&self, e: u32, u: f64) -> usize {
+        let (mut e, mut u) = (e, u);
+        loop {
+            let el = &self.elements[e as usize];
+            if el.n_children == 0 {
+                return el.patch as usize;
+            }
+            let kids = el.first_child..el.first_child + el.n_children as u32;
+            let total: f64 = kids.clone().map(|c| self.elements[c as usize].area).sum();
+            // The child whose share of [0, 1) holds u (the last one where
+            // rounding leaves u past the sum), and u rescaled within it.
+            let mut acc = 0.0;
+            let mut next = (kids.end - 1, 1.0 - f64::EPSILON);
+            for c in kids {
+                let w = self.elements[c as usize].area / total;
+                if u < acc + w {
+                    next = (c, ((u - acc) / w).clamp(0.0, 1.0 - f64::EPSILON));
+                    break;
+                }
+                acc += w;
+            }
+            (e, u) = next;
+        }
+    }
+}

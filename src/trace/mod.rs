@@ -18,6 +18,7 @@
 //! computes) and [`render`] (a pinhole camera).
 
 pub mod cells;
+pub mod hierarchical;
 pub mod lights;
 pub mod probe;
 pub mod render;

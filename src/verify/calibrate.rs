@@ -9,6 +9,7 @@
 //! they are, and a QQ plot shows where (docs/verdict.md).
 
 use super::{cross_check, CrossCheckReport, Outcome, VerdictConfig};
+use crate::operator::hierarchical::{HierarchicalConfig, HierarchicalStats};
 use crate::operator::OperatorConfig;
 use crate::patches::Discretisation;
 use crate::radiance::Rgb;
@@ -17,6 +18,7 @@ use crate::scene::Scene;
 use crate::solve::{bounce_terms_with_direct, Solver};
 use crate::stats::dist::{clopper_pearson, ks_uniform, ks_uniform_p};
 use crate::trace::cells::CellChain;
+use crate::trace::hierarchical::{check_trace_config, HierarchicalChain};
 use crate::trace::probe::{probe_patches, ProbeResult};
 use crate::trace::{Mode, TraceConfig, Tracer};
 use crate::Result;
@@ -44,6 +46,11 @@ pub struct CrossCheckConfig {
     pub verdict: VerdictConfig,
     /// Master seed of the operator's visibility and the paths.
     pub seed: u64,
+    /// The hierarchical operator's settings when the check is of it
+    /// (`--operator hierarchical --eps E`, checked by the chain of
+    /// docs/hierarchical.md (H4)–(H7)); absent: the dense operator.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hierarchical: Option<HierarchicalConfig>,
 }
 
 impl Default for CrossCheckConfig {
@@ -60,6 +67,7 @@ impl Default for CrossCheckConfig {
             tracer: TraceConfig::default(),
             verdict: VerdictConfig::default(),
             seed: 1,
+            hierarchical: None,
         }
     }
 }
@@ -108,8 +116,22 @@ pub fn run_crosscheck(
         seed: cfg.seed,
         ..cfg.operator
     };
-    let prep = prepare_for_check(scene, cfg.mode, discretisation, &op_cfg, progress)?;
-    Ok(crosscheck_prepared(scene, cfg, prep, progress))
+    let prep = match &cfg.hierarchical {
+        Some(h) => {
+            // Refused before the build: what the chain cannot check.
+            check_trace_config(&cfg.trace_config())?;
+            crate::run::prepare_hierarchical(
+                scene,
+                discretisation,
+                &op_cfg,
+                h,
+                Solver::Neumann,
+                progress,
+            )?
+        }
+        None => prepare_for_check(scene, cfg.mode, discretisation, &op_cfg, progress)?,
+    };
+    crosscheck_prepared(scene, cfg, prep, progress)
 }
 
 /// The operator a cross-check compares with: in discrete mode the
@@ -136,37 +158,48 @@ pub fn prepare_for_check(
 }
 
 /// True when `prep`'s operator is the same for every seed: every partly
-/// visible pair had exact visibility and no point light was sampled.
+/// visible pair had exact visibility and no point light was sampled (the
+/// hierarchical operator: no link's shaft was partly occluded, since its
+/// counts do not say which of those were sampled).
 pub fn seed_independent(scene: &Scene, prep: &Prepared) -> bool {
-    prep.stats.pairs_sampled == 0 && scene.point_lights.is_empty()
+    let links_sampled = prep.op.hierarchical().map_or(0, |h| h.stats.links_sampled);
+    prep.stats.pairs_sampled == 0 && links_sampled == 0 && scene.point_lights.is_empty()
 }
 
-/// [`run_crosscheck`] on an operator already built.
+/// [`run_crosscheck`] on an operator already built, each backend with its
+/// own chain: the dense chain (the tracer's discrete mode), the chain over
+/// cells (docs/directional.md (D10)) or the hierarchical chain
+/// (docs/hierarchical.md (H4)–(H7), which refuses the continuous mode and
+/// light sampling).
 pub fn crosscheck_prepared(
     scene: &Scene,
     cfg: &CrossCheckConfig,
     prep: Prepared,
     progress: bool,
-) -> CrossCheckRun {
+) -> Result<CrossCheckRun> {
     let terms = bounce_terms_with_direct(&prep.op, &prep.le, &prep.direct, cfg.bounces);
     let tracer = Tracer::new(scene, &prep.patches, cfg.trace_config());
-    let (terms, mc) = match prep.op.cells() {
-        None => (terms, probe_patches(&tracer, cfg.samples, progress)),
+    let (terms, mc) = match (prep.op.cells(), prep.op.hierarchical()) {
         // The directional operator: per-patch values (D8) and the chain
         // over its cells (D10).
-        Some(c) => {
+        (Some(c), _) => {
             let chain = CellChain::new(&tracer, c, &prep.le);
             let mc = chain.probe(cfg.samples, progress);
             (terms.iter().map(|t| prep.per_patch(t)).collect(), mc)
         }
+        (None, Some(h)) => {
+            let mc = HierarchicalChain::new(&tracer, h)?.probe(cfg.samples, progress);
+            (terms, mc)
+        }
+        (None, None) => (terms, probe_patches(&tracer, cfg.samples, progress)),
     };
     let report = cross_check(&terms, &mc, cfg.mode, &cfg.verdict, &cfg.checked());
-    CrossCheckRun {
+    Ok(CrossCheckRun {
         prep,
         terms,
         mc,
         report,
-    }
+    })
 }
 
 /// The seed of calibration run j: SplitMix64 of (base, j), never one of the
@@ -242,6 +275,12 @@ pub struct CalibrationReport {
     pub config: CrossCheckConfig,
     /// Wall time, seconds.
     pub seconds: f64,
+    /// The backend of K checked: "dense", "cells" or "hierarchical".
+    pub operator: &'static str,
+    /// The hierarchical operator's ε and counts (the last seed's build;
+    /// absent for the other backends).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hierarchical: Option<HierarchicalStats>,
 }
 
 /// Runs `seeds` independent cross-checks with seeds derived from `cfg.seed`.
@@ -255,6 +294,7 @@ pub fn calibrate(
     let bar = crate::progress::progress_bar(progress, seeds as u64, "calibration");
     let mut reports = Vec::with_capacity(seeds);
     let mut n_patches = 0;
+    let mut backend = ("dense", None);
     // An exact operator is the same for every seed: built once.
     let mut shared: Option<Prepared> = None;
     for j in 0..seeds {
@@ -263,24 +303,30 @@ pub fn calibrate(
             ..cfg.clone()
         };
         let run = match &shared {
-            Some(prep) => crosscheck_prepared(scene, &run_cfg, prep.clone(), false),
+            Some(prep) => crosscheck_prepared(scene, &run_cfg, prep.clone(), false)?,
             None => run_crosscheck(scene, &run_cfg, cfg.discretisation, false)?,
         };
         if shared.is_none() && seed_independent(scene, &run.prep) {
             shared = Some(run.prep.clone());
         }
         n_patches = run.prep.patches.len();
+        backend = (
+            run.prep.op.backend(),
+            run.prep.op.hierarchical().map(|h| h.stats),
+        );
         reports.push((run_cfg.seed, run.report));
         bar.inc(1);
     }
     bar.finish_and_clear();
-    Ok(summarise(
+    let mut r = summarise(
         scene,
         cfg,
         n_patches,
         &reports,
         start.elapsed().as_secs_f64(),
-    ))
+    );
+    (r.operator, r.hierarchical) = backend;
+    Ok(r)
 }
 
 fn summarise(
@@ -346,6 +392,8 @@ fn summarise(
             .collect(),
         config: cfg.clone(),
         seconds,
+        operator: "dense",
+        hierarchical: None,
     }
 }
 

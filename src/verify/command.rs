@@ -7,6 +7,7 @@
 use super::calibrate::{run_crosscheck, CrossCheckConfig, MAX_BOUNCES};
 use super::{overall, BounceCheck, CrossCheckReport, Outcome};
 use crate::error::Error;
+use crate::operator::hierarchical::{HierarchicalConfig, HierarchicalStats, DEFAULT_EPS};
 use crate::patches::Discretisation;
 use crate::scene::{Camera, Scene};
 use crate::trace::render::{render_paired, ImageCheck};
@@ -47,6 +48,12 @@ impl CrossCheckRequest {
             ));
         }
         if let Some(c) = self.camera {
+            if self.config.hierarchical.is_some() {
+                return Err(Error::config(
+                    "--camera",
+                    "the pixel-by-pixel check follows the dense chain, not the hierarchical one; drop --camera with --operator hierarchical",
+                ));
+            }
             if self.config.mode != Mode::Discrete {
                 return Err(Error::config(
                     "--camera",
@@ -74,6 +81,10 @@ pub struct LevelRun {
     /// Bounces in the report before trailing unreached ones were dropped
     /// (equal to `report.bounces.len()` when none were).
     pub bounces_before_trim: usize,
+    /// The backend of K checked: "dense", "cells" or "hierarchical".
+    pub operator: &'static str,
+    /// The hierarchical operator's ε and counts (its backend only).
+    pub hierarchical: Option<HierarchicalStats>,
     /// The verdict at this level.
     pub report: CrossCheckReport,
 }
@@ -149,11 +160,17 @@ impl CrossCheckCommandReport {
 
     /// The command's JSON (CONTRACT.md "Commands"), without its run
     /// record: level 0's report with the overall outcome, `levels`,
-    /// `config`, and `camera` when the camera check ran.
+    /// `config`, `operator` (the backend of K, as `solve` records it),
+    /// `hierarchical` (level 0's counts, that backend only) and `camera`
+    /// when the camera check ran.
     pub fn to_json(&self, config: &CrossCheckConfig) -> serde_json::Result<serde_json::Value> {
         let mut v = serde_json::to_value(self.report())?;
         v["levels"] = serde_json::to_value(self.level_summaries())?;
         v["config"] = serde_json::to_value(config)?;
+        v["operator"] = serde_json::to_value(self.levels[0].operator)?;
+        if let Some(h) = &self.levels[0].hierarchical {
+            v["hierarchical"] = serde_json::to_value(h)?;
+        }
         if let Some(c) = &self.camera {
             v["camera"] = serde_json::to_value(&c.checks)?;
         }
@@ -238,7 +255,44 @@ pub fn crosscheck_config(
         tracer: crate::trace::TraceConfig::default(),
         verdict,
         seed: flags.seed,
+        hierarchical: None,
     })
+}
+
+/// `--operator dense|hierarchical` and `--eps E` of crosscheck and
+/// calibrate on a configuration from [`crosscheck_config`]: the hierarchical
+/// operator is checked by its own discrete chain (docs/hierarchical.md
+/// (H4)–(H8)); the continuous mode is refused, and so is `--eps` without
+/// `--operator hierarchical`.
+pub fn with_operator(
+    mut cfg: CrossCheckConfig,
+    operator: &str,
+    eps: Option<f64>,
+) -> Result<CrossCheckConfig> {
+    match (operator, eps) {
+        ("dense", None) => Ok(cfg),
+        ("dense", Some(_)) => Err(Error::config(
+            "--eps",
+            "applies to the hierarchical operator only; add --operator hierarchical",
+        )),
+        ("hierarchical", eps) => {
+            if cfg.mode != Mode::Discrete {
+                return Err(Error::config(
+                    "--mode",
+                    "--operator hierarchical is checked by its discrete chain only: the continuous tracer's bounce 1 differs from the hierarchical K by the link approximation itself (not a bug), so a continuous check of it would fail by design; use --mode discrete",
+                ));
+            }
+            cfg.hierarchical = Some(HierarchicalConfig {
+                eps: eps.unwrap_or(DEFAULT_EPS),
+            });
+            crate::trace::hierarchical::check_trace_config(&cfg.trace_config())?;
+            Ok(cfg)
+        }
+        (other, _) => Err(Error::config(
+            "--operator",
+            format!("unknown operator `{other}`; choose dense or hierarchical"),
+        )),
+    }
 }
 
 /// `cam` rescaled so that its shorter side has `resolution` pixels.
@@ -298,6 +352,8 @@ pub fn crosscheck_command(
             patches: run.prep.patches.len(),
             mc_seconds: run.mc.seconds,
             bounces_before_trim,
+            operator: run.prep.op.backend(),
+            hierarchical: run.prep.op.hierarchical().map(|h| h.stats),
             report,
         };
         on_level(&l, if level == 0 { camera.as_ref() } else { None });
