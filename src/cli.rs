@@ -202,7 +202,7 @@ pub struct CheckArgs {
     #[arg(long, default_value_t = 0.01)]
     alpha: f64,
     /// The backend of K checked: dense, or hierarchical (its own discrete chain,
-    /// docs/hierarchical.md (H4)–(H7); --mode discrete, BSDF sampling only).
+    /// docs/hierarchical.md (H4)–(H8); --mode discrete only).
     #[arg(long, default_value = "dense", value_parser = ["dense", "hierarchical"])]
     operator: String,
     /// Link error tolerance ε of --operator hierarchical [default: 2e-4].

@@ -961,7 +961,7 @@ impl HierarchicalOperator {
 
 /// The links of each receiver with their sources sorted, for the covering
 /// link of a (receiver element, landing leaf) pair by binary search (the
-/// hierarchical discrete chain, docs/hierarchical.md (H4)–(H7)).
+/// hierarchical discrete chain, docs/hierarchical.md (H4)–(H8)).
 #[derive(Clone, Debug)]
 pub struct LinkIndex {
     start: Vec<usize>,

@@ -1,5 +1,5 @@
 //! The hierarchical discrete chain (docs/hierarchical.md "The hierarchical
-//! discrete chain", (H4)–(H7)): a walk on leaves whose bounce-k expectation
+//! discrete chain", (H4)–(H8)): a walk on leaves whose bounce-k expectation
 //! is exactly (Kᵏ Le)ᵢ for the hierarchical operator's K — links at several
 //! levels, not the dense Fᵢⱼ — so `crosscheck --operator hierarchical
 //! --mode discrete` tests the matrix that was built.

@@ -48,7 +48,7 @@ pub struct CrossCheckConfig {
     pub seed: u64,
     /// The hierarchical operator's settings when the check is of it
     /// (`--operator hierarchical --eps E`, checked by the chain of
-    /// docs/hierarchical.md (H4)–(H7)); absent: the dense operator.
+    /// docs/hierarchical.md (H4)–(H8)); absent: the dense operator.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hierarchical: Option<HierarchicalConfig>,
 }
@@ -169,8 +169,8 @@ pub fn seed_independent(scene: &Scene, prep: &Prepared) -> bool {
 /// [`run_crosscheck`] on an operator already built, each backend with its
 /// own chain: the dense chain (the tracer's discrete mode), the chain over
 /// cells (docs/directional.md (D10)) or the hierarchical chain
-/// (docs/hierarchical.md (H4)–(H7), which refuses the continuous mode and
-/// light sampling).
+/// (docs/hierarchical.md (H4)–(H8), which refuses the continuous mode,
+/// point lights and `all_lights`).
 pub fn crosscheck_prepared(
     scene: &Scene,
     cfg: &CrossCheckConfig,
