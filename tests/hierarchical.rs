@@ -272,8 +272,8 @@ fn the_links_cover_every_transporting_pair_of_leaves_exactly_once() {
         let n = h.len();
         let (mut covered, mut transporting) = (0, 0);
         let (mut missed, mut total) = (0.0, 0.0);
-        let area = d.op.areas();
-        for i in 0..n {
+        assert_eq!(d.op.areas().len(), n);
+        for (i, &ai) in d.op.areas().iter().enumerate() {
             for l in 0..n {
                 let c = h.covering_count(&index, i, l);
                 assert!(c <= 1, "ε {eps}: leaves ({i}, {l}) covered {c} times");
@@ -281,9 +281,9 @@ fn the_links_cover_every_transporting_pair_of_leaves_exactly_once() {
                 let t = d.op.form_factor(i, l).max(d.op.form_factor(l, i));
                 if t > 0.0 {
                     transporting += 1;
-                    total += area[i] * d.op.form_factor(i, l);
+                    total += ai * d.op.form_factor(i, l);
                     if c == 0 {
-                        missed += area[i] * d.op.form_factor(i, l);
+                        missed += ai * d.op.form_factor(i, l);
                     }
                     if eps == DEFAULT_EPS {
                         assert_eq!(c, 1, "({i}, {l}) transports {t} but no link covers it");
