@@ -201,6 +201,13 @@ pub struct CheckArgs {
     /// Family-wise false-alarm rate of the verdict.
     #[arg(long, default_value_t = 0.01)]
     alpha: f64,
+    /// The backend of K checked: dense, or hierarchical (its own discrete chain,
+    /// docs/hierarchical.md (H4)–(H8); --mode discrete only).
+    #[arg(long, default_value = "dense", value_parser = ["dense", "hierarchical"])]
+    operator: String,
+    /// Link error tolerance ε of --operator hierarchical [default: 2e-4].
+    #[arg(long)]
+    eps: Option<f64>,
 }
 
 /// `neumann calibrate`.
@@ -765,7 +772,7 @@ fn crosscheck_config(
         |note| eprintln!("note: {note}"),
     )?;
     common.adaptive_visibility(&mut cfg.operator)?;
-    Ok(cfg)
+    neumann::verify::command::with_operator(cfg, &check.operator, check.eps)
 }
 
 fn cmd_crosscheck(a: CrosscheckArgs) -> Result<i32> {
