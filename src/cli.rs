@@ -359,6 +359,20 @@ pub struct SolveArgs {
     /// pair of leaves, the dense T) [default: 2e-4].
     #[arg(long)]
     eps: Option<f64>,
+    /// Adaptive refinement: solve, split the patches whose error estimate eᵢ
+    /// (docs/equations.md (A3)) exceeds TOL, solve again (dense operator,
+    /// diffuse scenes; 0 = split the worst until --adapt-max-patches).
+    #[arg(long, value_name = "TOL")]
+    adapt: Option<f64>,
+    /// Patch budget of --adapt [default: 4× the initial mesh].
+    #[arg(long, value_name = "N")]
+    adapt_max_patches: Option<usize>,
+    /// Refinement steps of --adapt (each one more solve) [default: 3].
+    #[arg(long, value_name = "R")]
+    adapt_rounds: Option<usize>,
+    /// Most splits of a patch below the initial mesh [default: 4].
+    #[arg(long, value_name = "D")]
+    adapt_max_depth: Option<u8>,
 }
 
 /// `neumann operator`.
@@ -443,6 +457,31 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
         }
         _ => None,
     };
+    let adapt = match a.adapt {
+        Some(tol) => {
+            let d = neumann::adaptive::AdaptConfig::default();
+            Some(neumann::adaptive::AdaptConfig {
+                tol,
+                max_patches: a.adapt_max_patches,
+                rounds: a.adapt_rounds.unwrap_or(d.rounds),
+                max_depth: a.adapt_max_depth.unwrap_or(d.max_depth),
+            })
+        }
+        None => {
+            let given = [
+                ("--adapt-max-patches", a.adapt_max_patches.is_some()),
+                ("--adapt-rounds", a.adapt_rounds.is_some()),
+                ("--adapt-max-depth", a.adapt_max_depth.is_some()),
+            ];
+            if let Some((flag, _)) = given.iter().find(|g| g.1) {
+                return Err(Error::config(
+                    *flag,
+                    "applies to adaptive refinement only; add --adapt TOL",
+                ));
+            }
+            None
+        }
+    };
     let request = SolveRequest {
         patches: a.common.patches,
         patch_size: a.common.patch_size,
@@ -458,6 +497,7 @@ fn cmd_solve(a: SolveArgs) -> Result<i32> {
             ..Default::default()
         },
         hierarchical,
+        adapt,
     };
     let SolveRun {
         prep,

@@ -112,8 +112,14 @@ impl SurfaceGrid {
 pub struct PatchSet {
     /// The patches, surface by surface.
     pub patches: Vec<Patch>,
-    /// One grid per surface, indexed by [`SurfaceId`].
+    /// One grid per surface, indexed by [`SurfaceId`]. With a
+    /// [`refinement`](Self::refinement) these are the base grids that the
+    /// adaptive leaves refine (their `first` counts base cells, not patches).
     pub grids: Vec<SurfaceGrid>,
+    /// `None`: the uniform mesh of `grids`. `Some`: an adaptive mesh, each
+    /// patch a cell of the nested family of uniform meshes that refine
+    /// `grids` by midpoint splits ([`Refinement`], src/adaptive.rs).
+    pub refinement: Option<Box<Refinement>>,
 }
 
 /// Grids for every surface, without making the patches: the patch count is
@@ -239,29 +245,7 @@ pub fn build_patches(scene: &Scene, grids: &[SurfaceGrid]) -> PatchSet {
             .try_normal()
             .expect("validated scene has no degenerate shapes");
         let mut push = |corners: &[DVec3]| {
-            let mut c = [DVec3::ZERO; 4];
-            c[..corners.len()].copy_from_slice(corners);
-            let (area, centroid) = if corners.len() == 4 {
-                (
-                    (c[1] - c[0]).cross(c[3] - c[0]).length(),
-                    (c[0] + c[1] + c[2] + c[3]) / 4.0,
-                )
-            } else {
-                (
-                    0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length(),
-                    (c[0] + c[1] + c[2]) / 3.0,
-                )
-            };
-            patches.push(Patch {
-                surface: sid,
-                corners: c,
-                n_corners: corners.len() as u8,
-                area,
-                centroid,
-                normal,
-                albedo: mat.albedo,
-                emission: mat.emission,
-            });
+            patches.push(make_patch(sid, corners, normal, mat.albedo, mat.emission))
         };
         match (*grid, surf.shape) {
             (SurfaceGrid::Quad { nu, nv, .. }, Shape::Quad { origin, u, v }) => {
@@ -282,6 +266,41 @@ pub fn build_patches(scene: &Scene, grids: &[SurfaceGrid]) -> PatchSet {
     PatchSet {
         patches,
         grids: grids.to_vec(),
+        refinement: None,
+    }
+}
+
+/// One patch from its corners (4: a parallelogram, 3: a triangle) on
+/// surface `sid`: area, centroid and the surface's normal and material.
+fn make_patch(
+    sid: SurfaceId,
+    corners: &[DVec3],
+    normal: DVec3,
+    albedo: Rgb,
+    emission: Rgb,
+) -> Patch {
+    let mut c = [DVec3::ZERO; 4];
+    c[..corners.len()].copy_from_slice(corners);
+    let (area, centroid) = if corners.len() == 4 {
+        (
+            (c[1] - c[0]).cross(c[3] - c[0]).length(),
+            (c[0] + c[1] + c[2] + c[3]) / 4.0,
+        )
+    } else {
+        (
+            0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length(),
+            (c[0] + c[1] + c[2]) / 3.0,
+        )
+    };
+    Patch {
+        surface: sid,
+        corners: c,
+        n_corners: corners.len() as u8,
+        area,
+        centroid,
+        normal,
+        albedo,
+        emission,
     }
 }
 
@@ -313,43 +332,283 @@ impl PatchSet {
     /// The patch of `surface` under its parameters (s, t): for a quad,
     /// s·u + t·v with s, t ∈ [0,1]; for a triangle a + s(b−a) + t(c−a).
     pub fn locate(&self, surface: SurfaceId, s: f64, t: f64) -> PatchId {
+        if let Some(r) = &self.refinement {
+            return r.locate(&self.grids, surface, s, t);
+        }
         match self.grids[surface.0 as usize] {
             SurfaceGrid::Quad { first, nu, nv } => {
-                let iu = ((s * nu as f64) as i64).clamp(0, nu as i64 - 1) as u32;
-                let iv = ((t * nv as f64) as i64).clamp(0, nv as i64 - 1) as u32;
+                let (iu, iv) = quad_cell(nu, nv, s, t);
                 PatchId(first + iu + nu * iv)
             }
-            SurfaceGrid::Triangle { first, level } => {
-                let (mut s, mut t) = (s, t);
-                let mut index = 0u32;
-                for _ in 0..level {
-                    let digit = if s >= 0.5 {
-                        (s, t) = (2.0 * s - 1.0, 2.0 * t);
-                        1
-                    } else if t >= 0.5 {
-                        (s, t) = (2.0 * s, 2.0 * t - 1.0);
-                        2
-                    } else if s + t <= 0.5 {
-                        (s, t) = (2.0 * s, 2.0 * t);
-                        0
-                    } else {
-                        (s, t) = (1.0 - 2.0 * s, 1.0 - 2.0 * t);
-                        3
-                    };
-                    index = index * 4 + digit;
-                }
-                PatchId(first + index)
-            }
+            SurfaceGrid::Triangle { first, level } => PatchId(first + triangle_index(s, t, level)),
         }
     }
 
     /// Patches of one surface, as a range of ids.
     pub fn of_surface(&self, surface: SurfaceId) -> std::ops::Range<usize> {
+        if let Some(r) = &self.refinement {
+            let (a, b) = r.ranges[surface.0 as usize];
+            return a as usize..b as usize;
+        }
         let g = self.grids[surface.0 as usize];
         let first = match g {
             SurfaceGrid::Quad { first, .. } | SurfaceGrid::Triangle { first, .. } => first as usize,
         };
         first..first + g.count()
+    }
+}
+
+/// The cell (iu, iv) of an nu × nv grid under parameters (s, t) ∈ [0,1]².
+fn quad_cell(nu: u32, nv: u32, s: f64, t: f64) -> (u32, u32) {
+    let iu = ((s * nu as f64) as i64).clamp(0, nu as i64 - 1) as u32;
+    let iv = ((t * nv as f64) as i64).clamp(0, nv as i64 - 1) as u32;
+    (iu, iv)
+}
+
+/// The sub-triangle under (s, t) after `level` midpoint splits: its base-4
+/// child digits of [`split_triangle`], most significant first.
+fn triangle_index(s: f64, t: f64, level: u32) -> u32 {
+    let (mut s, mut t) = (s, t);
+    let mut index = 0u32;
+    for _ in 0..level {
+        let digit = if s >= 0.5 {
+            (s, t) = (2.0 * s - 1.0, 2.0 * t);
+            1
+        } else if t >= 0.5 {
+            (s, t) = (2.0 * s, 2.0 * t - 1.0);
+            2
+        } else if s + t <= 0.5 {
+            (s, t) = (2.0 * s, 2.0 * t);
+            0
+        } else {
+            (s, t) = (1.0 - 2.0 * s, 1.0 - 2.0 * t);
+            3
+        };
+        index = index * 4 + digit;
+    }
+    index
+}
+
+/// Where a patch lies in the nested family of uniform meshes that refine a
+/// plan's grids by midpoint splits: `depth` splits below the base grid of
+/// `surface`. A quad surface with base grid nu × nv is, at depth d, the
+/// uniform grid (nu·2ᵈ) × (nv·2ᵈ), and the cell is (a, b) = (iu, iv) in it;
+/// a triangle surface split `level` times is, at depth d, split level + d
+/// times, and `a` is the sub-triangle's index there (base-4 child digits,
+/// [`split_triangle`]'s order), `b` = 0. So a cell's geometry is exactly the
+/// uniform finer mesh's patch (the same arithmetic, bit for bit), and an
+/// adaptive mesh is a sub-tree of a uniform finer mesh.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct CellAddress {
+    /// The surface.
+    pub surface: u32,
+    /// Splits below the base grid.
+    pub depth: u8,
+    /// Quad: iu at this depth; triangle: the sub-triangle index.
+    pub a: u32,
+    /// Quad: iv at this depth; triangle: 0.
+    pub b: u32,
+}
+
+/// The most splits below a base grid: a quad grid's nu·2ᵈ must stay a u32
+/// index, a triangle's level + d at most 15 (4¹⁵ sub-triangles).
+pub const MAX_DEPTH: u8 = 12;
+
+impl CellAddress {
+    /// The four children of one midpoint split of a cell of `grid`: quads
+    /// (2a + x, 2b + y) for x, y ∈ {0, 1}; triangles the digits 0..3
+    /// appended.
+    pub fn children(self, grid: SurfaceGrid) -> [CellAddress; 4] {
+        let c = |a, b| CellAddress {
+            surface: self.surface,
+            depth: self.depth + 1,
+            a,
+            b,
+        };
+        match grid {
+            SurfaceGrid::Quad { .. } => {
+                [(0, 0), (1, 0), (0, 1), (1, 1)].map(|(x, y)| c(2 * self.a + x, 2 * self.b + y))
+            }
+            SurfaceGrid::Triangle { .. } => [0u32, 1, 2, 3].map(|k| c(self.a * 4 + k, 0)),
+        }
+    }
+
+    /// The ancestor at `depth` (≤ self.depth).
+    pub fn ancestor(self, depth: u8, grid: SurfaceGrid) -> CellAddress {
+        let k = (self.depth - depth) as u32;
+        let (a, b) = match grid {
+            SurfaceGrid::Quad { .. } => (self.a >> k, self.b >> k),
+            SurfaceGrid::Triangle { .. } => (self.a >> (2 * k), 0),
+        };
+        CellAddress {
+            surface: self.surface,
+            depth,
+            a,
+            b,
+        }
+    }
+}
+
+/// An adaptive mesh: per patch its [`CellAddress`], and the index that
+/// inverts it for [`PatchSet::locate`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Refinement {
+    /// The address of each patch.
+    pub cells: Vec<CellAddress>,
+    /// Address → patch.
+    index: std::collections::HashMap<CellAddress, u32>,
+    /// Per surface its patches, first..end.
+    ranges: Vec<(u32, u32)>,
+    /// The deepest cell.
+    max_depth: u8,
+}
+
+impl Refinement {
+    /// The leaf under (s, t): the one depth at which the cell under the
+    /// point is a patch (the leaves partition every surface, and the cell
+    /// under a point at depth d − 1 is the parent of the one at d, since
+    /// floor(2x) >> 1 = floor(x) and the triangle digits are a prefix).
+    fn locate(&self, grids: &[SurfaceGrid], surface: SurfaceId, s: f64, t: f64) -> PatchId {
+        let grid = grids[surface.0 as usize];
+        let deepest = self.cell_at(grid, surface.0, s, t, self.max_depth);
+        for d in 0..=self.max_depth {
+            if let Some(&id) = self.index.get(&deepest.ancestor(d, grid)) {
+                return PatchId(id);
+            }
+        }
+        // Unreachable for a mesh made by `build_refined` (its leaves cover
+        // every surface); the surface's first patch keeps lookups total.
+        PatchId(self.ranges[surface.0 as usize].0)
+    }
+
+    /// The cell of `grid` at `depth` under (s, t).
+    fn cell_at(&self, grid: SurfaceGrid, surface: u32, s: f64, t: f64, depth: u8) -> CellAddress {
+        let (a, b) = match grid {
+            SurfaceGrid::Quad { nu, nv, .. } => quad_cell(nu << depth, nv << depth, s, t),
+            SurfaceGrid::Triangle { level, .. } => (triangle_index(s, t, level + depth as u32), 0),
+        };
+        CellAddress {
+            surface,
+            depth,
+            a,
+            b,
+        }
+    }
+}
+
+/// Whether a cell of `grid` may be split once more (see [`MAX_DEPTH`]).
+pub fn can_split(cell: CellAddress, grid: SurfaceGrid) -> bool {
+    cell.depth < MAX_DEPTH
+        && match grid {
+            SurfaceGrid::Quad { nu, nv, .. } => {
+                ((nu.max(nv) as u64) << (cell.depth + 1)) < (1u64 << 31)
+            }
+            SurfaceGrid::Triangle { level, .. } => level + cell.depth as u32 + 1 <= 15,
+        }
+}
+
+/// The base cells of a plan (depth 0, in the uniform mesh's patch order):
+/// the adaptive mesh before any split.
+pub fn base_cells(grids: &[SurfaceGrid]) -> Vec<CellAddress> {
+    let mut out = Vec::with_capacity(planned_count(grids));
+    for (k, g) in grids.iter().enumerate() {
+        let surface = k as u32;
+        match *g {
+            SurfaceGrid::Quad { nu, nv, .. } => {
+                for iv in 0..nv {
+                    for iu in 0..nu {
+                        out.push(CellAddress {
+                            surface,
+                            depth: 0,
+                            a: iu,
+                            b: iv,
+                        });
+                    }
+                }
+            }
+            SurfaceGrid::Triangle { level, .. } => {
+                for a in 0..4u32.pow(level) {
+                    out.push(CellAddress {
+                        surface,
+                        depth: 0,
+                        a,
+                        b: 0,
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The patches of the cells `cells` (grouped by surface in ascending
+/// order, together covering each surface once: what [`base_cells`] and
+/// splits of its cells in place make) of `grids`' nested family: an
+/// adaptive [`PatchSet`].
+pub fn build_refined(scene: &Scene, grids: &[SurfaceGrid], cells: Vec<CellAddress>) -> PatchSet {
+    let mut patches = Vec::with_capacity(cells.len());
+    let mut ranges = vec![(0u32, 0u32); grids.len()];
+    let mut index = std::collections::HashMap::with_capacity(cells.len());
+    let mut max_depth = 0;
+    for (id, c) in cells.iter().enumerate() {
+        let k = c.surface as usize;
+        let sid = SurfaceId(c.surface);
+        let mat = scene.material_of(sid);
+        let surf = &scene.surfaces[k];
+        let normal = surf
+            .shape
+            .try_normal()
+            .expect("validated scene has no degenerate shapes");
+        let corners = cell_corners(surf.shape, grids[k], *c);
+        patches.push(make_patch(sid, &corners, normal, mat.albedo, mat.emission));
+        if ranges[k].1 == 0 {
+            ranges[k] = (id as u32, id as u32 + 1);
+        } else {
+            ranges[k].1 = id as u32 + 1;
+        }
+        index.insert(*c, id as u32);
+        max_depth = max_depth.max(c.depth);
+    }
+    PatchSet {
+        patches,
+        grids: grids.to_vec(),
+        refinement: Some(Box::new(Refinement {
+            cells,
+            index,
+            ranges,
+            max_depth,
+        })),
+    }
+}
+
+/// The corners of a cell: a quad's with [`build_patches`]' arithmetic on
+/// the grid (nu·2ᵈ) × (nv·2ᵈ), a triangle's by [`split_triangle`]'s
+/// midpoints along its digits, so both are the uniform finer mesh's, bit
+/// for bit.
+pub fn cell_corners(shape: Shape, grid: SurfaceGrid, c: CellAddress) -> Vec<DVec3> {
+    match (grid, shape) {
+        (SurfaceGrid::Quad { nu, nv, .. }, Shape::Quad { origin, u, v }) => {
+            let (nu, nv) = (nu << c.depth, nv << c.depth);
+            let (du, dv) = (u / nu as f64, v / nv as f64);
+            let o = origin + u * (c.a as f64 / nu as f64) + v * (c.b as f64 / nv as f64);
+            vec![o, o + du, o + du + dv, o + dv]
+        }
+        (SurfaceGrid::Triangle { level, .. }, Shape::Triangle { vertices }) => {
+            let levels = level + c.depth as u32;
+            let mut t = vertices;
+            for k in (0..levels).rev() {
+                let [a, b, cc] = t;
+                let (ab, bc, ca) = ((a + b) * 0.5, (b + cc) * 0.5, (cc + a) * 0.5);
+                t = match (c.a >> (2 * k)) & 3 {
+                    0 => [a, ab, ca],
+                    1 => [ab, b, bc],
+                    2 => [ca, bc, cc],
+                    _ => [bc, ca, ab],
+                };
+            }
+            t.to_vec()
+        }
+        _ => unreachable!("plan_patches makes one grid per surface of the same kind"),
     }
 }
 

@@ -247,6 +247,22 @@ fn prepare_checked(
     check_memory(planned_count(&grids), solver, available_memory())?;
     let patches = build_patches(scene, &grids);
     let t_patches = t0.elapsed().as_secs_f64();
+    prepare_patches(scene, patches, t_patches, cfg, solver, progress)
+}
+
+/// [`prepare_directional`] on given patches (an adaptive mesh,
+/// src/adaptive.rs): checks memory, builds T (and the cells of a
+/// non-diffuse scene), estimates ρ(K). `t_patches` is recorded as the
+/// seconds of making them.
+pub fn prepare_patches(
+    scene: &Scene,
+    patches: PatchSet,
+    t_patches: f64,
+    cfg: &OperatorConfig,
+    solver: Solver,
+    progress: bool,
+) -> Result<Prepared> {
+    check_memory(patches.len(), solver, available_memory())?;
     let t1 = Instant::now();
     let (t, stats) = assemble_transport(scene, &patches, cfg, progress);
     #[cfg(debug_assertions)]
@@ -384,6 +400,10 @@ pub struct SolveJson {
     /// other backends).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hierarchical: Option<crate::operator::hierarchical::HierarchicalStats>,
+    /// Extension: `--adapt`'s rounds and final mesh (docs/contract.md;
+    /// absent without it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adaptive: Option<crate::adaptive::AdaptiveJson>,
 }
 
 /// Solves a prepared operator and assembles the contract's JSON.
@@ -444,6 +464,7 @@ pub fn solve_json(
         }),
         operator: prep.op.backend(),
         hierarchical: prep.op.hierarchical().map(|h| h.stats),
+        adaptive: None,
     }
 }
 
@@ -619,6 +640,9 @@ pub struct SolveRequest {
     /// `--operator hierarchical --eps E`: the hierarchical operator
     /// (docs/hierarchical.md); `None`: dense (`--operator dense`).
     pub hierarchical: Option<crate::operator::hierarchical::HierarchicalConfig>,
+    /// `--adapt TOL` and its settings: adaptive refinement of the patches
+    /// (src/adaptive.rs); `None`: the uniform mesh.
+    pub adapt: Option<crate::adaptive::AdaptConfig>,
 }
 
 impl Default for SolveRequest {
@@ -632,6 +656,7 @@ impl Default for SolveRequest {
             bins: None,
             solve: SolveConfig::default(),
             hierarchical: None,
+            adapt: None,
         }
     }
 }
@@ -670,6 +695,17 @@ pub fn run_solve(scene: &Scene, req: &SolveRequest, progress: bool) -> Result<So
     )?;
     op_cfg.directional.bins = req.bins;
     let disc = discretisation(req.patches, req.patch_size, DEFAULT_PATCHES)?;
+    if let Some(a) = &req.adapt {
+        let (prep, report, json) = solve_adaptive(scene, disc, &op_cfg, &cfg, a, req, progress)?;
+        let note = bounces_note(&cfg, &report);
+        return Ok(SolveRun {
+            prep,
+            report,
+            json,
+            operator_config: op_cfg,
+            note,
+        });
+    }
     let prep = match &req.hierarchical {
         Some(h) => prepare_hierarchical(scene, disc, &op_cfg, h, cfg.solver, progress)?,
         None => prepare_directional(scene, disc, &op_cfg, cfg.solver, progress)?,
@@ -683,6 +719,62 @@ pub fn run_solve(scene: &Scene, req: &SolveRequest, progress: bool) -> Result<So
         operator_config: op_cfg,
         note,
     })
+}
+
+/// `solve --adapt`: the refinement loop of src/adaptive.rs on the dense
+/// operator of an all-diffuse scene, each round built by
+/// [`prepare_patches`] and solved with `cfg`; the JSON of the final round
+/// with its `adaptive` block. Refuses the hierarchical operator (its
+/// quadtree is built from uniform grids, docs/hierarchical.md) and
+/// non-diffuse scenes ((A1) gathers diffuse reflection), and a patch budget
+/// whose T would not fit in memory.
+fn solve_adaptive(
+    scene: &Scene,
+    disc: Discretisation,
+    op_cfg: &OperatorConfig,
+    cfg: &SolveConfig,
+    a: &crate::adaptive::AdaptConfig,
+    req: &SolveRequest,
+    progress: bool,
+) -> Result<(Prepared, SolveReport, SolveJson)> {
+    crate::adaptive::check_config(a)?;
+    if req.hierarchical.is_some() {
+        return Err(Error::config(
+            "--adapt",
+            "works with the dense operator only: the hierarchical operator builds its quadtree from the uniform grid of each surface (docs/hierarchical.md); drop --operator hierarchical, or --adapt",
+        ));
+    }
+    if !crate::operator::directional::all_diffuse(scene) {
+        return Err(Error::config(
+            "--adapt",
+            format!("{} has a glossy, plastic, glass or mirror material, and the refinement estimate (docs/equations.md (A1)) gathers diffuse reflection only; use it on all-diffuse scenes", scene.source),
+        ));
+    }
+    check_operator_scene(scene)?;
+    let t0 = Instant::now();
+    let grids = plan_patches(scene, disc)?;
+    let n0 = planned_count(&grids);
+    if let Some(m) = a.max_patches {
+        check_memory(m.max(n0), cfg.solver, available_memory())
+            .map_err(|e| Error::config("--adapt-max-patches", format!("{m}: {e}")))?;
+    }
+    let t_patches = t0.elapsed().as_secs_f64();
+    let ((prep, report), adaptive) = crate::adaptive::refine(scene, &grids, a, progress, |mesh| {
+        let prep = prepare_patches(scene, mesh, t_patches, op_cfg, cfg.solver, progress)?;
+        let report = crate::solve::solve_with_direct(
+            &prep.op,
+            &prep.le,
+            &prep.direct,
+            &prep.spectral_radius,
+            cfg,
+        )?;
+        let l = report.total.clone();
+        let mesh = prep.patches.clone();
+        Ok(((prep, report), l, mesh))
+    })?;
+    let mut json = solve_json(scene, &prep, &report, cfg, op_cfg);
+    json.adaptive = Some(adaptive);
+    Ok((prep, report, json))
 }
 
 /// The checks of `--tol` and `--max-iterations` that `neumann solve` makes

@@ -607,6 +607,7 @@ pub fn solve(
             ..Default::default()
         },
         hierarchical: None,
+        adapt: None,
     };
     let s = scene.inner.clone();
     let run = py_result(py.detach(|| neumann::run::run_solve(&s, &request, false)))?;
