@@ -407,3 +407,265 @@ pub fn refine<T>(
         step += 1;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::patches::{build_patches, plan_patches, Discretisation, PatchId};
+    use crate::scene::{builtin, Shape, SurfaceId};
+
+    /// The plates scene with its first surface a triangle: quads and
+    /// triangles together.
+    fn mixed() -> Scene {
+        let mut s = builtin::plates([0.5; 3], Rgb::ONE);
+        s.surfaces[0].shape = Shape::Triangle {
+            vertices: [DVec3::ZERO, DVec3::X * 2.0, DVec3::Y * 2.0],
+        };
+        s
+    }
+
+    #[test]
+    fn children_tile_the_parent_and_nest() {
+        let s = mixed();
+        let grids = plan_patches(&s, Discretisation::Count(12)).unwrap();
+        let base = initial_mesh(&s, &grids);
+        let fine = refine_uniformly(&s, &base, 1);
+        assert_eq!(fine.len(), 4 * base.len());
+        for (k, c) in cells(&base).iter().enumerate() {
+            let g = base.grids[c.surface as usize];
+            let kids = c.children(g);
+            let area: f64 = kids
+                .iter()
+                .map(|kc| {
+                    let i = cells(&fine).iter().position(|x| x == kc).unwrap();
+                    assert_eq!(kc.ancestor(c.depth, g), *c, "child's parent");
+                    // The child's centroid lies in the parent (plane and area).
+                    let ch = &fine.patches[i];
+                    assert_eq!(ch.surface, base.patches[k].surface);
+                    ch.area
+                })
+                .sum();
+            // Four equal children by midpoint splits: exact to rounding.
+            let a = base.patches[k].area;
+            assert!((area - a).abs() <= 1e-14 * a, "{area} vs {a}");
+        }
+    }
+
+    #[test]
+    fn a_full_split_is_the_uniform_finer_mesh_bit_for_bit() {
+        let s = mixed();
+        let grids = plan_patches(&s, Discretisation::Count(12)).unwrap();
+        let base = initial_mesh(&s, &grids);
+        // Depth 0 is build_patches itself, in its order.
+        assert_eq!(base.patches, build_patches(&s, &grids).patches);
+        // The grids twice as fine (quads nu·2 × nv·2, triangles one level more).
+        let finer: Vec<SurfaceGrid> = {
+            let mut first = 0u32;
+            grids
+                .iter()
+                .map(|g| {
+                    let f = match *g {
+                        SurfaceGrid::Quad { nu, nv, .. } => SurfaceGrid::Quad {
+                            first,
+                            nu: 2 * nu,
+                            nv: 2 * nv,
+                        },
+                        SurfaceGrid::Triangle { level, .. } => SurfaceGrid::Triangle {
+                            first,
+                            level: level + 1,
+                        },
+                    };
+                    first += f.count() as u32;
+                    f
+                })
+                .collect()
+        };
+        let uniform = build_patches(&s, &finer);
+        let adaptive = refine_uniformly(&s, &base, 1);
+        // Same patches (the adaptive order is parent by parent): every
+        // adaptive patch is the uniform patch under its centroid, exactly.
+        for p in &adaptive.patches {
+            let sid = p.surface;
+            let shape = s.surfaces[sid.0 as usize].shape;
+            let (ss, tt) = params(shape, p.centroid);
+            let PatchId(u) = uniform.locate(sid, ss, tt);
+            assert_eq!(*p, uniform.patches[u as usize]);
+        }
+    }
+
+    /// (s, t) of a point on a surface (quad: origin + s u + t v; triangle:
+    /// a + s(b − a) + t(c − a)).
+    fn params(shape: Shape, x: DVec3) -> (f64, f64) {
+        let (o, u, v) = match shape {
+            Shape::Quad { origin, u, v } => (origin, u, v),
+            Shape::Triangle {
+                vertices: [a, b, c],
+            } => (a, b - a, c - a),
+        };
+        // Solve x − o = s u + t v by the Gram system.
+        let d = x - o;
+        let (uu, uv, vv) = (u.dot(u), u.dot(v), v.dot(v));
+        let det = uu * vv - uv * uv;
+        (
+            (d.dot(u) * vv - d.dot(v) * uv) / det,
+            (d.dot(v) * uu - d.dot(u) * uv) / det,
+        )
+    }
+
+    #[test]
+    fn locate_finds_every_leaf_of_an_adaptive_mesh() {
+        let s = mixed();
+        let grids = plan_patches(&s, Discretisation::Count(12)).unwrap();
+        let mut mesh = initial_mesh(&s, &grids);
+        // Split every other patch, then every third: leaves at depths 0..2.
+        for stride in [2, 3] {
+            let mask: Vec<bool> = (0..mesh.len()).map(|i| i % stride == 0).collect();
+            mesh = split_patches(&s, &mesh, &mask);
+        }
+        assert_eq!(cells(&mesh).iter().map(|c| c.depth).max(), Some(2));
+        for (k, p) in mesh.patches.iter().enumerate() {
+            let shape = s.surfaces[p.surface.0 as usize].shape;
+            let (ss, tt) = params(shape, p.centroid);
+            assert_eq!(mesh.locate(p.surface, ss, tt), PatchId(k as u32));
+            assert!(mesh.of_surface(p.surface).contains(&k));
+        }
+        // Each surface's patches still cover it.
+        for sid in 0..s.surfaces.len() {
+            let a: f64 = mesh
+                .of_surface(SurfaceId(sid as u32))
+                .map(|i| mesh.patches[i].area)
+                .sum();
+            let want = s.surfaces[sid].shape.area();
+            assert!((a - want).abs() < 1e-12 * want);
+        }
+    }
+
+    #[test]
+    fn the_estimate_is_zero_for_a_constant_solution_in_a_closed_box() {
+        // In the furnace every point sees the closed box whole, so
+        // Σⱼ F(x → Pⱼ) = 1 at every x and a constant L gathers the same
+        // everywhere: ηᵢ = 0 up to the contour formula's rounding (a sum of
+        // ~N atan2 terms; measured 1.4e-17).
+        let s = builtin::furnace([0.5; 3], Rgb::ONE);
+        let grids = plan_patches(&s, Discretisation::Count(96)).unwrap();
+        let mesh = initial_mesh(&s, &grids);
+        let l = vec![Rgb::splat(2.0); mesh.len()];
+        let e = relative(&mesh, &estimate(&s, &mesh, &l), &l);
+        let max = e.iter().copied().fold(0.0, f64::max);
+        assert!(max < 1e-9, "largest eᵢ {max:e}");
+    }
+
+    #[test]
+    fn the_estimate_is_largest_at_the_shadow_edges_of_the_boxes() {
+        // Cornell box at ~300 patches, solved: the floor patches that a box
+        // stands on or shadows vary most. Measured: worst floor eᵢ 4.4e-3,
+        // median 4.3e-4 (10.3×); asserted > 5× (no sampling in the
+        // estimate, T seeded: the margin is for changes of the quadrature,
+        // not noise), and the worst floor patch lies within two patch
+        // sizes of a box's corner.
+        let s = builtin::cornell();
+        let grids = plan_patches(&s, Discretisation::Count(300)).unwrap();
+        let mesh = initial_mesh(&s, &grids);
+        let cfg = crate::operator::OperatorConfig::default();
+        let prep =
+            crate::run::prepare_patches(&s, mesh, 0.0, &cfg, crate::solve::Solver::Neumann, false)
+                .unwrap();
+        let r = crate::solve::solve(
+            &prep.op,
+            &prep.le,
+            &prep.spectral_radius,
+            &crate::solve::SolveConfig::default(),
+        )
+        .unwrap();
+        let mesh = &prep.patches;
+        let e = relative(mesh, &estimate(&s, mesh, &r.total), &r.total);
+        let floor = s.surfaces.iter().position(|x| x.name == "floor").unwrap();
+        let ids: Vec<usize> = mesh.of_surface(SurfaceId(floor as u32)).collect();
+        let mut fe: Vec<f64> = ids.iter().map(|&i| e[i]).collect();
+        fe.sort_by(f64::total_cmp);
+        let (median, worst) = (fe[fe.len() / 2], fe[fe.len() - 1]);
+        assert!(worst > 5.0 * median, "worst {worst:e}, median {median:e}");
+        let i = ids
+            .iter()
+            .copied()
+            .max_by(|&a, &b| e[a].total_cmp(&e[b]))
+            .unwrap();
+        let c = mesh.patches[i].centroid;
+        let h = mesh.patches[i].diameter();
+        let near_box = s
+            .surfaces
+            .iter()
+            .filter(|x| x.name.contains("box"))
+            .any(|b| {
+                b.shape
+                    .corners()
+                    .iter()
+                    .any(|v| (v.x - c.x).abs().max((v.z - c.z).abs()) < 2.0 * h)
+            });
+        assert!(near_box, "worst floor patch at {c} is not beside a box");
+    }
+
+    #[test]
+    fn bad_settings_are_refused_naming_the_flag() {
+        let ok = AdaptConfig::default();
+        for tol in [f64::NAN, -1e-3, f64::INFINITY] {
+            let e = check_config(&AdaptConfig { tol, ..ok })
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("--adapt"), "{e}");
+        }
+        let e = check_config(&AdaptConfig { rounds: 0, ..ok })
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--adapt-rounds"), "{e}");
+        let e = check_config(&AdaptConfig { max_depth: 0, ..ok })
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--adapt-max-depth"), "{e}");
+        let e = check_config(&AdaptConfig {
+            max_patches: Some(0),
+            ..ok
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("--adapt-max-patches"), "{e}");
+        assert!(check_config(&AdaptConfig { tol: 0.0, ..ok }).is_ok());
+    }
+
+    #[test]
+    fn refinement_runs_on_triangles_and_respects_the_budget() {
+        // A scene with a triangle surface: adaptive solve from ~12 patches
+        // with a budget of 40, two steps.
+        let s = mixed();
+        let grids = plan_patches(&s, Discretisation::Count(12)).unwrap();
+        let n0 = initial_mesh(&s, &grids).len();
+        let a = AdaptConfig {
+            tol: 0.0,
+            max_patches: Some(40),
+            rounds: 2,
+            max_depth: 3,
+        };
+        let cfg = crate::operator::OperatorConfig::default();
+        let (mesh, json) = refine(&s, &grids, &a, false, |m| {
+            let p = crate::run::prepare_patches(&s, m, 0.0, &cfg, crate::solve::Solver::Lu, false)?;
+            let r = crate::solve::solve(
+                &p.op,
+                &p.le,
+                &p.spectral_radius,
+                &crate::solve::SolveConfig::default(),
+            )?;
+            Ok((p.patches.clone(), r.total, p.patches))
+        })
+        .unwrap();
+        let n = mesh.len();
+        assert!(n > n0 && n <= 40, "{n0} → {n}");
+        assert_eq!(json.rounds.len(), 3);
+        assert_eq!(json.rounds[0].patches, n0);
+        assert_eq!(json.patch_depth.len(), n);
+        // The triangle was split too, and its leaves still tile it.
+        let tri: Vec<usize> = mesh.of_surface(SurfaceId(0)).collect();
+        assert!(tri.iter().any(|&i| json.patch_depth[i] > 0));
+        let a: f64 = tri.iter().map(|&i| mesh.patches[i].area).sum();
+        assert!((a - 2.0).abs() < 1e-12);
+    }
+}
