@@ -74,6 +74,7 @@
 #[macro_use]
 mod common;
 
+mod adaptive;
 mod bad_input;
 mod cli;
 mod directional;
@@ -91,6 +92,7 @@ mod experiments_e08;
 mod experiments_e09;
 mod experiments_e10;
 mod experiments_e11;
+mod experiments_e13;
 mod export;
 mod form_factors;
 mod furnace;
