@@ -503,7 +503,7 @@ pub fn can_split(cell: CellAddress, grid: SurfaceGrid) -> bool {
             SurfaceGrid::Quad { nu, nv, .. } => {
                 ((nu.max(nv) as u64) << (cell.depth + 1)) < (1u64 << 31)
             }
-            SurfaceGrid::Triangle { level, .. } => level + cell.depth as u32 + 1 <= 15,
+            SurfaceGrid::Triangle { level, .. } => level + (cell.depth as u32) < 15,
         }
 }
 
