@@ -41,14 +41,26 @@ fn e09_specular_light_arrives_later_than_diffuse_light() {
     );
     // Glass needs at least two refractions before it shows anything: most
     // of its light arrives beyond bounce 3 (measured 68%), and later than
-    // the mirror's.
+    // the mirror's: mean bounce 4.69 against 2.81, then 4.58 against 3.68
+    // once every sample got its own random stream (the wavefront render,
+    // 2026-12-16). The mirror's 252 pixels × 64 spp see the glass, whose
+    // rare long paths move their mean bounce by that much between streams;
+    // the rendered expectation did not move (the glossy box's 16×16-pixel
+    // block means per bounce 0–5, 32 seeds, old against new build: max |z|
+    // 3.5 over 192 blocks and channels per bounce, image means within
+    // 0.06%). Hence a margin of 0.5, not 1.
     let glass = s.region("materials", "glass").unwrap();
     assert!(
         glass.share_beyond_3 > 0.5,
         "glass beyond 3: {}",
         glass.share_beyond_3
     );
-    assert!(glass.mean_bounce > mean("materials", "silver") + 1.0);
+    assert!(
+        glass.mean_bounce > mean("materials", "silver") + 0.5,
+        "glass {} vs silver {}",
+        glass.mean_bounce,
+        mean("materials", "silver")
+    );
     // Nothing specular sees the light directly in this view: bounce 0 of
     // glass, mirror and gold is 0 (their pixels see no emitter).
     for r in ["glass", "silver", "gold"] {

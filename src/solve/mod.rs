@@ -385,8 +385,9 @@ fn gauss_seidel(op: &Operator, le: &[Rgb], cfg: &SolveConfig, history: &mut Vec<
 /// residual is within the tolerance or LU's floor.
 ///
 /// Mixed precision: each channel's A = I − K is factored P A = L U in f32 by
-/// faer's blocked partial-pivoting LU (`Par::Seq`), the three channels in
-/// parallel, then the f64 solution is refined (Wilkinson's iterative
+/// faer's blocked partial-pivoting LU (channels 0 and 1 side by side,
+/// then channel 2 at a fixed parallel degree of 2), then the f64 solution
+/// is refined (Wilkinson's iterative
 /// refinement) x ← x + (LU)⁻¹ r with the f64 residual r = Le + K x − x from
 /// the operator itself, until ‖r_c‖ ≤ 1e-3·min(tol, floor)·‖Le‖/√3 per
 /// channel. Each step contracts the error by about cond(A)·ε₃₂ (ε₃₂ = 6e-8;
@@ -396,12 +397,13 @@ fn gauss_seidel(op: &Operator, le: &[Rgb], cfg: &SolveConfig, history: &mut Vec<
 /// f32 factor has a zero pivot is factored again in f64 (faer, the same
 /// blocked LU), as the reference always was.
 ///
-/// Why f32 and `Par::Seq` (measured side by side, README "Measured
+/// Why f32 and this schedule (measured side by side, README "Measured
 /// figures"): at ~4,000 patches the f32 factor takes about 0.6× the f64
-/// one's time, and faer's parallel LU is not bit-identical between one and
-/// two threads (its blocking follows the thread count), while one
-/// sequential factorisation per channel with the channels on separate
-/// threads is identical whatever the thread count and as fast on two cores.
+/// one's time; faer's parallel LU follows the degree it is given, so at the
+/// pool's thread count it is not bit-identical between one and two
+/// threads, but at a fixed degree it is, and three channels on two cores
+/// otherwise leave one core idle for the third (1.80 s → 1.35 s at 3967
+/// patches, nearly quiet).
 ///
 /// Memory: the three f32 factors (12 N² bytes) at once, built from the
 /// operator's entries (the directional backend through one f64 channel of K
