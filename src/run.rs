@@ -163,6 +163,21 @@ pub fn prepare_directional(
     prepare_checked(scene, disc, cfg, solver, progress)
 }
 
+/// Refuses a scene with a non-diffuse material for `flag`, which works on
+/// diffuse scenes only: `why` says why, `fix` what to do instead.
+fn require_all_diffuse(scene: &Scene, flag: &str, why: &str, fix: &str) -> Result<()> {
+    if crate::operator::directional::all_diffuse(scene) {
+        return Ok(());
+    }
+    Err(Error::config(
+        flag,
+        format!(
+            "{why}, and {} has a glossy, plastic, glass or mirror material; {fix}",
+            scene.source
+        ),
+    ))
+}
+
 /// [`prepare`] with the hierarchical operator (docs/hierarchical.md) in
 /// place of the dense T: the same patches as leaves, links refined to
 /// `hcfg.eps`. Only diffuse scenes (the directional operator has no
@@ -178,12 +193,12 @@ pub fn prepare_hierarchical(
     progress: bool,
 ) -> Result<Prepared> {
     use crate::operator::hierarchical::{assemble_hierarchical, ELEMENT_BYTES};
-    if !crate::operator::directional::all_diffuse(scene) {
-        return Err(Error::config(
-            "--operator",
-            format!("hierarchical needs every surface diffuse, and {} has a glossy, plastic, glass or mirror material; use --operator dense (the directional operator)", scene.source),
-        ));
-    }
+    require_all_diffuse(
+        scene,
+        "--operator",
+        "hierarchical needs every surface diffuse",
+        "use --operator dense (the directional operator)",
+    )?;
     check_operator_scene(scene)?;
     let t0 = Instant::now();
     let grids = plan_patches(scene, disc)?;
@@ -744,12 +759,12 @@ fn solve_adaptive(
             "works with the dense operator only: the hierarchical operator builds its quadtree from the uniform grid of each surface (docs/hierarchical.md); drop --operator hierarchical, or --adapt",
         ));
     }
-    if !crate::operator::directional::all_diffuse(scene) {
-        return Err(Error::config(
-            "--adapt",
-            format!("{} has a glossy, plastic, glass or mirror material, and the refinement estimate (docs/equations.md (A1)) gathers diffuse reflection only; use it on all-diffuse scenes", scene.source),
-        ));
-    }
+    require_all_diffuse(
+        scene,
+        "--adapt",
+        "the refinement estimate (docs/equations.md (A1)) gathers diffuse reflection only",
+        "use --adapt on all-diffuse scenes",
+    )?;
     check_operator_scene(scene)?;
     let t0 = Instant::now();
     let grids = plan_patches(scene, disc)?;
