@@ -7,8 +7,10 @@
 //! exponents; links per element against N at the default ε and at a
 //! shrinking ε = ε₀·(N₀/N) (Garmann & Müller: links grow towards N² again);
 //! and the error of the per-wall area averages of the total radiance
-//! against the dense solution at the largest dense N, against build + solve
-//! time, both backends on one chart.
+//! against the finest solution of the run (largest N; the dense one on a
+//! tie), against build + solve time, both backends on one chart. Exponents
+//! are fitted over all counts and over N ≥ 1000 (the small counts are
+//! dominated by fixed costs).
 //!
 //! Writes results/e11_scaling/: config.json, run.json, results.csv (metrics
 //! `build_seconds`, `bytes`, `solve_seconds`, `links_per_element`,
@@ -67,7 +69,12 @@ pub struct Summary {
     pub points: Vec<Point>,
     /// Fitted log-log exponents (slope of log y on log N): (backend, metric, slope).
     pub exponents: Vec<(String, String, f64)>,
+    /// The solution `wall_error` is measured against (backend, N).
+    pub reference: String,
 }
+
+/// The fitted exponents are given over all counts and over N ≥ this.
+const LARGE_N: f64 = 1000.0;
 
 const WALLS: [&str; 5] = ["floor", "ceiling", "back", "green_wall", "red_wall"];
 
@@ -179,12 +186,20 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
             })?);
         }
     }
-    let reference = points
+    // The reference is the finest solution of the run (the dense one
+    // where a dense and a hierarchical run share the largest N): at the
+    // full run's 99,776 hierarchical patches the dense operator at 9,981
+    // carries a discretisation error of its own (2.5e-3 per wall), so a
+    // dense reference would make the finer solutions look worse.
+    let finest = points
         .iter()
-        .filter(|p| p.backend == "dense")
-        .max_by_key(|p| p.n)
-        .map(|p| p.walls.clone())
-        .expect("a dense run");
+        .filter(|p| p.backend != "hierarchical, shrinking ε")
+        .max_by_key(|p| (p.n, p.backend == "dense"))
+        .expect("a run");
+    let (reference, reference_label) = (
+        finest.walls.clone(),
+        format!("{}, N = {}", finest.backend, finest.n),
+    );
     for p in &mut points {
         p.wall_error = p
             .walls
@@ -227,6 +242,17 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
             if pts.len() >= 2 {
                 exponents.push((b.to_string(), metric.to_string(), slope(&pts)));
             }
+            // The small counts are dominated by fixed costs (the scene's
+            // set-up, the emitters' columns); the slope above LARGE_N is
+            // the growth that matters.
+            let large: Vec<(f64, f64)> = pts.iter().copied().filter(|p| p.0 >= LARGE_N).collect();
+            if large.len() >= 2 {
+                exponents.push((
+                    b.to_string(),
+                    format!("{metric}, N ≥ {LARGE_N}"),
+                    slope(&large),
+                ));
+            }
         }
     }
     for p in &points {
@@ -250,10 +276,12 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
         }
     }
     let fit = |b: &str, m: &str| {
-        exponents
-            .iter()
-            .find(|e| e.0 == b && e.1 == m)
-            .map_or(f64::NAN, |e| e.2)
+        let get = |m: &str| exponents.iter().find(|e| e.0 == b && e.1 == m).map(|e| e.2);
+        match (get(m), get(&format!("{m}, N ≥ {LARGE_N}"))) {
+            (Some(all), Some(large)) => format!("{all:.2}; N ≥ 10³: {large:.2}"),
+            (Some(all), None) => format!("{all:.2}"),
+            _ => "?".into(),
+        }
     };
     let log_axes = |title: String, y: &str| Axes {
         title,
@@ -264,19 +292,11 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
     };
     let mut time_series = series(&|p| Some(p.build_seconds), &backends[..2]);
     for s in &mut time_series {
-        s.label = format!(
-            "{} T/links (N^{:.2})",
-            s.label,
-            fit(&s.label, "build_seconds")
-        );
+        s.label = format!("{} T/links (N^{})", s.label, fit(&s.label, "build_seconds"));
     }
     let mut solve_series = series(&|p| Some(p.solve_seconds), &backends[..2]);
     for s in &mut solve_series {
-        s.label = format!(
-            "{} solve (N^{:.2})",
-            s.label,
-            fit(&s.label, "solve_seconds")
-        );
+        s.label = format!("{} solve (N^{})", s.label, fit(&s.label, "solve_seconds"));
     }
     time_series.extend(solve_series);
     line_chart(
@@ -286,7 +306,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
     )?;
     let mut mem = series(&|p| Some(p.bytes), &backends[..2]);
     for s in &mut mem {
-        s.label = format!("{} (N^{:.2})", s.label, fit(&s.label, "bytes"));
+        s.label = format!("{} (N^{})", s.label, fit(&s.label, "bytes"));
     }
     line_chart(
         &dir.dir.join("memory_vs_n"),
@@ -320,7 +340,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
     line_chart(
         &dir.dir.join("error_vs_time"),
         &Axes {
-            title: "per-wall averages: error against the largest dense N".into(),
+            title: format!("per-wall averages: error against the finest ({reference_label})"),
             x_label: "seconds (build + solve)".into(),
             y_label: "largest relative error".into(),
             log_x: true,
@@ -328,7 +348,11 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
         },
         &err,
     )?;
-    let summary = Summary { points, exponents };
+    let summary = Summary {
+        points,
+        exponents,
+        reference: reference_label,
+    };
     neumann::output::write_json(&dir.dir.join("summary.json"), &summary)?;
     dir.finish()?;
     Ok(summary)
@@ -353,6 +377,7 @@ fn main() {
                 p.wall_error
             );
         }
+        println!("wall err: against {}", s.reference);
         for (b, m, e) in &s.exponents {
             println!("{b} {m}: N^{e:.2}");
         }

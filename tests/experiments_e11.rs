@@ -23,7 +23,8 @@ fn e11_quick_dense_grows_as_n_squared_and_hierarchical_tracks_dense() {
     // 8 N² bytes with the counts the plan makes (not exactly those asked
     // for): the fitted slope is 2 to rounding.
     assert!((fit("dense", "bytes") - 2.0).abs() < 1e-9);
-    // The reference is the dense solution at the largest N; the
+    // The reference is the finest solution, at --quick the dense one at
+    // the largest N (a tie goes to dense); the
     // hierarchical one on the same patches at the default ε differs by
     // the links' approximation only: per-wall averages within 1% (the
     // issue's bound for the per-patch L2, which bounds wall averages too).
