@@ -239,12 +239,16 @@ def speed_worker(variant, scene_path, threads):
         print(f"{time.perf_counter() - t0} {w * h * SPP}", flush=True)
 
 
-def start_worker(variant, scene_path, threads, llvm=None):
+def start_worker(variant, scene_path, threads, llvm=None, entry="compare_mitsuba.speed_worker", extra=()):
+    """A child process running `entry(variant, scene_path, threads, *extra)`
+    (a function of a module in scripts/), once it has printed `ready`."""
     env = dict(os.environ)
     if llvm:
         env["DRJIT_LIBLLVM_PATH"] = llvm
+    module, func = entry.rsplit(".", 1)
+    args = ", ".join(repr(a) for a in (variant, scene_path, threads, *extra))
     code = (f"import sys; sys.path.insert(0, {os.path.dirname(os.path.abspath(__file__))!r}); "
-            f"import compare_mitsuba as c; c.speed_worker({variant!r}, {scene_path!r}, {threads})")
+            f"import {module} as c; c.{func}({args})")
     p = subprocess.Popen([sys.executable, "-c", code], env=env, stdin=subprocess.PIPE,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = p.stdout.readline().strip()
@@ -262,11 +266,16 @@ def worker_round(p):
     return float(paths) / float(sec)
 
 
+def speed_command(binary, scene_path, spp, seed, out):
+    """`neumann render` at the --speed settings: paths of at most BOUNCES
+    bounces, roulette from bounce 5 (Mitsuba: max_depth BOUNCES + 1, rr_depth 5)."""
+    return [binary, "render", scene_path, "--spp", str(spp), "--max-bounces", str(BOUNCES),
+            "--max-depth", str(BOUNCES), "--rr-depth", "5", "--seed", str(seed), "--out", out, "--quiet"]
+
+
 def neumann_round(binary, scene_path, threads, seed):
     with tempfile.TemporaryDirectory() as tmp:
-        subprocess.run([binary, "render", scene_path, "--spp", str(SPP), "--max-bounces", str(BOUNCES),
-                        "--max-depth", str(BOUNCES), "--rr-depth", "5", "--seed", str(seed),
-                        "--out", tmp, "--quiet"], check=True, stdout=subprocess.DEVNULL,
+        subprocess.run(speed_command(binary, scene_path, SPP, seed, tmp), check=True, stdout=subprocess.DEVNULL,
                        env=dict(os.environ, RAYON_NUM_THREADS=str(threads)))
         with open(os.path.join(tmp, "render.json")) as f:
             return json.load(f)["paths_per_s"]
@@ -332,9 +341,10 @@ def speed_main(args):
 # Setup: Mitsuba in a venv of its own, the llvm variant when a libLLVM works.
 
 
-def ensure_packages():
+def ensure_packages(script=__file__):
     """Import what the script needs; if that fails, make .venv-mitsuba (pip
-    install mitsuba numpy matplotlib openexr) and rerun this script in it."""
+    install mitsuba numpy matplotlib openexr) and rerun `script` (this one,
+    or the caller's) in it."""
     try:
         import matplotlib  # noqa: F401
         import mitsuba  # noqa: F401
@@ -353,7 +363,7 @@ def ensure_packages():
     probe = subprocess.run([python, "-c", "import mitsuba, numpy, matplotlib, OpenEXR"], capture_output=True)
     if probe.returncode != 0:
         subprocess.run([python, "-m", "pip", "install", "--quiet", *PACKAGES], check=True)
-    os.execv(python, [python, os.path.abspath(__file__), *sys.argv[1:]])
+    os.execv(python, [python, os.path.abspath(script), *sys.argv[1:]])
 
 
 def pick_variant(requested=None):
