@@ -266,11 +266,14 @@ def worker_round(p):
     return float(paths) / float(sec)
 
 
-def speed_command(binary, scene_path, spp, seed, out):
+def speed_command(binary, scene_path, spp, seed, out, max_depth=BOUNCES):
     """`neumann render` at the --speed settings: paths of at most BOUNCES
-    bounces, roulette from bounce 5 (Mitsuba: max_depth BOUNCES + 1, rr_depth 5)."""
+    bounces, roulette from bounce 5 (Mitsuba: max_depth BOUNCES + 1, rr_depth 5).
+    At max_depth BOUNCES the last bounce lacks the BSDF-sampled half of its
+    MIS (Mitsuba's has it); max_depth BOUNCES + 1 traces that ray too and
+    puts the light of event BOUNCES + 1 in rest.exr."""
     return [binary, "render", scene_path, "--spp", str(spp), "--max-bounces", str(BOUNCES),
-            "--max-depth", str(BOUNCES), "--rr-depth", "5", "--seed", str(seed), "--out", out, "--quiet"]
+            "--max-depth", str(max_depth), "--rr-depth", "5", "--seed", str(seed), "--out", out, "--quiet"]
 
 
 def neumann_round(binary, scene_path, threads, seed):

@@ -130,14 +130,14 @@ class Mitsuba:
 
 
 class Neumann:
-    def __init__(self, binary, scene_file, threads):
-        self.binary, self.scene, self.threads = binary, scene_file, threads
+    def __init__(self, binary, scene_file, threads, max_depth):
+        self.binary, self.scene, self.threads, self.max_depth = binary, scene_file, threads, max_depth
         self.tmp = tempfile.TemporaryDirectory(prefix="equal_time_rmse_n_")
         self.commit = None
 
     def render(self, spp, seed):
         out = os.path.join(self.tmp.name, "r")
-        cmd = cm.speed_command(self.binary, self.scene, spp, seed, out)
+        cmd = cm.speed_command(self.binary, self.scene, spp, seed, out, self.max_depth)
         t0 = time.perf_counter()
         r = subprocess.run(cmd, capture_output=True, text=True,
                            env=dict(os.environ, RAYON_NUM_THREADS=str(self.threads)))
@@ -147,7 +147,10 @@ class Neumann:
         with open(os.path.join(out, "render.json")) as f:
             rj = json.load(f)
         self.commit = rj.get("run", {}).get("git_commit")
-        return float(rj["seconds"]), wall, cm.read_exr(os.path.join(out, "total.exr"))
+        img = cm.read_exr(os.path.join(out, "total.exr"))
+        if self.max_depth > cm.BOUNCES:      # bounces 0..BOUNCES only, as Mitsuba's max_depth BOUNCES + 1
+            img = img - cm.read_exr(os.path.join(out, "rest.exr"))
+        return float(rj["seconds"]), wall, img
 
     def close(self):
         self.tmp.cleanup()
@@ -263,46 +266,76 @@ def ladder(renderers, refs, args, first_seed):
     return rows
 
 
-def rungs_and_fit(rows, refs, args):
-    """Per renderer and spp: the median time and the RMSE of the mean square
-    error over seeds; the fits; the equal-time ratios."""
+def is_square(n):
+    r = int(round(n ** 0.5))
+    return r * r == n
+
+
+def fit_line(rungs):
+    """RMSE = a t^(-1/2) through the rungs (least squares in log), and the
+    free slope of log RMSE against log t."""
+    import numpy as np
+    lt = np.log([r["median_seconds"] for r in rungs])
+    le = np.log([r["rel_rmse"] for r in rungs])
+    slope = float(np.polyfit(lt, le, 1)[0]) if len(rungs) > 1 else float("nan")
+    return {"a": float(np.exp(np.mean(le + 0.5 * lt))), "free_slope": slope, "spp": [r["spp"] for r in rungs]}
+
+
+def rungs_and_fit(rows, ref_rel_rmse, ref_speed, ladder_spp, fit_min_spp):
+    """Per renderer and spp: the median time and the RMSE from the mean square
+    error over seeds; the fitted lines; the equal-time ratios.
+
+    neumann stratifies the pixel positions of its samples on the sqrt(spp)
+    grid when spp is a square (src/trace/render.rs), Mitsuba's independent
+    sampler never does: the like-for-like ratio fits neumann's non-square
+    rungs, the square rungs are fitted apart (stratification lowers the
+    error of pixels on edges, the light's above all)."""
     import numpy as np
     summary = {}
     for name in ("neumann", "mitsuba"):
-        mean_y = float(luminance(refs[name]["image"]).mean())
         rs = []
-        for spp in args.ladder:
+        for spp in ladder_spp:
             sel = [r for r in rows if r["renderer"] == name and r["spp"] == spp]
-            mse = np.mean([(r["rel_rmse"] * mean_y) ** 2 for r in sel])
             rs.append({"spp": spp, "median_seconds": float(np.median([r["seconds"] for r in sel])),
                        "min_seconds": float(min(r["seconds"] for r in sel)),
                        "max_seconds": float(max(r["seconds"] for r in sel)),
-                       "rel_rmse": float(np.sqrt(mse) / mean_y), "seeds": len(sel)})
-        fit = [r for r in rs if r["spp"] >= args.fit_min_spp] or rs
-        lt = np.log([r["median_seconds"] for r in fit])
-        le = np.log([r["rel_rmse"] for r in fit])
-        log_a = float(np.mean(le + 0.5 * lt))          # RMSE = a t^(-1/2), least squares in log
-        slope, _ = np.polyfit(lt, le, 1) if len(fit) > 1 else (float("nan"), 0.0)
-        summary[name] = {"rungs": rs, "a": float(np.exp(log_a)), "free_slope": float(slope),
-                         "fit_spp": [r["spp"] for r in fit],
-                         "reference_rel_rmse": float(np.sqrt(refs[name]["mse_self"]) / mean_y)}
+                       "rel_rmse": float(np.sqrt(np.mean([r["rel_rmse"] ** 2 for r in sel]))), "seeds": len(sel)})
+        fit = [r for r in rs if r["spp"] >= fit_min_spp] or rs
+        fits = {"all": fit_line(fit)}
+        for key, want in (("square", True), ("non_square", False)):
+            part = [r for r in fit if is_square(r["spp"]) == want]
+            if part:
+                fits[key] = fit_line(part)
+        summary[name] = {"rungs": rs, "fits": fits, "reference_rel_rmse": ref_rel_rmse[name]}
     n, m = summary["neumann"], summary["mitsuba"]
     per_rung = []
     for rn, rm in zip(n["rungs"], m["rungs"]):
         q = (rn["rel_rmse"] / rm["rel_rmse"]) * np.sqrt(rn["median_seconds"] / rm["median_seconds"])
-        per_rung.append({"spp": rn["spp"], "rmse_ratio_equal_spp": rn["rel_rmse"] / rm["rel_rmse"],
+        per_rung.append({"spp": rn["spp"], "neumann_stratified": is_square(rn["spp"]),
+                         "rmse_ratio_equal_spp": rn["rel_rmse"] / rm["rel_rmse"],
                          "time_ratio_equal_spp": rn["median_seconds"] / rm["median_seconds"],
                          "rmse_ratio_equal_time": float(q), "speed_ratio_equal_error": float(q ** -2)})
-    ratio = n["a"] / m["a"]
-    in_fit = [p for p in per_rung if p["spp"] in n["fit_spp"]]
-    return summary, {"rmse_ratio_equal_time": ratio, "speed_ratio_equal_error": ratio ** -2,
-                     "per_rung": per_rung,
-                     "rmse_ratio_equal_time_range_over_fit_rungs":
-                         [min(p["rmse_ratio_equal_time"] for p in in_fit),
-                          max(p["rmse_ratio_equal_time"] for p in in_fit)],
+    ratios = {}
+    for key in ("non_square", "square", "all"):
+        if key in n["fits"]:
+            r = n["fits"][key]["a"] / m["fits"]["all"]["a"]
+            rungs = [p["rmse_ratio_equal_time"] for p in per_rung if p["spp"] in n["fits"][key]["spp"]]
+            ratios[key] = {"rmse_ratio_equal_time": r, "speed_ratio_equal_error": r ** -2,
+                           "per_rung_range": [min(rungs), max(rungs)], "neumann_spp": n["fits"][key]["spp"],
+                           "mitsuba_spp": m["fits"]["all"]["spp"]}
+    # The references: REF_SPP-spp chunks timed side by side, CHUNKS each,
+    # and each reference's error from its halves (far more samples than a rung).
+    q = (ref_rel_rmse["neumann"] / ref_rel_rmse["mitsuba"]) / np.sqrt(ref_speed["median"])
+    ratios["references"] = {"rmse_ratio_equal_time": float(q), "speed_ratio_equal_error": float(q ** -2),
+                            "rmse_ratio_equal_spp": ref_rel_rmse["neumann"] / ref_rel_rmse["mitsuba"],
+                            "paths_per_s_ratio": ref_speed["median"]}
+    return summary, {**ratios, "per_rung": per_rung,
                      "definition": "rmse_ratio_equal_time = a_neumann / a_mitsuba of the fits rel_rmse = a t^-1/2 "
                                    "(< 1: neumann's error is lower at equal wall time); speed_ratio_equal_error "
-                                   "= (a_mitsuba / a_neumann)^2 (> 1: neumann reaches an error sooner)"}
+                                   "= (a_mitsuba / a_neumann)^2 (> 1: neumann reaches an error sooner). "
+                                   "non_square: neumann's rungs without pixel stratification (like for like with "
+                                   "Mitsuba's independent sampler); square: with it; references: the reference "
+                                   "chunks' error (from halves) and per-chunk paths/s ratio"}
 
 
 def chart(path, title, rows, summary, ratios, mitsuba_label):
@@ -310,32 +343,48 @@ def chart(path, title, rows, summary, ratios, mitsuba_label):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-    fig, ax = plt.subplots(figsize=(7.2, 5.4))
+    fig, ax = plt.subplots(figsize=(7.6, 5.8))
     colours = {"neumann": "tab:blue", "mitsuba": "tab:orange"}
     labels = {"neumann": "neumann", "mitsuba": mitsuba_label}
     for name, s in summary.items():
         pts = [r for r in rows if r["renderer"] == name]
         ax.loglog([r["seconds"] for r in pts], [r["rel_rmse"] for r in pts], ".", color=colours[name],
-                  alpha=0.35, ms=5)
+                  alpha=0.3, ms=4)
         t = np.array([r["median_seconds"] for r in s["rungs"]])
         e = np.array([r["rel_rmse"] for r in s["rungs"]])
-        ax.loglog(t, e, "o", color=colours[name], mfc="none", ms=8,
-                  label=f"{labels[name]}: per spp (median time, RMSE over seeds)")
+        sq = np.array([is_square(r["spp"]) for r in s["rungs"]])
+        if name == "neumann":
+            ax.loglog(t[~sq], e[~sq], "o", color=colours[name], mfc="none", ms=8,
+                      label="neumann, spp not a square (independent pixel samples)")
+            ax.loglog(t[sq], e[sq], "s", color=colours[name], ms=6,
+                      label="neumann, spp a square (pixel positions stratified)")
+        else:
+            ax.loglog(t, e, "o", color=colours[name], mfc="none", ms=8, label=f"{labels[name]} (independent sampler)")
         for spp, x, y in zip([r["spp"] for r in s["rungs"]], t, e):
             ax.annotate(str(spp), (x, y), textcoords="offset points", xytext=(5, 4), fontsize=7,
                         color=colours[name])
         g = np.geomspace(t.min() / 1.5, t.max() * 1.5, 50)
-        ax.loglog(g, s["a"] * g ** -0.5, "-", color=colours[name], lw=1,
-                  label=f"fit {s['a']:.3g} t^-1/2 (spp >= {min(s['fit_spp'])}; free slope {s['free_slope']:.2f})")
+        fits = [("non_square", "-"), ("square", "--")] if name == "neumann" else [("all", "-")]
+        for key, ls in fits:
+            if key in s["fits"]:
+                f = s["fits"][key]
+                ax.loglog(g, f["a"] * g ** -0.5, ls, color=colours[name], lw=1,
+                          label=f"fit {f['a']:.3g} t^-1/2 over spp {','.join(map(str, f['spp']))} "
+                                f"(free slope {f['free_slope']:.2f})")
         ax.axhline(s["reference_rel_rmse"], color=colours[name], ls=":", lw=0.8)
     ax.set_xlabel("render wall time (s), 2 threads")
     ax.set_ylabel("relative RMSE of luminance against the renderer's own reference")
-    ax.set_title(title, fontsize=9)
-    ax.text(0.02, 0.03, f"equal time: RMSE neumann / Mitsuba = {ratios['rmse_ratio_equal_time']:.2f}\n"
-                        f"equal error: neumann {ratios['speed_ratio_equal_error']:.2f}x as fast\n"
-                        f"dotted: each reference's own RMSE", transform=ax.transAxes, fontsize=8,
-            va="bottom", bbox={"fc": "white", "ec": "0.7"})
-    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title(title, fontsize=8.5)
+    lines = ["RMSE neumann / Mitsuba at equal time (and neumann's speed at equal error, (a_m / a_n)^2):"]
+    for key, what in (("non_square", "spp not a square"), ("square", "spp a square"),
+                      ("references", "reference chunks")):
+        if key in ratios:
+            r = ratios[key]
+            lines.append(f"  {what}: {r['rmse_ratio_equal_time']:.2f} ({r['speed_ratio_equal_error']:.2f}x)")
+    lines.append("dotted: each reference's own RMSE")
+    ax.text(0.02, 0.03, "\n".join(lines), transform=ax.transAxes, fontsize=7, va="bottom",
+            bbox={"fc": "white", "ec": "0.7"})
+    ax.legend(fontsize=6.5, loc="upper right")
     ax.grid(True, which="both", alpha=0.25)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -354,7 +403,7 @@ def run_scene(key, args, binary):
     t_start = time.perf_counter()
     try:
         mitsuba = Mitsuba(scene_file, args.threads, args.res, args.ladder + [args.ref_spp])
-        neumann = Neumann(binary, n_scene, args.threads)
+        neumann = Neumann(binary, n_scene, args.threads, args.neumann_max_depth)
         neumann.render(args.ladder[0], 999_999)      # warm: page cache, binary loaded
         renderers = {"neumann": neumann, "mitsuba": mitsuba}
         load = {"start": os.getloadavg()}
@@ -368,7 +417,6 @@ def run_scene(key, args, binary):
         if tmpcopy:
             os.remove(tmpcopy)
     import numpy as np
-    summary, ratios = rungs_and_fit(rows, refs, args)
     diff = reference_difference(refs)
     ref_paths = args.res * args.res * args.ref_spp
     ref_speed = {name: {"median_M_paths_per_s": float(np.median(ref_paths / np.array(refs[name]["seconds"])) / 1e6)}
@@ -376,12 +424,13 @@ def run_scene(key, args, binary):
     q = np.array(refs["neumann"]["seconds"]) / np.array(refs["mitsuba"]["seconds"])
     ref_speed["neumann / mitsuba paths/s, per chunk"] = {"median": float(np.median(1 / q)),
                                                          "min": float((1 / q).min()), "max": float((1 / q).max())}
-    smallest = {name: min(r["rel_rmse"] for r in summary[name]["rungs"]) for name in summary}
-    ref_margin = {name: smallest[name] / summary[name]["reference_rel_rmse"] for name in summary}
+    ref_rel = {name: float(np.sqrt(refs[name]["mse_self"]) / luminance(refs[name]["image"]).mean()) for name in refs}
     variant = f"{mitsuba.variant}" + (f" ({os.path.basename(mitsuba.llvm)})" if mitsuba.llvm else "")
-    record = {"scene": SCENES[key], "resolution": [args.res, args.res], "date": time.strftime("%Y-%m-%d %H:%M UTC",
-                                                                                               time.gmtime()),
-              "settings": {"max_bounces": cm.BOUNCES, "neumann": "--max-bounces 8 --max-depth 8 --rr-depth 5",
+    record = {"scene": SCENES[key], "key": key, "resolution": [args.res, args.res],
+              "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+              "settings": {"max_bounces": cm.BOUNCES,
+                           "neumann": f"--max-bounces 8 --max-depth {args.neumann_max_depth} --rr-depth 5"
+                                      + (", image total - rest" if args.neumann_max_depth > cm.BOUNCES else ""),
                            "mitsuba": "path max_depth 9 rr_depth 5, box filter, independent sampler",
                            "threads": args.threads, "ladder_spp": args.ladder, "seeds": args.seeds,
                            "reference": f"{args.chunks} x {args.ref_spp} spp per renderer",
@@ -393,23 +442,33 @@ def run_scene(key, args, binary):
               "time_measure": "neumann: render.json seconds (tracing only; wall_s: the process); Mitsuba: "
                               "mi.render until the numpy copy, kernels compiled beforehand",
               "loadavg": load, "seconds_total": time.perf_counter() - t_start,
-              "reference": {"rel_rmse_self": {n: summary[n]["reference_rel_rmse"] for n in summary},
-                            "smallest_ladder_rmse_over_reference_rmse": ref_margin,
-                            "speed": ref_speed, "difference": diff},
-              "rungs": {n: summary[n] for n in summary}, "equal_time": ratios, "renders": rows}
+              "reference": {"rel_rmse_self": ref_rel, "speed": ref_speed, "difference": diff},
+              "renders": rows}
+    record["title"] = (f"{SCENES[key]}, {args.res}x{args.res}, <= 8 bounces, rr from 5, {args.threads} threads "
+                       f"each; reference {args.chunks}x{args.ref_spp} spp each\nneumann vs Mitsuba {mi.__version__} "
+                       f"{variant}, {time.strftime('%Y-%m-%d', time.gmtime())}, load average "
+                       f"{load['start'][0]:.1f}-{load['after_ladder'][0]:.1f}")
     out = args.out or os.path.join(ROOT, "results", "mitsuba", "equal_time_rmse-quick" if args.quick else "")
-    os.makedirs(out, exist_ok=True)
-    jpath = os.path.join(out, f"equal_time_rmse_{stem}.json")
+    return finish(record, os.path.join(out, f"equal_time_rmse_{stem}.json"),
+                  os.path.join(out if args.quick else args.figure_dir, f"equal_time_rmse_{key}.png"))
+
+
+def finish(record, jpath, fpath):
+    """The rungs, fits and ratios from the record's renders; the JSON, the
+    chart and the printed table."""
+    rel = record["reference"]["rel_rmse_self"]
+    st = record["settings"]
+    summary, ratios = rungs_and_fit(record["renders"], rel,
+                                    record["reference"]["speed"]["neumann / mitsuba paths/s, per chunk"],
+                                    st["ladder_spp"], st["fit_min_spp"])
+    smallest = {name: min(r["rel_rmse"] for r in summary[name]["rungs"]) for name in summary}
+    record["reference"]["smallest_ladder_rmse_over_reference_rmse"] = {n: smallest[n] / rel[n] for n in summary}
+    record["rungs"], record["equal_time"] = summary, ratios
+    for path in (jpath, fpath):
+        os.makedirs(os.path.dirname(path), exist_ok=True)
     with open(jpath, "w") as f:
         json.dump(record, f, indent=1)
-    fig_dir = out if args.quick else args.figure_dir
-    os.makedirs(fig_dir, exist_ok=True)
-    fpath = os.path.join(fig_dir, f"equal_time_rmse_{key}.png")
-    title = (f"{SCENES[key]}, {args.res}x{args.res}, <= 8 bounces, rr from 5, {args.threads} threads each; "
-             f"reference {args.chunks}x{args.ref_spp} spp each\nneumann vs Mitsuba {mi.__version__} {variant}, "
-             f"{time.strftime('%Y-%m-%d', time.gmtime())}, load average {load['start'][0]:.1f}-"
-             f"{load['after_ladder'][0]:.1f}")
-    chart(fpath, title, rows, summary, ratios, f"Mitsuba {mitsuba.variant}")
+    chart(fpath, record["title"], record["renders"], summary, ratios, f"Mitsuba {record['mitsuba_variant']}")
     report(record)
     print(f"wrote {os.path.relpath(jpath, ROOT)}, {os.path.relpath(fpath, ROOT)}", flush=True)
     return record
@@ -417,19 +476,24 @@ def run_scene(key, args, binary):
 
 def report(rec):
     eq = rec["equal_time"]
-    print(f"\n{'spp':>5} {'t neumann':>10} {'t mitsuba':>10} {'RMSE n':>9} {'RMSE m':>9} "
+    print(f"\n{rec['scene']}:\n{'spp':>5} {'t neumann':>10} {'t mitsuba':>10} {'RMSE n':>9} {'RMSE m':>9} "
           f"{'RMSE ratio @ time':>18} {'speed ratio':>12}")
     for rn, rm, p in zip(rec["rungs"]["neumann"]["rungs"], rec["rungs"]["mitsuba"]["rungs"], eq["per_rung"]):
         print(f"{rn['spp']:>5} {rn['median_seconds']:>10.4f} {rm['median_seconds']:>10.4f} {rn['rel_rmse']:>9.4f} "
-              f"{rm['rel_rmse']:>9.4f} {p['rmse_ratio_equal_time']:>18.3f} {p['speed_ratio_equal_error']:>12.3f}")
-    r = rec["rungs"]
-    print(f"fit RMSE = a t^-1/2 (spp >= {min(r['neumann']['fit_spp'])}): a neumann {r['neumann']['a']:.4g}, "
-          f"mitsuba {r['mitsuba']['a']:.4g} (free slopes {r['neumann']['free_slope']:.3f}, "
-          f"{r['mitsuba']['free_slope']:.3f})")
-    print(f"equal time: RMSE neumann / mitsuba {eq['rmse_ratio_equal_time']:.3f} (per rung "
-          f"{eq['rmse_ratio_equal_time_range_over_fit_rungs'][0]:.3f}-"
-          f"{eq['rmse_ratio_equal_time_range_over_fit_rungs'][1]:.3f}); equal error: neumann "
-          f"{eq['speed_ratio_equal_error']:.3f}x as fast")
+              f"{rm['rel_rmse']:>9.4f} {p['rmse_ratio_equal_time']:>18.3f} {p['speed_ratio_equal_error']:>12.3f}"
+              f"{'  (neumann stratified)' if p['neumann_stratified'] else ''}")
+    for key in ("non_square", "square", "all", "references"):
+        if key in eq:
+            r = eq[key]
+            extra = (f" over neumann spp {r['neumann_spp']}, Mitsuba spp {r['mitsuba_spp']}, per rung "
+                     f"{r['per_rung_range'][0]:.3f}-{r['per_rung_range'][1]:.3f}") if key != "references" else \
+                (f": RMSE ratio at equal spp {r['rmse_ratio_equal_spp']:.3f}, paths/s ratio "
+                 f"{r['paths_per_s_ratio']:.3f}")
+            print(f"equal time ({key}): RMSE neumann / mitsuba {r['rmse_ratio_equal_time']:.3f}, equal error: "
+                  f"neumann {r['speed_ratio_equal_error']:.3f}x as fast{extra}")
+    for name in ("neumann", "mitsuba"):
+        print(f"fits {name}: " + "; ".join(f"{k}: a {f['a']:.4g}, free slope {f['free_slope']:.3f}"
+                                           for k, f in rec["rungs"][name]["fits"].items()))
     ref = rec["reference"]
     print(f"reference RMSE (own halves): neumann {ref['rel_rmse_self']['neumann']:.5f}, mitsuba "
           f"{ref['rel_rmse_self']['mitsuba']:.5f}; the smallest ladder RMSE is "
@@ -460,9 +524,15 @@ def main():
     ap.add_argument("--chunks", type=int, help="reference chunks per renderer [64; --quick 16]")
     ap.add_argument("--fit-min-spp", type=int, help="fit the rungs with at least this spp [8; --quick 1]")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--neumann-max-depth", type=int, default=cm.BOUNCES, choices=[cm.BOUNCES, cm.BOUNCES + 1],
+                    help="neumann's --max-depth [8, compare_mitsuba.py --speed's: bounce 8 without the "
+                         "BSDF-sampled half of its MIS; 9: that half too, the image bounces 0..8 (total - rest), "
+                         "Mitsuba's max_depth 9 exactly]")
     ap.add_argument("--out", help="folder of the JSON [results/mitsuba]")
     ap.add_argument("--figure-dir", default=os.path.join(ROOT, "docs", "figures"))
     ap.add_argument("--quick", action="store_true", help="the Cornell box at 32x32: a smoke check")
+    ap.add_argument("--from-json", nargs="+", metavar="JSON",
+                    help="no rendering: the rungs, fits, chart and table again from saved records")
     args = ap.parse_args()
     cm.ensure_packages(__file__)
     q = args.quick
@@ -475,6 +545,14 @@ def main():
     if args.chunks < 2 or args.seeds < 1 or min(args.ladder) < 1:
         sys.exit("equal_time_rmse: --chunks must be at least 2 (the reference's error comes from its halves), "
                  "--seeds at least 1, every --ladder spp at least 1")
+    if args.from_json:
+        for path in args.from_json:
+            with open(path) as f:
+                record = json.load(f)
+            record["settings"]["fit_min_spp"] = args.fit_min_spp
+            finish(record, path, os.path.join(os.path.dirname(os.path.abspath(path)) if q else args.figure_dir,
+                                              f"equal_time_rmse_{record['key']}.png"))
+        return 0
     binary = os.path.abspath(args.bin) if args.bin else os.path.join(ROOT, "target", "release", "neumann")
     if not os.access(binary, os.X_OK):
         sys.exit(f"equal_time_rmse: --bin {binary} is not an executable neumann binary "
