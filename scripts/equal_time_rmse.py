@@ -42,7 +42,18 @@ its kernels then).
    speed ratio (how many times faster neumann reaches an error) is
    (a_mitsuba / a_neumann)^2. Per rung the same ratio reads
    (rmse_n / rmse_m) * sqrt(t_n / t_m). The free-slope fit is reported to
-   show the rate holds.
+   show the rate holds. neumann stratifies its samples' pixel positions on
+   the sqrt(spp) grid when spp is a square (src/trace/render.rs), Mitsuba's
+   independent sampler does not: neumann's square and non-square rungs are
+   fitted apart, the non-square fit being the like-for-like ratio. A third
+   estimate comes from the references: their own errors (4096 spp each)
+   and the per-chunk paths/s ratio.
+
+--neumann-max-depth 9: neumann at --max-depth 9, its image bounces 0..8
+(total - rest): the last bounce with both halves of its MIS, as Mitsuba's
+max_depth 9 (at --speed's 8 it lacks the BSDF-sampled half, 0.4-0.7% of the
+glossy box's light). --from-json JSON...: no rendering, the rungs, fits,
+chart and table again from saved records.
 
 Writes results/mitsuba/equal_time_rmse_STEM.json (every render's numbers,
 the settings, the load average per phase) and the log-log chart
@@ -51,7 +62,7 @@ results/mitsuba/equal_time_rmse-quick/).
 
   .venv-mitsuba/bin/python scripts/equal_time_rmse.py [--scene cornell|glossy|all] [--bin PATH]
       [--res N] [--ladder 1,2,4,8,16,32,64] [--seeds 5] [--ref-spp 64] [--chunks 64]
-      [--fit-min-spp 8] [--threads 2] [--quick]
+      [--fit-min-spp 8] [--threads 2] [--neumann-max-depth 8|9] [--quick] [--from-json JSON...]
 --quick: the Cornell box at 32x32, ladder 1,2,4,8, 2 seeds, reference 16 x
 16 spp: a smoke check of the whole chain in well under a minute.
 """
