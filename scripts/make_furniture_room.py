@@ -10,13 +10,21 @@ triangles); every face is counter-clockwise seen from its front, the side
 that reflects (walls face into the room, furniture faces out). Faces
 resting on the floor, a shelf or the table, or against another part, are
 left out (no ray reaches them). Parts that meet touch exactly (a leg and
-the table top, two books, a leg and the rug's top): touching faces are
-coincident front to front, which is harmless (no ray reaches between
-them, F = 0 across them), where a gap of a few mm would make thin, nearly
-singular slits. No part passes through another: legs on the rug stand on
-its top, and no leg or the sofa crosses its rim (`on_rug`; until
-2026-12-16 legs stood 8 mm deep in it, some across its rim, and the sofa
-stood on it).
+the table top, two books, a leg and the rug's top), where a gap of a few
+mm would make thin, nearly singular slits; and no two faces coincide:
+where two parts touch side face against side face (neighbouring books,
+the sofa's arms, cushions and back), only the part of each face that the
+other leaves uncovered is written. Until 2026-12-16 both faces were
+written whole, coincident with opposite fronts (124 such pairs), which is
+not harmless here: the books and the sofa's parts are open boxes (no
+bottom, no back), so the board and panel triangles they stand on reach
+the covered part from inside, and there the operator (which drops a
+coplanar face as an occluder) and the tracer's rays (which meet one of
+the two coincident faces by rounding) disagree — the discrete
+cross-check failed bounce 3 on the book faces (README "Meshes"). No part
+passes through another: legs on the rug stand on its top, and no leg or
+the sofa crosses its rim (`on_rug`; until 2026-12-16 legs stood 8 mm deep
+in it, some across its rim, and the sofa stood on it).
 
 Groups (`g`) name the pieces, `usemtl` names the finishes; the scene file
 maps the usemtl names to its materials.
@@ -99,6 +107,27 @@ def rot_y(p, c, deg):
 def quad(o, u, v):
     """Corners o, o+u, o+u+v, o+v: front u × v."""
     return [o, add(o, u), add(add(o, u), v), add(o, v)]
+
+
+def axis_rect(obj, normal, lo, hi, turn=None):
+    """The axis-aligned rectangle with opposite corners lo and hi (equal in
+    the coordinate along `normal`, a ±unit axis), wound so that its front
+    is `normal`; optionally turned about the vertical axis."""
+    a = [i for i in range(3) if normal[i] == 0]
+    c = list(lo)
+    pts = []
+    for u, v in ((0, 0), (1, 0), (1, 1), (0, 1)):
+        c[a[0]] = (lo, hi)[u][a[0]]
+        c[a[1]] = (lo, hi)[v][a[1]]
+        pts.append(tuple(c))
+    e1 = [pts[1][i] - pts[0][i] for i in range(3)]
+    e2 = [pts[2][i] - pts[1][i] for i in range(3)]
+    cross = (e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0])
+    if sum(cross[i] * normal[i] for i in range(3)) < 0:
+        pts.reverse()
+    if turn:
+        pts = [rot_y(p, *turn) for p in pts]
+    obj.face(pts)
 
 
 def box(obj, lo, hi, skip=(), turn=None):
@@ -211,33 +240,66 @@ def shelf(obj, rng):
     # segments, 1.09 at 1024).
     colours = ["fabric_red", "fabric_blue", "paper", "fabric_green"]
     for b, y in enumerate(boards[:4]):
-        x = x0 + 0.04
-        k = 0
+        y0, x, row = y + 0.025, x0 + 0.04, []
         while True:
             w = rng.uniform(0.025, 0.05)
             h = rng.uniform(0.2, 0.33)
             d = rng.uniform(0.2, 0.3)
             if x + w > x1 - 0.05:
                 break
-            obj.use(f"books_{b + 1}", colours[(b + k) % 4])
-            box(obj, (x, y + 0.025, z0), (x + w, y + 0.025 + h, z0 + d), skip=("bottom", "back"))
+            row.append((x, w, h, d))
             x += w
-            k += 1
+        # Neighbours touch side face against side face. Only the part of a
+        # side face that its neighbour leaves uncovered is written: the
+        # covered part would be coincident with the neighbour's, fronts
+        # opposite, inside the books' open bodies (no bottom, no back),
+        # which the board and panel triangles under and behind them reach.
+        for k, (x, w, h, d) in enumerate(row):
+            obj.use(f"books_{b + 1}", colours[(b + k) % 4])
+            box(obj, (x, y0, z0), (x + w, y0 + h, z0 + d), skip=("bottom", "back", "left", "right"))
+            for side, xs, n in (("left", x, k - 1), ("right", x + w, k + 1)):
+                sign = -1 if side == "left" else 1
+                cover = (row[n][2], row[n][3]) if 0 <= n < len(row) else (0.0, 0.0)
+                exposed_side(obj, (sign, 0, 0), xs, y0, z0, (h, d), cover)
+
+
+def exposed_side(obj, normal, xs, y0, z0, size, cover):
+    """The part of the side face x = xs, y in [y0, y0 + h], z in [z0, z0 + d]
+    (facing `normal`) that a neighbour anchored at the same corner (y0, z0),
+    of height and depth `cover`, leaves uncovered: at most two rectangles,
+    the strip above the neighbour and the strip in front of it."""
+    (h, d), (hc, dc) = size, cover
+    if hc <= 0.0:
+        axis_rect(obj, normal, (xs, y0, z0), (xs, y0 + h, z0 + d))
+        return
+    if h > hc:
+        axis_rect(obj, normal, (xs, y0 + hc, z0), (xs, y0 + h, z0 + d))
+    if d > dc:
+        axis_rect(obj, normal, (xs, y0, z0 + dc), (xs, y0 + min(h, hc), z0 + d))
 
 
 def sofa(obj):
-    # Along the right wall, facing -x.
+    # Along the right wall, facing -x. Its parts touch face against face;
+    # as with the books, only the uncovered part of a touching face is
+    # written (the back's front, the arms' inner faces), and faces that
+    # another part covers entirely are left out.
     x0, x1, z0, z1 = 1.05, 1.9, -1.2, 1.2
+    xb, seat, cushion, arm = x1 - 0.22, 0.42, 0.52, 0.62
     obj.use("sofa", "fabric_green")
     assert on_rug([(x, 0, z) for x in (x0, x1) for z in (z0, z1)]) == 0.0
-    box(obj, (x0, 0.0, z0), (x1, 0.42, z1), skip=("bottom",))  # base
-    box(obj, (x1 - 0.22, 0.42, z0), (x1, 0.85, z1), skip=("bottom",))  # back
-    for z in (z0, z1 - 0.2):
-        box(obj, (x0, 0.42, z), (x1 - 0.22, 0.62, z + 0.2), skip=("bottom",))  # arms
+    box(obj, (x0, 0.0, z0), (x1, seat, z1), skip=("bottom",))  # base
+    box(obj, (xb, seat, z0), (x1, 0.85, z1), skip=("bottom", "left"))  # back
+    axis_rect(obj, (-1, 0, 0), (xb, arm, z0), (xb, 0.85, z1))
+    axis_rect(obj, (-1, 0, 0), (xb, cushion, z0 + 0.2), (xb, arm, z1 - 0.2))
+    for z, inner, sign in ((z0, "front", 1), (z1 - 0.2, "back", -1)):
+        box(obj, (x0, seat, z), (xb, arm, z + 0.2), skip=("bottom", "right", inner))  # arms
+        zi = z + 0.2 if sign > 0 else z
+        axis_rect(obj, (0, 0, sign), (x0, cushion, zi), (xb, arm, zi))
+        axis_rect(obj, (0, 0, sign), (x0, seat, zi), (x0 + 0.02, cushion, zi))
     width = (z1 - z0 - 0.4) / 3
     for k in range(3):
         za = z0 + 0.2 + k * width
-        box(obj, (x0 + 0.02, 0.42, za), (x1 - 0.22, 0.52, za + width), skip=("bottom",))  # cushions
+        box(obj, (x0 + 0.02, seat, za), (xb, cushion, za + width), skip=("bottom", "right", "back", "front"))  # cushions
 
 
 def rug(obj):

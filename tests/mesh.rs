@@ -186,7 +186,7 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     let room = load_scene(&s, &[], false).expect("the room loads");
     let load_s = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
-    let ambiguous = room.ambiguous_surfaces();
+    let coincident = room.coincident_surfaces();
     eprintln!(
         "furniture room: {} triangles, load {load_s:.3} s, coincident check {:.3} s",
         room.surfaces.len(),
@@ -194,38 +194,37 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     );
     assert_eq!(
         room.surfaces.len(),
-        1906,
+        1890,
         "scripts/make_furniture_room.py's count"
     );
-    assert!(ambiguous.is_empty(), "{ambiguous:?}");
+    // No two faces coincide, not even with opposite fronts: touching parts
+    // write only the uncovered part of each touching face (the script's
+    // doc; with 124 such pairs, bounce 3 failed on the book faces).
+    assert!(coincident.is_empty(), "{coincident:?}");
     // One patch per triangle (the fewest); T once, for the solve and the
-    // cross-check (what the commands call), which checks bounces 0..=2
-    // (bounce 3 has a bias of its own, below). T with adaptive segments (docs/equations.md "Adaptive
-    // segments"): a pilot of 16 per partly visible pair (256 with an
-    // emitting patch), then as many as keep each row's noise below
-    // τ = check_row_noise(2000) = 4.0e-3, the cross-check's own rule at
-    // 2000 paths per patch (the command's default is a pilot of 256 and
-    // 32 000 paths). Measured with the command on 2026-12-16 (seed 1):
-    // 64 fixed segments per pair failed bounces 2 and 3 (relative L2
-    // 3.0e-2, 3.6e-2), T's noise at the near pairs where a small face meets
-    // a large triangle (the rows of T above 1.01: 324 of 1906, max 1.107);
-    // adaptive at τ = 8e-3 still failed bounces 1–3 (sum test, χ² 1067 on
-    // 772, 2684 on 2410, 2745 on 2481); at τ = 4e-3 every bounce passes
-    // (p(sum) 0.70, 0.085, 0.0009, 0.33, 0.15 for k = 1..5; T 108 s of CPU
-    // with the probe); 77 411 of the 432 132 sampled pairs refined, 15 at
-    // the cap, 58.0 M segments (29.9 M at 64 fixed), 10 rows of T above
-    // 1.01, max 1.0162 (324, max 1.107 at 64 fixed). Bounce 3's χ² excess
-    // (about 220 on 2481) and its relative L2 (3.0e-2) hardly move from
-    // τ = 8e-3 to 4e-3 or from a pilot of 16 to 64, so it is not T's row
-    // noise: seed 2 fails it (χ² 2732 on 2458), 8000 paths fail it at seed
-    // 1 too, and 465 of the 470 bounce-3 patches with |z| > 5 are book
-    // faces, where neighbouring books touch face to face (README
-    // "Meshes"). So bounces 3..5 are not asserted: seed 1's pass of bounce
-    // 3 (p(sum) 0.0009) would be luck. 2000 paths per patch make bounce 1
+    // cross-check (what the commands call). T with adaptive segments
+    // (docs/equations.md "Adaptive segments"): a pilot of 16 per partly
+    // visible pair (256 with an emitting patch), then as many as keep each
+    // row's noise below τ = check_row_noise(2000) = 4.0e-3, the
+    // cross-check's own rule at 2000 paths per patch (the command's
+    // default is a pilot of 4096 and 32 000 paths). 64 fixed segments per
+    // pair failed bounces 2 and 3 (T's noise where a small face meets a
+    // large triangle: 324 rows of T above 1.01, max 1.107; adaptive: 10,
+    // max 1.016). Bounces 0..=2 must pass. Bounce 3 is checked for bias
+    // only, by its noise-debiased relative L2 difference: with the books'
+    // coincident side faces (before 2026-12-16) it was 3.0e-2 at every
+    // setting tried (τ 8e-3 and 4e-3, 2000 and 8000 paths), a bias on the
+    // book faces; without them it is 0 at seed 1, 3.3e-3 at seed 2 (0 with
+    // τ = 2e-3), so 1e-2 sits 3× above the noise and 3× below the bias. Its
+    // sum test is not asserted: at 2000 paths per patch the room's bounce 3
+    // has χ²/dof 1.08 (seed 1, p 0.0012) and 1.12 (seed 2, p < 1e-4; the
+    // same at τ = 2e-3, so not T's noise), at 8000 paths (seed 2) 1.04,
+    // p 0.027, a pass: an excess that shrinks with the paths, which a bias
+    // would not (README "Meshes"). 2000 paths per patch make bounce 1
     // testable (about 240 needed).
     let mut cfg = CrossCheckConfig {
         samples: 2000,
-        bounces: 2,
+        bounces: 3,
         discretisation: Discretisation::Count(1),
         ..Default::default()
     };
@@ -241,7 +240,7 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
         false,
     )
     .expect("prepare");
-    assert_eq!(prep.patches.len(), 1906, "one patch per triangle");
+    assert_eq!(prep.patches.len(), 1890, "one patch per triangle");
     let rows = prep.op.row_sums();
     let high = rows.iter().filter(|r| **r > 1.01).count();
     let max = rows.iter().copied().fold(0.0, f64::max);
@@ -279,14 +278,19 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     assert_eq!(floor.len(), 2, "the floor is one quad, two triangles");
     assert!(floor.iter().all(|&i| report.bounces[1][i][0] > 0.0));
     let check = crosscheck_prepared(&room, &cfg, prep, false).expect("crosscheck");
-    assert!(check.report.pass, "{:#?}", check.report.bounces);
     // Every bounce 0..=2 tested, and none failed.
     let outcomes: Vec<_> = check.report.bounces.iter().map(|b| b.outcome).collect();
     assert_eq!(
-        outcomes,
-        vec![Outcome::Pass; 3],
+        outcomes[..3],
+        [Outcome::Pass; 3],
         "{:#?}",
         check.report.bounces
+    );
+    let b3 = &check.report.bounces[3];
+    assert!(
+        b3.rel_diff_debiased < 1e-2,
+        "bounce 3: relative L2 {:e} (a bias; 3.0e-2 with coincident book faces)",
+        b3.rel_diff_debiased
     );
     // The command line renders it (the tracer needs no operator).
     let dir = temp_dir();

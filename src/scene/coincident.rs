@@ -154,7 +154,13 @@ impl Scene {
     /// same side, or back to back where a ray can reach the shared face from
     /// inside (a transmissive `dielectric` on either side). Back-to-back
     /// opaque surfaces — a closed box standing on a floor — are harmless:
-    /// no ray reaches the shared face from between them.
+    /// no ray reaches the shared face from between them. They are not when
+    /// a body is open (a box without its bottom standing on a larger
+    /// triangle): the larger triangle's patches then reach the shared face
+    /// from inside, where the operator drops the coplanar face as an
+    /// occluder and the tracer meets one of the two by rounding
+    /// (measured on the furnished room's touching books, README "Meshes");
+    /// [`Scene::coincident_surfaces`] lists those pairs too.
     pub fn ambiguous_surfaces(&self) -> Vec<CoincidentPair> {
         let transmissive = |s: SurfaceId| {
             matches!(
