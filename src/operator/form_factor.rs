@@ -18,6 +18,15 @@
 //! root, as accurate as the contour formula under the same outer rule
 //! (tests: worst 4.8e-4 against 4.9e-4 relative, 3–20 diameters apart).
 //!
+//! Near pairs (F4), all the others, skip the area rule above: Stokes'
+//! theorem turns both area integrals into contour integrals (Sparrow 1963),
+//! Aᵢ Fᵢⱼ = (1/2π) ∮∮ ln r dxᵢ · dxⱼ, a sum over edge pairs whose inner
+//! integral along one edge is closed form, leaving a 1D Gauss–Legendre
+//! rule along the other edge, graded toward the points where the edges
+//! touch ([`double_contour_factor`]; a shared edge is closed form). The
+//! area rule stays the integrator of exact visibility
+//! ([`super::exact_visibility`]), whose integrand is occluded.
+//!
 //! Everything here is f64 and unoccluded; visibility is in [`super::visibility`].
 
 use glam::DVec3;
@@ -326,6 +335,22 @@ pub fn area_form_factor(
     n_inner: DVec3,
     cfg: &FormFactorConfig,
 ) -> f64 {
+    facing_parts(outer, n_outer, inner, n_inner).map_or(0.0, |(outer_c, inner_c)| {
+        clipped_area_form_factor(&outer_c, n_outer, &inner_c, n_inner, cfg)
+    })
+}
+
+/// The parts of two patches that face each other, (outer, inner) each
+/// clipped to the other's front half-space, or `None` when either part is
+/// empty (the unoccluded factor is then 0). The first, cheap step of
+/// [`area_form_factor`]: assembly tests visibility between the two and
+/// integrates only pairs that are not blocked.
+pub fn facing_parts(
+    outer: &Polygon,
+    n_outer: DVec3,
+    inner: &Polygon,
+    n_inner: DVec3,
+) -> Option<(Polygon, Polygon)> {
     let scale =
         outer.radius() + inner.radius() + (outer.vertex_mean() - inner.vertex_mean()).length();
     let tol = 1e-12 * scale;
@@ -333,12 +358,24 @@ pub fn area_form_factor(
     // `outer` in front of `inner` sees its front side.
     let inner_c = inner.clip_front(outer.v[0], n_outer, tol);
     if inner_c.is_empty() {
-        return 0.0;
+        return None;
     }
     let outer_c = outer.clip_front(inner.v[0], n_inner, tol);
     if outer_c.is_empty() {
-        return 0.0;
+        return None;
     }
+    Some((outer_c, inner_c))
+}
+
+/// [`area_form_factor`] of the parts [`facing_parts`] returned.
+pub fn clipped_area_form_factor(
+    outer_c: &Polygon,
+    n_outer: DVec3,
+    inner_c: &Polygon,
+    n_inner: DVec3,
+    cfg: &FormFactorConfig,
+) -> f64 {
+    let (outer_c, inner_c) = (*outer_c, *inner_c);
     // Far pairs (F3): the point kernel by the product rule, no contour.
     let diam = 2.0 * outer_c.radius().max(inner_c.radius());
     let gap = (outer_c.vertex_mean() - inner_c.vertex_mean()).length()
@@ -347,12 +384,143 @@ pub fn area_form_factor(
     if cfg.order_scale * diam <= gap {
         return far_pair_factor(&outer_c, n_outer, &inner_c, n_inner, cfg.min_order);
     }
-    let mut f = |x: DVec3| point_to_polygon(x, n_outer, &inner_c);
+    double_contour_factor(&outer_c, &inner_c, cfg)
+}
+
+/// ∫_{A_outer} F(x → inner) dx for near pairs by the double contour
+/// integral (F4; Stokes' theorem applied to both area integrals, Sparrow
+/// 1963):
+///
+///   Aᵢ Fᵢⱼ = (1/2π) Σₖ Σₗ (aₖ · bₗ) ∫₀¹ ∫₀¹ ln |pₖ + s aₖ − qₗ − t bₗ| dt ds,
+///
+/// edges pₖ + s aₖ of the outer polygon and qₗ + t bₗ of the inner one,
+/// both counter-clockwise about their normals (valid when each polygon is
+/// in front of the other's plane: the parts [`facing_parts`] returns). The
+/// inner integral is closed form ([`log_segment_integral`]), the outer
+/// one Gauss–Legendre of order `max_order` on sub-intervals of the
+/// edge halved toward the other edge until each is at least
+/// `refine_ratio` of its length away from it (at most 2·`max_depth`
+/// halvings). The integrand is analytic off the points where the edges
+/// touch, where it behaves like d ln d, so the graded rule reaches ~1e-9
+/// relative at the defaults where the area rule it replaces (contour
+/// formula at up to 8² points per cell, cells split to 2⁻⁸ toward a shared
+/// edge) took ~10⁴ atan2 per adjacent pair.
+fn double_contour_factor(outer: &Polygon, inner: &Polygon, cfg: &FormFactorConfig) -> f64 {
+    let order = cfg.max_order.clamp(2, 16);
+    let max_depth = 2 * cfg.max_depth;
+    let (vo, vi) = (outer.vertices(), inner.vertices());
     let mut total = 0.0;
-    for cell in cells_of(&outer_c) {
-        total += integrate_cell(cell, &inner_c, cfg, 0, &mut f);
+    for k in 0..vo.len() {
+        let (p, a) = (vo[k], vo[(k + 1) % vo.len()] - vo[k]);
+        for l in 0..vi.len() {
+            let (q, b) = (vi[l], vi[(l + 1) % vi.len()] - vi[l]);
+            let dot = a.dot(b);
+            // Perpendicular edges add nothing; so do degenerate ones.
+            if dot.abs() <= 1e-15 * a.length_squared().max(b.length_squared()) {
+                continue;
+            }
+            // Edges on one line (a shared edge, or parts of one): closed
+            // form; elsewhere the graded rule.
+            let (la, lb) = (a.length(), b.length());
+            let off_line = (p - q).cross(b).length() / lb;
+            if a.cross(b).length() <= 1e-9 * la * lb && off_line <= 1e-9 * (la + lb) {
+                let e = b / lb;
+                let (s0, s1) = ((p - q).dot(e), (p + a - q).dot(e));
+                total += dot * collinear_log_integral(s0.min(s1), s0.max(s1), 0.0, lb) / (la * lb);
+                continue;
+            }
+            let seg = LogSegment::new(q, b);
+            total += dot
+                * graded_edge_integral(p, a, 0.0, 1.0, &seg, order, cfg.refine_ratio, max_depth);
+        }
     }
-    total
+    (total / (2.0 * PI)).max(0.0)
+}
+
+/// ∫_{s0}^{s1} L(p + s a) ds for the segment integral L of `seg`, by
+/// Gauss–Legendre of `order` on sub-intervals halved toward the segment
+/// (see [`double_contour_factor`]).
+#[allow(clippy::too_many_arguments)]
+fn graded_edge_integral(
+    p: DVec3,
+    a: DVec3,
+    s0: f64,
+    s1: f64,
+    seg: &LogSegment,
+    order: usize,
+    ratio: f64,
+    depth_left: u32,
+) -> f64 {
+    let (x0, x1) = (p + a * s0, p + a * s1);
+    let len = (x1 - x0).length();
+    if depth_left > 0 && segment_distance(x0, x1, seg.q, seg.q + seg.b) < ratio * len {
+        let m = 0.5 * (s0 + s1);
+        return graded_edge_integral(p, a, s0, m, seg, order, ratio, depth_left - 1)
+            + graded_edge_integral(p, a, m, s1, seg, order, ratio, depth_left - 1);
+    }
+    let h = s1 - s0;
+    gauss_legendre(order)
+        .iter()
+        .map(|&(t, w)| w * seg.integral(p + a * (s0 + h * t)))
+        .sum::<f64>()
+        * h
+}
+
+/// ∫_{α₀}^{α₁} ∫_{β₀}^{β₁} ln |σ − τ| dτ dσ for intervals of one line
+/// (α₀ ≤ α₁, β₀ ≤ β₁): −[G(α₁−β₁) − G(α₁−β₀) − G(α₀−β₁) + G(α₀−β₀)] with
+/// G(u) = u² ln|u| / 2 − 3u²/4, since ∂σ∂τ G(σ − τ) = −ln |σ − τ|.
+fn collinear_log_integral(a0: f64, a1: f64, b0: f64, b1: f64) -> f64 {
+    let g = |u: f64| {
+        if u == 0.0 {
+            0.0
+        } else {
+            0.5 * u * u * u.abs().ln() - 0.75 * u * u
+        }
+    };
+    -(g(a1 - b1) - g(a1 - b0) - g(a0 - b1) + g(a0 - b0))
+}
+
+/// A segment q + t b, t ∈ [0, 1], with what [`LogSegment::integral`] needs.
+struct LogSegment {
+    q: DVec3,
+    b: DVec3,
+    /// |b|² and ln |b|².
+    b2: f64,
+    ln_b2: f64,
+}
+
+impl LogSegment {
+    fn new(q: DVec3, b: DVec3) -> Self {
+        let b2 = b.length_squared();
+        LogSegment {
+            q,
+            b,
+            b2,
+            ln_b2: b2.ln(),
+        }
+    }
+
+    /// ∫₀¹ ln |x − q − t b| dt in closed form ([`log_segment_integral`]).
+    #[inline]
+    fn integral(&self, x: DVec3) -> f64 {
+        let d = x - self.q;
+        let v0 = d.dot(self.b) / self.b2;
+        let h2 = (d.cross(self.b).length_squared() / (self.b2 * self.b2)).max(0.0);
+        0.5 * (self.ln_b2 + log_segment_integral(1.0 - v0, h2) - log_segment_integral(-v0, h2))
+    }
+}
+
+/// The antiderivative of ln(w² + h²) in w,
+/// w ln(w² + h²) − 2w + 2h atan(w/h) (h = √h2 ≥ 0; at h = 0, w ln w² − 2w,
+/// 0 at w = 0): with |x − q − t b|² = |b|² ((t − v₀)² + h²),
+/// ∫₀¹ ln |x − q − t b| dt = ½ (ln |b|² + P(1 − v₀) − P(−v₀)).
+fn log_segment_integral(w: f64, h2: f64) -> f64 {
+    let r2 = w * w + h2;
+    if r2 <= 0.0 {
+        return 0.0;
+    }
+    let h = h2.sqrt();
+    w * r2.ln() - 2.0 * w + 2.0 * h * w.atan2(h)
 }
 
 /// ∫∫ cosθₓ cosθᵧ / (π r²) dy dx by an order×order Gauss–Legendre rule on
@@ -623,6 +791,115 @@ mod tests {
         assert!((polygon_distance(&a, &c) - 2.0).abs() < 1e-14);
         let (d, _) = square(DVec3::new(3.0, 0.0, 0.0), DVec3::Y, DVec3::Z);
         assert!((polygon_distance(&a, &d) - 2.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn log_integrals_match_their_closed_forms() {
+        // ∫₀¹∫₀¹ ln|σ − τ| = −3/2; disjoint unit intervals [0,1], [2,3]:
+        // ∫∫ ln(τ − σ) = (9 ln 3 − 8 ln 2)/2 − 3/2 (from G), checked here
+        // against a 400-point midpoint rule of the smooth integrand
+        // (error ~1e-6).
+        assert!((collinear_log_integral(0.0, 1.0, 0.0, 1.0) + 1.5).abs() < 1e-15);
+        let m = 400;
+        let mut mid = 0.0;
+        for i in 0..m {
+            for j in 0..m {
+                let (x, y) = (
+                    (i as f64 + 0.5) / m as f64,
+                    2.0 + (j as f64 + 0.5) / m as f64,
+                );
+                mid += (y - x).ln();
+            }
+        }
+        mid /= (m * m) as f64;
+        assert!((collinear_log_integral(0.0, 1.0, 2.0, 3.0) - mid).abs() < 1e-5);
+        // ∫₀¹ ln |x − t b| dt for x off the segment, against Gauss–Legendre
+        // of order 16 on 64 pieces (smooth integrand: error ≪ 1e-12).
+        let seg = LogSegment::new(DVec3::new(0.1, 0.2, 0.3), DVec3::new(1.0, -0.5, 0.25));
+        let x = DVec3::new(0.4, 0.9, -0.2);
+        let mut gl = 0.0;
+        for k in 0..64 {
+            for &(t, w) in gauss_legendre(16) {
+                let t = (k as f64 + t) / 64.0;
+                gl += w / 64.0 * (x - seg.q - seg.b * t).length().ln();
+            }
+        }
+        assert!(
+            (seg.integral(x) - gl).abs() < 1e-12,
+            "{} vs {gl}",
+            seg.integral(x)
+        );
+    }
+
+    #[test]
+    fn near_pairs_by_the_double_contour_match_the_area_rule() {
+        // Random facing squares and triangles (size ≤ 1) whose bounding
+        // spheres are 0.05 … 3 diameters apart (the pairs F4 takes): the
+        // double contour at the defaults against the area rule (contour
+        // formula under an order-16 outer rule, cells split 12 deep).
+        // Measured worst relative difference over 300 pairs: see the
+        // message; the tolerance 1e-6 is the area rule's own accuracy at
+        // these settings (a wrong sign or edge term is off by O(1)).
+        use crate::sampling::{Pcg32, RandomStream};
+        let mut rng = Pcg32::new(7, 9);
+        let area_rule = FormFactorConfig {
+            min_order: 16,
+            max_order: 16,
+            order_scale: 1e12,
+            refine_ratio: 1.0,
+            max_depth: 12,
+        };
+        let cfg = FormFactorConfig::default();
+        let unit = |rng: &mut Pcg32| {
+            DVec3::new(
+                rng.next_f64() - 0.5,
+                rng.next_f64() - 0.5,
+                rng.next_f64() - 0.5,
+            )
+            .normalize()
+        };
+        let shape = |rng: &mut Pcg32, c: DVec3| {
+            let (u, w) = (unit(rng) * 0.5, unit(rng) * 0.5);
+            if rng.next_f64() < 0.5 {
+                (
+                    Polygon::new(&[c - u - w, c + u - w, c + u + w, c - u + w]),
+                    u.cross(w).normalize(),
+                )
+            } else {
+                (
+                    Polygon::new(&[c - u, c + u, c + w]),
+                    (2.0 * u).cross(w + u).normalize(),
+                )
+            }
+        };
+        let (mut worst, mut tested) = (0.0f64, 0);
+        while tested < 300 {
+            let (a, na) = shape(&mut rng, DVec3::ZERO);
+            let dir = unit(&mut rng);
+            let dist = 0.05 + 2.95 * rng.next_f64();
+            let (b, nb) = shape(&mut rng, dir * (dist * 2.0 + 2.0 * 0.71));
+            let Some((ac, bc)) = facing_parts(&a, na, &b, nb) else {
+                continue;
+            };
+            let diam = 2.0 * ac.radius().max(bc.radius());
+            let gap = (ac.vertex_mean() - bc.vertex_mean()).length() - ac.radius() - bc.radius();
+            if cfg.order_scale * diam <= gap
+                || gap < 0.05 * diam
+                || polygon_distance(&ac, &bc) <= 0.0
+            {
+                continue;
+            }
+            tested += 1;
+            let g = double_contour_factor(&ac, &bc, &cfg);
+            let mut f = |x: DVec3| point_to_polygon(x, na, &bc);
+            let g_ref: f64 = cells_of(&ac)
+                .into_iter()
+                .map(|c| integrate_cell(c, &bc, &area_rule, 0, &mut f))
+                .sum();
+            worst = worst.max((g / g_ref - 1.0).abs());
+        }
+        eprintln!("near pairs: worst relative difference {worst:e}");
+        assert!(worst < 1e-6, "{worst:e}");
     }
 
     #[test]

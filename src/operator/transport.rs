@@ -6,14 +6,16 @@
 //! Gᵢⱼ = Aᵢ Fᵢⱼ = Aⱼ Fⱼᵢ integrated over the smaller patch, so reciprocity
 //! holds to rounding by construction; rows run in parallel (rayon) and the
 //! result is independent of the thread count (each pair's random stream is
-//! derived from the seed and the pair's indices). Pairs with few candidate
+//! derived from the seed and the pair's indices). Visibility is decided
+//! before the quadrature (tile pairs first, [`super::visibility::TileShafts`]),
+//! so blocked pairs cost no integral. Pairs with few candidate
 //! occluders skip the sampling ([`super::exact_visibility`]): their G is
 //! deterministic, and so is all of T when every pair is exact.
 
 use super::exact_visibility::{exact_area_form_factor, MAX_OCCLUDERS};
-use super::form_factor::{area_form_factor, FormFactorConfig, Polygon};
+use super::form_factor::{clipped_area_form_factor, facing_parts, FormFactorConfig, Polygon};
 use super::visibility::{
-    adaptive_segments, occluder, occluders_of, sample_fraction, shaft_test, Occluder,
+    adaptive_segments, occluder, occluders_of, sample_fraction, shaft_test, Occluder, TileShafts,
     VisibilityConfig,
 };
 use crate::patches::PatchSet;
@@ -96,7 +98,9 @@ pub struct TransportMatrix {
 pub struct AssemblyStats {
     /// Unordered patch pairs considered, N(N−1)/2.
     pub pairs: u64,
-    /// Pairs with a non-zero unoccluded factor.
+    /// Pairs with a non-zero unoccluded factor; a pair that faces the
+    /// other (each clipped to the other's front) but is blocked counts
+    /// without its factor being computed (visibility comes first).
     pub pairs_facing: u64,
     /// Pairs left partly visible by the exact shaft test and sampled with
     /// shadow segments (more candidate occluders than
@@ -240,10 +244,12 @@ pub fn assemble_transport(
     let start = std::time::Instant::now();
     let n = patches.len();
     let occ = occluders_of(scene);
+    let pools = surface_pools(scene, &occ);
     let pairs = PairIntegrator {
         patches,
         cfg,
-        pools: surface_pools(scene, &occ),
+        tiles: TileShafts::new(scene, patches, &occ, &pools),
+        pools,
         polys: patches
             .patches
             .iter()
@@ -350,6 +356,9 @@ struct PairIntegrator<'a> {
     patches: &'a PatchSet,
     cfg: &'a OperatorConfig,
     occ: Vec<Occluder>,
+    /// Tile pairs' occluders, when the patches form tiles
+    /// ([`TileShafts::new`]); else each pair tests its surfaces' `pools`.
+    tiles: Option<TileShafts>,
     pools: Vec<Vec<u32>>,
     polys: Vec<Polygon>,
     exact_max: usize,
@@ -360,6 +369,9 @@ impl PairIntegrator<'_> {
     /// integral over the smaller patch, times the visible fraction (0 when
     /// an occluder blocks the whole shaft, sampled when it stays partial), or
     /// integrated whole with exact visibility when few occluders remain.
+    /// Visibility is decided before the quadrature, so a blocked pair costs
+    /// no integral: first the patches' tiles ([`TileShafts`]), then the
+    /// per-pair shaft tests against the occluders the tiles leave.
     fn g(&self, i: usize, j: usize, cands: &mut Vec<u32>, c: &mut PairCounts) -> f64 {
         let (cfg, occ) = (self.cfg, &self.occ);
         let (pi, pj) = (&self.patches.patches[i], &self.patches.patches[j]);
@@ -367,18 +379,31 @@ impl PairIntegrator<'_> {
         let (o, q) = if pi.area <= pj.area { (i, j) } else { (j, i) };
         let (po, pq) = (&self.patches.patches[o], &self.patches.patches[q]);
         let (poly_o, poly_q) = (&self.polys[o], &self.polys[q]);
-        let g = area_form_factor(poly_o, po.normal, poly_q, pq.normal, &cfg.form_factors);
+        let Some((clip_o, clip_q)) = facing_parts(poly_o, po.normal, poly_q, pq.normal) else {
+            return 0.0;
+        };
+        let (sa, sb) = (pi.surface.0, pj.surface.0);
+        let (pa, pb) = match &self.tiles {
+            Some(tiles) => match tiles.pair(i, j) {
+                Some(pool) => (pool, pool),
+                None => {
+                    c.facing += 1;
+                    return 0.0;
+                }
+            },
+            None => (&self.pools[sa as usize][..], &self.pools[sb as usize][..]),
+        };
+        // Exact shaft test per candidate; sample only what stays partial.
+        let shaft = shaft_test(occ, pa, pb, pi.vertices(), sa, pj.vertices(), sb, cands);
+        let Some(partial) = shaft else {
+            c.facing += 1;
+            return 0.0;
+        };
+        let g = clipped_area_form_factor(&clip_o, po.normal, &clip_q, pq.normal, &cfg.form_factors);
         if g <= 0.0 {
             return 0.0;
         }
         c.facing += 1;
-        let (sa, sb) = (pi.surface.0, pj.surface.0);
-        let (pa, pb) = (&self.pools[sa as usize], &self.pools[sb as usize]);
-        // Exact shaft test per candidate; sample only what stays partial.
-        let shaft = shaft_test(occ, pa, pb, pi.vertices(), sa, pj.vertices(), sb, cands);
-        let Some(partial) = shaft else {
-            return 0.0;
-        };
         if !partial {
             g
         } else if cands.len() <= self.exact_max {

@@ -8,7 +8,11 @@
 //! (segments that matter run in front of both), or (d) its bounding box
 //! misses theirs. Pairs with no remaining candidate get V = 1 exactly.
 //! Each remaining candidate then gets an exact shaft test ([`classify`]):
-//! proved clear (dropped), proved blocking (V = 0), or partial. Only pairs
+//! proved clear (dropped), proved blocking (V = 0), or partial. The same
+//! test is first applied to tiles of patches ([`TileShafts`]: 4×4 patches
+//! of a surface's grid, one rectangle holding them), once per tile pair,
+//! so a patch pair tests only the occluders its tiles leave partial, and
+//! none when one blocks its tiles. Only pairs
 //! with a partial occluder are sampled, with shadow segments that follow
 //! the kernel k = cosθₓ cosθᵧ / r² ([`visible_fraction`]):
 //!
@@ -233,6 +237,232 @@ pub fn shaft_test(
         ShaftClass::Partial => true,
     });
     (!blocked).then_some(!cands.is_empty())
+}
+
+/// Patches of one surface grouped into tiles (4×4 cells of a quad's grid,
+/// a level-2 sub-triangle of a triangle's, runs of 16 leaves of an adaptive
+/// mesh), each held as a rectangle in its surface's plane that contains
+/// its patches, and every pair of tiles classified once against the
+/// occluders ([`classify`]). Since a tile's rectangle contains each of its
+/// patches, the segments between two patches are among those between their
+/// tiles' rectangles: an occluder that the tiles' shaft leaves clear leaves
+/// the patches' clear, and one that blocks it blocks theirs. So a pair of
+/// patches needs the per-pair tests of [`shaft_test`] only against the
+/// tile pair's remaining occluders (`TileShafts::pair`), and none at all
+/// when one occluder blocks the tiles — the pair's factor is then 0 and its
+/// quadrature is skipped. The per-pair tests against the remaining
+/// occluders are unchanged, so the pair's partial occluders — and T — are
+/// what the per-pair tests alone give (rectangles are widened by 1e-9 of
+/// their extent so that rounding cannot let a patch corner out).
+pub struct TileShafts {
+    /// Tile of each patch.
+    tile_of: Vec<u32>,
+    /// Number of tiles.
+    tiles: usize,
+    /// Per ordered tile pair (a·tiles + b): the occluders left to test,
+    /// `lists[start..start + len]`, or `len == BLOCKED`.
+    pairs: Vec<(u32, u32)>,
+    lists: Vec<u32>,
+}
+
+/// `TileShafts::pairs` length of a blocked tile pair.
+const BLOCKED: u32 = u32::MAX;
+
+/// Patches per side of a quad's tile.
+const TILE_SIDE: u32 = 4;
+
+/// Fewest patches per tile, on average, for which tiles are used.
+const MIN_PER_TILE: usize = 4;
+
+impl TileShafts {
+    /// Tiles of `patches` and their pairs' occluders, from the occluders
+    /// `occ` of the scene's surfaces and their candidate pools (`pools[s]`:
+    /// the surfaces with a corner strictly in front of s, ascending).
+    /// `None` when the tiles would hold fewer than `MIN_PER_TILE` patches
+    /// on average (a mesh of many small surfaces, one tile each): there the
+    /// tile pairs would cost as much as the patch pairs they stand for.
+    pub fn new(
+        scene: &Scene,
+        patches: &crate::patches::PatchSet,
+        occ: &[Occluder],
+        pools: &[Vec<u32>],
+    ) -> Option<Self> {
+        use crate::patches::SurfaceGrid;
+        use rayon::prelude::*;
+        let mut tile_of = vec![0u32; patches.len()];
+        let mut surface_of_tile = Vec::new();
+        for (s, grid) in patches.grids.iter().enumerate() {
+            let range = patches.of_surface(crate::scene::SurfaceId(s as u32));
+            let base = surface_of_tile.len() as u32;
+            let local: Box<dyn Fn(usize) -> u32> = match (*grid, &patches.refinement) {
+                (SurfaceGrid::Quad { nu, .. }, None) => {
+                    let tu = nu.div_ceil(TILE_SIDE);
+                    Box::new(move |k| {
+                        let (iu, iv) = (k as u32 % nu, k as u32 / nu);
+                        iu / TILE_SIDE + tu * (iv / TILE_SIDE)
+                    })
+                }
+                _ => Box::new(|k| (k / 16) as u32),
+            };
+            let mut count = 0;
+            for (k, i) in range.enumerate() {
+                let t = local(k);
+                tile_of[i] = base + t;
+                count = count.max(t + 1);
+            }
+            surface_of_tile.resize(surface_of_tile.len() + count as usize, s as u32);
+        }
+        let tiles = surface_of_tile.len();
+        if tiles * MIN_PER_TILE > patches.len() {
+            return None;
+        }
+        let rects = tile_rects(scene, patches, &tile_of, &surface_of_tile, occ);
+        // Upper triangle of tile pairs in parallel, one list per tile row.
+        let rows: Vec<(Vec<(u32, u32)>, Vec<u32>)> = (0..tiles)
+            .into_par_iter()
+            .map(|ta| {
+                let (mut row, mut list) = (Vec::with_capacity(tiles - ta), Vec::new());
+                for tb in ta..tiles {
+                    let start = list.len() as u32;
+                    let (sa, sb) = (surface_of_tile[ta], surface_of_tile[tb]);
+                    let blocked = tile_occluders(
+                        occ,
+                        &pools[sa as usize],
+                        &pools[sb as usize],
+                        (&rects[ta], sa),
+                        (&rects[tb], sb),
+                        &mut list,
+                    );
+                    if blocked {
+                        list.truncate(start as usize);
+                        row.push((start, BLOCKED));
+                    } else {
+                        row.push((start, list.len() as u32 - start));
+                    }
+                }
+                (row, list)
+            })
+            .collect();
+        let mut pairs = vec![(0u32, BLOCKED); tiles * tiles];
+        let mut lists = Vec::new();
+        for (ta, (row, list)) in rows.into_iter().enumerate() {
+            let offset = lists.len() as u32;
+            lists.extend_from_slice(&list);
+            for (k, (start, len)) in row.into_iter().enumerate() {
+                let tb = ta + k;
+                let e = (start + offset, len);
+                pairs[ta * tiles + tb] = e;
+                pairs[tb * tiles + ta] = e;
+            }
+        }
+        Some(TileShafts {
+            tile_of,
+            tiles,
+            pairs,
+            lists,
+        })
+    }
+
+    /// The occluders left to test between patches i and j (ascending), or
+    /// `None` when one occluder blocks their tiles' shaft (V = 0).
+    #[inline]
+    pub fn pair(&self, i: usize, j: usize) -> Option<&[u32]> {
+        let (a, b) = (self.tile_of[i] as usize, self.tile_of[j] as usize);
+        let (start, len) = self.pairs[a * self.tiles + b];
+        (len != BLOCKED).then(|| &self.lists[start as usize..(start + len) as usize])
+    }
+}
+
+/// Each tile's rectangle in its surface's plane (frame: the surface's first
+/// edge and the normal × it), widened by 1e-9 of its extent plus its
+/// distance from the origin (rounding of the patches' corners).
+fn tile_rects(
+    scene: &Scene,
+    patches: &crate::patches::PatchSet,
+    tile_of: &[u32],
+    surface_of_tile: &[u32],
+    occ: &[Occluder],
+) -> Vec<[DVec3; 4]> {
+    let frames: Vec<(DVec3, DVec3, DVec3)> = scene
+        .surfaces
+        .iter()
+        .zip(occ)
+        .map(|(s, o)| {
+            let c = s.shape.corners();
+            let e1 = (c[1] - c[0]).normalize();
+            (c[0], e1, o.normal.cross(e1))
+        })
+        .collect();
+    let mut lo = vec![[f64::MAX; 2]; surface_of_tile.len()];
+    let mut hi = vec![[f64::MIN; 2]; surface_of_tile.len()];
+    for (p, &t) in patches.patches.iter().zip(tile_of) {
+        let (o, e1, e2) = frames[p.surface.0 as usize];
+        for v in p.vertices() {
+            let (s, u) = ((*v - o).dot(e1), (*v - o).dot(e2));
+            let t = t as usize;
+            lo[t] = [lo[t][0].min(s), lo[t][1].min(u)];
+            hi[t] = [hi[t][0].max(s), hi[t][1].max(u)];
+        }
+    }
+    surface_of_tile
+        .iter()
+        .enumerate()
+        .map(|(t, &s)| {
+            let (o, e1, e2) = frames[s as usize];
+            let extent = (hi[t][0] - lo[t][0]).max(hi[t][1] - lo[t][1]).max(0.0);
+            let m = 1e-9 * (extent + o.length() + hi[t][0].abs().max(hi[t][1].abs()));
+            let (s0, s1) = (lo[t][0] - m, hi[t][0] + m);
+            let (u0, u1) = (lo[t][1] - m, hi[t][1] + m);
+            let at = |s: f64, u: f64| o + e1 * s + e2 * u;
+            [at(s0, u0), at(s1, u0), at(s1, u1), at(s0, u1)]
+        })
+        .collect()
+}
+
+/// The occluders that two tiles' rectangles (on surfaces sa, sb) leave
+/// partly visible, appended to `out` in ascending order; true when one
+/// blocks them all. Candidates are the surfaces in both pools (one with no
+/// corner in front of either plane cannot cut a segment between them)
+/// other than sa and sb, whose bounding box meets the tiles'.
+fn tile_occluders(
+    occ: &[Occluder],
+    pool_a: &[u32],
+    pool_b: &[u32],
+    a: (&[DVec3; 4], u32),
+    b: (&[DVec3; 4], u32),
+    out: &mut Vec<u32>,
+) -> bool {
+    let lo =
+        a.0.iter()
+            .chain(b.0)
+            .copied()
+            .fold(DVec3::splat(f64::MAX), DVec3::min);
+    let hi =
+        a.0.iter()
+            .chain(b.0)
+            .copied()
+            .fold(DVec3::splat(f64::MIN), DVec3::max);
+    let tol = 1e-9 * (hi - lo).length().max(1e-300);
+    let (short, long) = if pool_a.len() <= pool_b.len() {
+        (pool_a, pool_b)
+    } else {
+        (pool_b, pool_a)
+    };
+    for &s in short {
+        if s == a.1 || s == b.1 || long.binary_search(&s).is_err() {
+            continue;
+        }
+        let o = &occ[s as usize];
+        if o.lo.cmpgt(hi + tol).any() || o.hi.cmplt(lo - tol).any() {
+            continue;
+        }
+        match classify(o, a.0, b.0) {
+            ShaftClass::Clear => {}
+            ShaftClass::Blocked => return true,
+            ShaftClass::Partial => out.push(s),
+        }
+    }
+    false
 }
 
 /// Surfaces (from `pool`) that might block a segment between polygons a and
@@ -611,8 +841,13 @@ pub enum ShaftClass {
 /// of the crossings of the corner-to-corner segments (the hull of a ∪ b cut
 /// by the plane); so the occluder blocks all segments when that hull lies in
 /// the (convex) occluder, and none when one of the occluder's edges separates
-/// it. Otherwise (a or b straddles the plane, or the hull and the occluder
-/// overlap partly) the answer is [`ShaftClass::Partial`].
+/// it. When a or b straddles the plane, only segments from a⁺ to b⁻ or from
+/// a⁻ to b⁺ cross it (a⁺, a⁻ the parts of a on either side, cut along the
+/// plane), and the same hull argument holds for each of the two: the
+/// occluder is clear when an edge separates each non-empty one's crossings
+/// (it cannot block every segment: some stay on one side). Otherwise (the
+/// hull and the occluder overlap partly) the answer is
+/// [`ShaftClass::Partial`].
 pub fn classify(o: &Occluder, a: &[DVec3], b: &[DVec3]) -> ShaftClass {
     let side = |p: &DVec3| o.normal.dot(*p) - o.offset;
     let (mut da_, mut db_) = ([0.0; 8], [0.0; 8]);
@@ -629,18 +864,60 @@ pub fn classify(o: &Occluder, a: &[DVec3], b: &[DVec3]) -> ShaftClass {
     let strictly = |d: &[f64], pos: bool| d.iter().all(|&x| if pos { x > 0.0 } else { x < 0.0 });
     let opposite =
         (strictly(da, true) && strictly(db, false)) || (strictly(da, false) && strictly(db, true));
-    if !opposite {
-        return ShaftClass::Partial;
+    if opposite {
+        let mut crossings = [DVec3::ZERO; 64]; // up to 8 × 8 corners (clipped polygons)
+        let mut n = 0;
+        for (x, dx) in a.iter().zip(da) {
+            for (y, dy) in b.iter().zip(db) {
+                crossings[n] = *x + (*y - *x) * (dx / (dx - dy));
+                n += 1;
+            }
+        }
+        return crossing_class(o, &crossings[..n]);
     }
-    let mut crossings = [DVec3::ZERO; 64]; // up to 8 × 8 corners (clipped polygons)
-    let mut n = 0;
-    for (x, dx) in a.iter().zip(da) {
-        for (y, dy) in b.iter().zip(db) {
-            crossings[n] = *x + (*y - *x) * (dx / (dx - dy));
-            n += 1;
+    // a or b straddles the plane (or touches it): the two half-shafts.
+    let on_plane = o.normal * o.offset;
+    let halves = |p: &[DVec3]| {
+        let poly = Polygon::new(p);
+        (
+            poly.clip_front(on_plane, o.normal, 0.0),
+            poly.clip_front(on_plane, -o.normal, 0.0),
+        )
+    };
+    let ((a_pos, a_neg), (b_pos, b_neg)) = (halves(a), halves(b));
+    for (x_half, y_half) in [(&a_pos, &b_neg), (&a_neg, &b_pos)] {
+        if x_half.n == 0 || y_half.n == 0 {
+            continue;
+        }
+        let mut crossings = [DVec3::ZERO; 128];
+        let mut n = 0;
+        for x in x_half.vertices() {
+            for y in y_half.vertices() {
+                let (dx, dy) = (side(x), side(y));
+                if dx == dy {
+                    // Both on the plane (dx = dy = 0 on these halves): the
+                    // segment lies in it and crosses nothing; its ends are
+                    // crossings of their other segments.
+                    crossings[n] = *x;
+                    crossings[n + 1] = *y;
+                    n += 2;
+                } else {
+                    crossings[n] = *x + (*y - *x) * (dx / (dx - dy));
+                    n += 1;
+                }
+            }
+        }
+        if crossing_class(o, &crossings[..n]) != ShaftClass::Clear {
+            return ShaftClass::Partial;
         }
     }
-    let pts = &crossings[..n];
+    ShaftClass::Clear
+}
+
+/// Where the crossings (points of the occluder's plane) lie against the
+/// occluder: Clear when one edge has them all outside, Blocked when all
+/// are inside, Partial otherwise.
+fn crossing_class(o: &Occluder, pts: &[DVec3]) -> ShaftClass {
     let n_edges = o.poly.n;
     let mut all_inside = true;
     for (m, c) in &o.edges[..n_edges] {
