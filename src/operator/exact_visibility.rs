@@ -625,7 +625,17 @@ mod tests {
         assert_eq!(f1, 0.0);
         let cfg = FormFactorConfig::default();
         let g = exact_area_form_factor(&[], &a, DVec3::Z, &b, -DVec3::Z, &cfg, 1e-9);
+        // With no occluder every cell is clear: the area rule of the
+        // unoccluded quadrature, to rounding; and the double contour
+        // (F4, what `area_form_factor` uses for this near pair) within the
+        // area rule's accuracy (3.7e-6 relative here, README).
+        let mut f = |x: DVec3| point_to_polygon(x, DVec3::Z, &b);
+        let g_area: f64 = cells_of(&a)
+            .into_iter()
+            .map(|c| integrate_cell(c, &b, &cfg, 0, &mut f))
+            .sum();
+        assert!((g - g_area).abs() < 1e-15, "{g} vs {g_area}");
         let g0 = area_form_factor(&a, DVec3::Z, &b, -DVec3::Z, &cfg);
-        assert!((g - g0).abs() < 1e-15, "{g} vs {g0}");
+        assert!((g / g0 - 1.0).abs() < 1e-5, "{g} vs {g0}");
     }
 }

@@ -300,29 +300,58 @@ impl Cell {
 }
 
 /// Cells covering a (possibly clipped) polygon: the polygon itself when it
-/// is a parallelogram or a triangle, else a fan of triangles.
-pub(crate) fn cells_of(p: &Polygon) -> Vec<Cell> {
+/// is a parallelogram or a triangle, else a fan of triangles (at most 6,
+/// held inline: no allocation per pair).
+pub(crate) fn cells_of(p: &Polygon) -> CellList {
     let v = p.vertices();
-    if v.len() == 3 {
-        return vec![Cell::Tri {
-            a: v[0],
-            b: v[1],
-            c: v[2],
-        }];
-    }
+    let mut out = CellList {
+        cells: [Cell::Tri {
+            a: DVec3::ZERO,
+            b: DVec3::ZERO,
+            c: DVec3::ZERO,
+        }; 6],
+        n: 0,
+    };
     if v.len() == 4 {
         let (u, w) = (v[1] - v[0], v[3] - v[0]);
         if (v[0] + u + w - v[2]).length() <= 1e-12 * (u.length() + w.length()) {
-            return vec![Cell::Para { o: v[0], u, v: w }];
+            out.cells[0] = Cell::Para { o: v[0], u, v: w };
+            out.n = 1;
+            return out;
         }
     }
-    (1..v.len() - 1)
-        .map(|k| Cell::Tri {
+    for k in 1..v.len().saturating_sub(1) {
+        out.cells[k - 1] = Cell::Tri {
             a: v[0],
             b: v[k],
             c: v[k + 1],
-        })
-        .collect()
+        };
+        out.n = k;
+    }
+    out
+}
+
+/// The cells [`cells_of`] returns, inline.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct CellList {
+    cells: [Cell; 6],
+    n: usize,
+}
+
+impl IntoIterator for CellList {
+    type Item = Cell;
+    type IntoIter = std::iter::Take<std::array::IntoIter<Cell, 6>>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.cells.into_iter().take(self.n)
+    }
+}
+
+impl<'a> IntoIterator for &'a CellList {
+    type Item = &'a Cell;
+    type IntoIter = std::slice::Iter<'a, Cell>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.cells[..self.n].iter()
+    }
 }
 
 /// ∫_{A_outer} F(x → inner) dx, the area-weighted factor A_outer·F_outer,inner,
@@ -351,8 +380,21 @@ pub fn facing_parts(
     inner: &Polygon,
     n_inner: DVec3,
 ) -> Option<(Polygon, Polygon)> {
-    let scale =
-        outer.radius() + inner.radius() + (outer.vertex_mean() - inner.vertex_mean()).length();
+    let bounds = |p: &Polygon| (p.vertex_mean(), p.radius());
+    facing_parts_within(outer, n_outer, bounds(outer), inner, n_inner, bounds(inner))
+}
+
+/// [`facing_parts`] with each polygon's (vertex mean, radius) given
+/// (assembly computes them once per patch, not once per pair).
+pub fn facing_parts_within(
+    outer: &Polygon,
+    n_outer: DVec3,
+    (mean_o, radius_o): (DVec3, f64),
+    inner: &Polygon,
+    n_inner: DVec3,
+    (mean_i, radius_i): (DVec3, f64),
+) -> Option<(Polygon, Polygon)> {
+    let scale = radius_o + radius_i + (mean_o - mean_i).length();
     let tol = 1e-12 * scale;
     // Only the part of `inner` above x's horizon is seen, and only the part of
     // `outer` in front of `inner` sees its front side.
@@ -748,8 +790,10 @@ mod tests {
         let (lo, n_lo) = square(DVec3::ZERO, DVec3::X, DVec3::Y);
         let (hi, n_hi) = square(DVec3::Z, DVec3::Y, DVec3::X);
         let f = area_form_factor(&lo, n_lo, &hi, n_hi, &FormFactorConfig::default());
-        // Tolerance 1e-4 relative: the issue's stated accuracy.
-        assert!((f - F_PARALLEL).abs() < 1e-4 * F_PARALLEL, "{f}");
+        // Tolerance 1e-9 relative: the double contour (F4) gives 2e-13
+        // (measured; the area rule before it 3.7e-6, the issue asked 1e-4).
+        eprintln!("parallel unit squares: {f:.14} vs {F_PARALLEL:.14}");
+        assert!((f - F_PARALLEL).abs() < 1e-9 * F_PARALLEL, "{f}");
     }
 
     #[test]
@@ -759,6 +803,9 @@ mod tests {
         let cfg = FormFactorConfig::default();
         let f = area_form_factor(&floor, n_f, &wall, n_w, &cfg);
         let g = area_form_factor(&wall, n_w, &floor, n_f, &cfg);
+        // Tolerance 1e-4 relative, the issue's accuracy (the shared edge is
+        // closed form in F4; the printed figures are in README).
+        eprintln!("perpendicular unit squares: {f:.14}, {g:.14} vs {F_PERPENDICULAR:.14}");
         assert!((f - F_PERPENDICULAR).abs() < 1e-4 * F_PERPENDICULAR, "{f}");
         assert!((g - F_PERPENDICULAR).abs() < 1e-4 * F_PERPENDICULAR, "{g}");
     }

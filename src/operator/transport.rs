@@ -13,7 +13,9 @@
 //! deterministic, and so is all of T when every pair is exact.
 
 use super::exact_visibility::{exact_area_form_factor, MAX_OCCLUDERS};
-use super::form_factor::{clipped_area_form_factor, facing_parts, FormFactorConfig, Polygon};
+use super::form_factor::{
+    clipped_area_form_factor, facing_parts_within, FormFactorConfig, Polygon,
+};
 use super::visibility::{
     adaptive_segments, occluder, occluders_of, sample_fraction, shaft_test, Occluder, TileShafts,
     VisibilityConfig,
@@ -23,6 +25,7 @@ use crate::progress::progress_bar;
 use crate::radiance::Rgb;
 use crate::sampling::{Pcg32, RandomStream};
 use crate::scene::Scene;
+use glam::DVec3;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -245,16 +248,36 @@ pub fn assemble_transport(
     let n = patches.len();
     let occ = occluders_of(scene);
     let pools = surface_pools(scene, &occ);
+    let polys: Vec<Polygon> = patches
+        .patches
+        .iter()
+        .map(|p| Polygon::new(p.vertices()))
+        .collect();
+    // Surfaces that can face each other: each has a corner strictly in
+    // front of the other's plane (in the other's pool). Other pairs of
+    // surfaces (coplanar, back to back) have no facing patch pair: their
+    // rows stay 0 without a test per pair.
+    let ns = scene.surfaces.len();
+    let faces: Vec<bool> = (0..ns * ns)
+        .map(|k| {
+            let (a, b) = (k / ns, k % ns);
+            pools[a].binary_search(&(b as u32)).is_ok()
+                && pools[b].binary_search(&(a as u32)).is_ok()
+        })
+        .collect();
+    let ranges: Vec<std::ops::Range<usize>> = (0..ns)
+        .map(|s| patches.of_surface(crate::scene::SurfaceId(s as u32)))
+        .collect();
     let pairs = PairIntegrator {
         patches,
         cfg,
         tiles: TileShafts::new(scene, patches, &occ, &pools),
         pools,
-        polys: patches
-            .patches
+        bounds: polys
             .iter()
-            .map(|p| Polygon::new(p.vertices()))
+            .map(|p| (p.vertex_mean(), p.radius()))
             .collect(),
+        polys,
         exact_max: if n <= cfg.visibility.exact_max_patches {
             cfg.visibility.exact_max_occluders.min(MAX_OCCLUDERS)
         } else {
@@ -271,8 +294,14 @@ pub fn assemble_transport(
         .for_each(|(i, row)| {
             let mut c = PairCounts::default();
             let mut cands = Vec::new();
-            for j in i + 1..n {
-                row[j] = pairs.g(i, j, &mut cands, &mut c);
+            let sa = patches.patches[i].surface.0 as usize;
+            for (sb, r) in ranges.iter().enumerate() {
+                if !faces[sa * ns + sb] {
+                    continue;
+                }
+                for j in r.start.max(i + 1)..r.end {
+                    row[j] = pairs.g(i, j, &mut cands, &mut c);
+                }
             }
             for (total, v) in counts.iter().zip([
                 c.facing, c.sampled, c.segments, c.exact, c.refined, c.capped,
@@ -361,6 +390,8 @@ struct PairIntegrator<'a> {
     tiles: Option<TileShafts>,
     pools: Vec<Vec<u32>>,
     polys: Vec<Polygon>,
+    /// Each patch's (vertex mean, radius) ([`facing_parts_within`]).
+    bounds: Vec<(DVec3, f64)>,
     exact_max: usize,
 }
 
@@ -379,7 +410,10 @@ impl PairIntegrator<'_> {
         let (o, q) = if pi.area <= pj.area { (i, j) } else { (j, i) };
         let (po, pq) = (&self.patches.patches[o], &self.patches.patches[q]);
         let (poly_o, poly_q) = (&self.polys[o], &self.polys[q]);
-        let Some((clip_o, clip_q)) = facing_parts(poly_o, po.normal, poly_q, pq.normal) else {
+        let (bo, bq) = (self.bounds[o], self.bounds[q]);
+        let Some((clip_o, clip_q)) =
+            facing_parts_within(poly_o, po.normal, bo, poly_q, pq.normal, bq)
+        else {
             return 0.0;
         };
         let (sa, sb) = (pi.surface.0, pj.surface.0);

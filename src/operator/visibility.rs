@@ -951,6 +951,93 @@ mod tests {
     use crate::scene::builtin;
 
     #[test]
+    fn tile_shafts_agree_with_the_per_pair_tests() {
+        // Every pair of the Cornell box at ~600 patches: the shaft test
+        // against the occluders its tiles leave gives what it gives against
+        // the surfaces' pools (the tiles drop only occluders the per-pair
+        // test drops, and block only pairs it blocks), with the same
+        // partial occluders; and the tiles do block and drop some.
+        use crate::patches::{discretise, Discretisation};
+        let scene = builtin::cornell();
+        let patches = discretise(&scene, Discretisation::Count(600)).unwrap();
+        let occ = occluders_of(&scene);
+        let pools = crate::operator::transport::surface_pools(&scene, &occ);
+        let tiles = TileShafts::new(&scene, &patches, &occ, &pools).expect("4×4 tiles");
+        let (mut c1, mut c2) = (Vec::new(), Vec::new());
+        let (mut blocked, mut dropped) = (0, 0);
+        let n = patches.len();
+        for i in 0..n {
+            for j in i + 1..n {
+                let (pi, pj) = (&patches.patches[i], &patches.patches[j]);
+                let (sa, sb) = (pi.surface.0, pj.surface.0);
+                let (a, b) = (pi.vertices(), pj.vertices());
+                let (pa, pb) = (&pools[sa as usize], &pools[sb as usize]);
+                let per_pair = shaft_test(&occ, pa, pb, a, sa, b, sb, &mut c1);
+                let tiled = tiles
+                    .pair(i, j)
+                    .and_then(|l| shaft_test(&occ, l, l, a, sa, b, sb, &mut c2));
+                assert_eq!(per_pair, tiled, "pair {i}, {j}");
+                if per_pair == Some(true) {
+                    assert_eq!(c1, c2, "pair {i}, {j}");
+                }
+                match tiles.pair(i, j) {
+                    None => blocked += 1,
+                    Some(l) => dropped += (l.len() < pa.len().min(pb.len())) as usize,
+                }
+            }
+        }
+        assert!(
+            blocked > 0 && dropped > 0,
+            "{blocked} blocked, {dropped} dropped"
+        );
+    }
+
+    #[test]
+    fn a_straddling_patch_is_clear_of_an_occluder_beside_its_shaft() {
+        // The occluder: a unit square in the plane x = 0 (y, z ∈ [0, 1]).
+        // Patch a straddles that plane (x ∈ [−1, 1]) at z = −1, b lies at
+        // z = 2, both at y ∈ [5, 6]: every segment crosses x = 0 at
+        // y ∈ [5, 6], beside the occluder, so the half-shafts prove it
+        // clear (before them: partial, and 4096 segments to learn V = 1).
+        // Moved to y ∈ [0.2, 0.8], the shaft meets it: partial.
+        let mut s = builtin::plates([0.5; 3], [1.0; 3]);
+        s.surfaces.truncate(0);
+        s.surfaces.push(crate::scene::Surface {
+            name: "occluder".into(),
+            shape: crate::scene::Shape::Quad {
+                origin: DVec3::ZERO,
+                u: DVec3::Y,
+                v: DVec3::Z,
+            },
+            material: crate::scene::MaterialId(0),
+        });
+        let occ = occluders_of(&s);
+        let quad = |x0: f64, x1: f64, y0: f64, y1: f64, z: f64| {
+            vec![
+                DVec3::new(x0, y0, z),
+                DVec3::new(x1, y0, z),
+                DVec3::new(x1, y1, z),
+                DVec3::new(x0, y1, z),
+            ]
+        };
+        let (a, b) = (
+            quad(-1.0, 1.0, 5.0, 6.0, -1.0),
+            quad(-0.5, 0.7, 5.0, 6.0, 2.0),
+        );
+        assert_eq!(classify(&occ[0], &a, &b), ShaftClass::Clear);
+        let mut rng = Pcg32::new(3, 4);
+        let f = sample_fraction(&occ, &[0], (&a, DVec3::Z), (&b, -DVec3::Z), 4096, &mut rng);
+        assert_eq!(f.value, 1.0);
+        let (a, b) = (
+            quad(-1.0, 1.0, 0.2, 0.8, -1.0),
+            quad(-0.5, 0.7, 0.2, 0.8, 2.0),
+        );
+        assert_eq!(classify(&occ[0], &a, &b), ShaftClass::Partial);
+        let f = sample_fraction(&occ, &[0], (&a, DVec3::Z), (&b, -DVec3::Z), 4096, &mut rng);
+        assert!(f.value > 0.0 && f.value < 1.0, "{}", f.value);
+    }
+
+    #[test]
     fn furnace_walls_have_no_candidate_occluders() {
         let s = builtin::furnace([0.5; 3], [1.0; 3]);
         let occ = occluders_of(&s);
