@@ -43,11 +43,14 @@ fn furnace_rows_sum_to_one_with_tight_quadrature() {
             "furnace {} patches, {TIGHT:?}: max |row sum − 1| = {e:e} > {TIGHT_ROW_TOL:e}",
             a.n()
         );
-        // Tightening must help: the default rows are 1e-6..1e-5 off
-        // (measured), the tight ones at least 100× closer (empirical margin).
+        // Tightening must help where the default is off by more than
+        // rounding: the tight rows at least 100× closer (empirical margin).
+        // Near pairs are exact to ~1e-13 by the double contour (F4), so a
+        // furnace whose pairs are all near (6 patches: 1.1e-14 at the
+        // defaults, measured) is at rounding either way.
         let d = furnace_default(index).row_sum_error();
         assert!(
-            e * 100.0 <= d,
+            e * 100.0 <= d || d <= 1e-12,
             "tight quadrature not closer: {e:e} vs default {d:e}"
         );
     }

@@ -265,6 +265,10 @@ pub struct TileShafts {
     lists: Vec<u32>,
 }
 
+/// One tile's pairs with the tiles after it: (start, len) per pair, and
+/// the occluder lists they index.
+type TileRow = (Vec<(u32, u32)>, Vec<u32>);
+
 /// `TileShafts::pairs` length of a blocked tile pair.
 const BLOCKED: u32 = u32::MAX;
 
@@ -318,7 +322,7 @@ impl TileShafts {
         }
         let rects = tile_rects(scene, patches, &tile_of, &surface_of_tile, occ);
         // Upper triangle of tile pairs in parallel, one list per tile row.
-        let rows: Vec<(Vec<(u32, u32)>, Vec<u32>)> = (0..tiles)
+        let rows: Vec<TileRow> = (0..tiles)
             .into_par_iter()
             .map(|ta| {
                 let (mut row, mut list) = (Vec::with_capacity(tiles - ta), Vec::new());
