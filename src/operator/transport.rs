@@ -6,14 +6,18 @@
 //! Gᵢⱼ = Aᵢ Fᵢⱼ = Aⱼ Fⱼᵢ integrated over the smaller patch, so reciprocity
 //! holds to rounding by construction; rows run in parallel (rayon) and the
 //! result is independent of the thread count (each pair's random stream is
-//! derived from the seed and the pair's indices). Pairs with few candidate
+//! derived from the seed and the pair's indices). Visibility is decided
+//! before the quadrature (tile pairs first, [`super::visibility::TileShafts`]),
+//! so blocked pairs cost no integral. Pairs with few candidate
 //! occluders skip the sampling ([`super::exact_visibility`]): their G is
 //! deterministic, and so is all of T when every pair is exact.
 
 use super::exact_visibility::{exact_area_form_factor, MAX_OCCLUDERS};
-use super::form_factor::{area_form_factor, FormFactorConfig, Polygon};
+use super::form_factor::{
+    clipped_area_form_factor, facing_parts_within, FormFactorConfig, Polygon,
+};
 use super::visibility::{
-    adaptive_segments, occluder, occluders_of, sample_fraction, shaft_test, Occluder,
+    adaptive_segments, occluder, occluders_of, sample_fraction, shaft_test, Occluder, TileShafts,
     VisibilityConfig,
 };
 use crate::patches::PatchSet;
@@ -21,6 +25,7 @@ use crate::progress::progress_bar;
 use crate::radiance::Rgb;
 use crate::sampling::{Pcg32, RandomStream};
 use crate::scene::Scene;
+use glam::DVec3;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -96,7 +101,9 @@ pub struct TransportMatrix {
 pub struct AssemblyStats {
     /// Unordered patch pairs considered, N(N−1)/2.
     pub pairs: u64,
-    /// Pairs with a non-zero unoccluded factor.
+    /// Pairs with a non-zero unoccluded factor; a pair that faces the
+    /// other (each clipped to the other's front) but is blocked counts
+    /// without its factor being computed (visibility comes first).
     pub pairs_facing: u64,
     /// Pairs left partly visible by the exact shaft test and sampled with
     /// shadow segments (more candidate occluders than
@@ -240,15 +247,37 @@ pub fn assemble_transport(
     let start = std::time::Instant::now();
     let n = patches.len();
     let occ = occluders_of(scene);
+    let pools = surface_pools(scene, &occ);
+    let polys: Vec<Polygon> = patches
+        .patches
+        .iter()
+        .map(|p| Polygon::new(p.vertices()))
+        .collect();
+    // Surfaces that can face each other: each has a corner strictly in
+    // front of the other's plane (in the other's pool). Other pairs of
+    // surfaces (coplanar, back to back) have no facing patch pair: their
+    // rows stay 0 without a test per pair.
+    let ns = scene.surfaces.len();
+    let faces: Vec<bool> = (0..ns * ns)
+        .map(|k| {
+            let (a, b) = (k / ns, k % ns);
+            pools[a].binary_search(&(b as u32)).is_ok()
+                && pools[b].binary_search(&(a as u32)).is_ok()
+        })
+        .collect();
+    let ranges: Vec<std::ops::Range<usize>> = (0..ns)
+        .map(|s| patches.of_surface(crate::scene::SurfaceId(s as u32)))
+        .collect();
     let pairs = PairIntegrator {
         patches,
         cfg,
-        pools: surface_pools(scene, &occ),
-        polys: patches
-            .patches
+        tiles: TileShafts::new(scene, patches, &occ, &pools),
+        pools,
+        bounds: polys
             .iter()
-            .map(|p| Polygon::new(p.vertices()))
+            .map(|p| (p.vertex_mean(), p.radius()))
             .collect(),
+        polys,
         exact_max: if n <= cfg.visibility.exact_max_patches {
             cfg.visibility.exact_max_occluders.min(MAX_OCCLUDERS)
         } else {
@@ -265,8 +294,14 @@ pub fn assemble_transport(
         .for_each(|(i, row)| {
             let mut c = PairCounts::default();
             let mut cands = Vec::new();
-            for j in i + 1..n {
-                row[j] = pairs.g(i, j, &mut cands, &mut c);
+            let sa = patches.patches[i].surface.0 as usize;
+            for (sb, r) in ranges.iter().enumerate() {
+                if !faces[sa * ns + sb] {
+                    continue;
+                }
+                for j in r.start.max(i + 1)..r.end {
+                    row[j] = pairs.g(i, j, &mut cands, &mut c);
+                }
             }
             for (total, v) in counts.iter().zip([
                 c.facing, c.sampled, c.segments, c.exact, c.refined, c.capped,
@@ -350,8 +385,13 @@ struct PairIntegrator<'a> {
     patches: &'a PatchSet,
     cfg: &'a OperatorConfig,
     occ: Vec<Occluder>,
+    /// Tile pairs' occluders, when the patches form tiles
+    /// ([`TileShafts::new`]); else each pair tests its surfaces' `pools`.
+    tiles: Option<TileShafts>,
     pools: Vec<Vec<u32>>,
     polys: Vec<Polygon>,
+    /// Each patch's (vertex mean, radius) ([`facing_parts_within`]).
+    bounds: Vec<(DVec3, f64)>,
     exact_max: usize,
 }
 
@@ -360,6 +400,9 @@ impl PairIntegrator<'_> {
     /// integral over the smaller patch, times the visible fraction (0 when
     /// an occluder blocks the whole shaft, sampled when it stays partial), or
     /// integrated whole with exact visibility when few occluders remain.
+    /// Visibility is decided before the quadrature, so a blocked pair costs
+    /// no integral: first the patches' tiles ([`TileShafts`]), then the
+    /// per-pair shaft tests against the occluders the tiles leave.
     fn g(&self, i: usize, j: usize, cands: &mut Vec<u32>, c: &mut PairCounts) -> f64 {
         let (cfg, occ) = (self.cfg, &self.occ);
         let (pi, pj) = (&self.patches.patches[i], &self.patches.patches[j]);
@@ -367,18 +410,34 @@ impl PairIntegrator<'_> {
         let (o, q) = if pi.area <= pj.area { (i, j) } else { (j, i) };
         let (po, pq) = (&self.patches.patches[o], &self.patches.patches[q]);
         let (poly_o, poly_q) = (&self.polys[o], &self.polys[q]);
-        let g = area_form_factor(poly_o, po.normal, poly_q, pq.normal, &cfg.form_factors);
+        let (bo, bq) = (self.bounds[o], self.bounds[q]);
+        let Some((clip_o, clip_q)) =
+            facing_parts_within(poly_o, po.normal, bo, poly_q, pq.normal, bq)
+        else {
+            return 0.0;
+        };
+        let (sa, sb) = (pi.surface.0, pj.surface.0);
+        let (pa, pb) = match &self.tiles {
+            Some(tiles) => match tiles.pair(i, j) {
+                Some(pool) => (pool, pool),
+                None => {
+                    c.facing += 1;
+                    return 0.0;
+                }
+            },
+            None => (&self.pools[sa as usize][..], &self.pools[sb as usize][..]),
+        };
+        // Exact shaft test per candidate; sample only what stays partial.
+        let shaft = shaft_test(occ, pa, pb, pi.vertices(), sa, pj.vertices(), sb, cands);
+        let Some(partial) = shaft else {
+            c.facing += 1;
+            return 0.0;
+        };
+        let g = clipped_area_form_factor(&clip_o, po.normal, &clip_q, pq.normal, &cfg.form_factors);
         if g <= 0.0 {
             return 0.0;
         }
         c.facing += 1;
-        let (sa, sb) = (pi.surface.0, pj.surface.0);
-        let (pa, pb) = (&self.pools[sa as usize], &self.pools[sb as usize]);
-        // Exact shaft test per candidate; sample only what stays partial.
-        let shaft = shaft_test(occ, pa, pb, pi.vertices(), sa, pj.vertices(), sb, cands);
-        let Some(partial) = shaft else {
-            return 0.0;
-        };
         if !partial {
             g
         } else if cands.len() <= self.exact_max {
