@@ -151,6 +151,69 @@ pub fn pdf_uniform_hemisphere(cos_theta: f64) -> f64 {
     }
 }
 
+/// Lane samplers: branch-free `f32` versions of the warps above, inlined
+/// into the wavefront's structure-of-arrays loops (`trace::lanes`), where
+/// they vectorise over 8 lanes. (sin 2πu, cos 2πu) for u ∈ [0, 1): the
+/// angle is split into the nearest quarter turn k·π/2 and a remainder
+/// a ∈ [−π/4, π/4], whose sine and cosine are Taylor polynomials of
+/// degree 7 and 8 (truncation below (π/4)⁹/9! = 3.1e-7 and (π/4)¹⁰/10! =
+/// 2.5e-8); the quarter turn swaps and negates them. No table, no branch.
+#[inline(always)]
+pub fn sincos_2pi_f32(u: f32) -> (f32, f32) {
+    let q = (4.0 * u + 0.5).floor();
+    let a = (4.0 * u - q) * std::f32::consts::FRAC_PI_2;
+    let a2 = a * a;
+    // sin a = a(1 − a²/6 + a⁴/120 − a⁶/5040), cos a = 1 − a²/2 + a⁴/24 − a⁶/720 + a⁸/40320 (Horner, FMA).
+    let s = a * a2.mul_add(
+        a2.mul_add(a2.mul_add(-1.0 / 5040.0, 1.0 / 120.0), -1.0 / 6.0),
+        1.0,
+    );
+    let c = a2.mul_add(
+        a2.mul_add(
+            a2.mul_add(a2.mul_add(1.0 / 40320.0, -1.0 / 720.0), 1.0 / 24.0),
+            -0.5,
+        ),
+        1.0,
+    );
+    // Quarter turn q (0..=4, 4 ≡ 0): (sin, cos) = (s, c), (c, −s), (−s, −c), (−c, s).
+    // In floats, so that the lanes stay vectorised: odd = q mod 2, neg = ⌊q/2⌋ mod 2.
+    let half = (0.5 * q).floor();
+    let odd = q - 2.0 * half;
+    let neg = half - 2.0 * (0.5 * half).floor();
+    let (s1, c1) = if odd > 0.5 { (c, -s) } else { (s, c) };
+    let sign = 1.0 - 2.0 * neg;
+    (s1 * sign, c1 * sign)
+}
+
+/// [`basis`] in `f32`: the tangents (t, b) around the unit normal n.
+#[inline(always)]
+pub fn basis_f32(n: [f32; 3]) -> ([f32; 3], [f32; 3]) {
+    let sign = 1f32.copysign(n[2]);
+    let a = -1.0 / (sign + n[2]);
+    let b = n[0] * n[1] * a;
+    (
+        [1.0 + sign * n[0] * n[0] * a, sign * b, -sign * n[0]],
+        [b, sign + n[1] * n[1] * a, -n[1]],
+    )
+}
+
+/// A direction around the unit normal n from its local polar form: sine
+/// and cosine of the polar angle (sin θ = r, cos θ = z) and the azimuth
+/// u ∈ [0, 1) → φ = 2πu; with r = √u₁, z = √(1 − u₁) it is
+/// [`sample_cosine_hemisphere`], with z = u₁, r = √(1 − z²)
+/// [`sample_uniform_hemisphere`]. Not renormalised: |d| = 1 to f32 rounding.
+#[inline(always)]
+pub fn hemisphere_dir_f32(n: [f32; 3], r: f32, z: f32, u: f32) -> [f32; 3] {
+    let (s, c) = sincos_2pi_f32(u);
+    let (t, b) = basis_f32(n);
+    let (x, y) = (r * c, r * s);
+    [
+        t[0].mul_add(x, b[0].mul_add(y, n[0] * z)),
+        t[1].mul_add(x, b[1].mul_add(y, n[1] * z)),
+        t[2].mul_add(x, b[2].mul_add(y, n[2] * z)),
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -365,6 +428,40 @@ mod tests {
             let expected = vec![total as f64 * cell_area * (1.0 / area); cells];
             let (chi2, p) = chi2_p(&counts, &expected);
             assert!(p > CHI2_ALPHA, "triangle {triangle}: χ² = {chi2}, p = {p}");
+        }
+    }
+    /// The lane sincos against f64's to 1e-6 (its polynomials truncate
+    /// below 3.1e-7, and f32 rounding of a ≤ 1 adds about 1e-7) over a
+    /// fine grid of u, and the lane cosine direction against the f64 warp
+    /// to 2e-6 for a few normals (a wrong quarter turn or basis gives O(1)).
+    #[test]
+    fn lane_samplers_match_the_f64_warps() {
+        for i in 0..=100_000 {
+            let u = i as f32 / 100_000.0 * 0.999_999;
+            let (s, c) = sincos_2pi_f32(u);
+            let phi = 2.0 * PI * u as f64;
+            assert!((s as f64 - phi.sin()).abs() < 1e-6, "sin at u = {u}: {s}");
+            assert!((c as f64 - phi.cos()).abs() < 1e-6, "cos at u = {u}: {c}");
+        }
+        let normals = [
+            DVec3::Z,
+            -DVec3::Z,
+            DVec3::X,
+            DVec3::new(0.3, -0.5, 0.2).normalize(),
+            DVec3::new(-0.1, 0.2, -0.9).normalize(),
+        ];
+        for n in normals {
+            for (u1, u2) in [(0.1, 0.2), (0.5, 0.77), (0.93, 0.4), (0.01, 0.99)] {
+                let want = sample_cosine_hemisphere(n, u1, u2);
+                let nf = [n.x as f32, n.y as f32, n.z as f32];
+                let (r, z) = ((u1 as f32).sqrt(), (1.0 - u1 as f32).sqrt());
+                let got = hemisphere_dir_f32(nf, r, z, u2 as f32);
+                let got = DVec3::new(got[0] as f64, got[1] as f64, got[2] as f64);
+                assert!(
+                    (got - want).length() < 2e-6,
+                    "n {n} u ({u1}, {u2}): {got} vs {want}"
+                );
+            }
         }
     }
 }

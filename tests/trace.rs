@@ -507,13 +507,14 @@ fn point_light_with_occluders_passes_the_cornell_discrete_crosscheck() {
 }
 
 /// The wavefront integrator (the default of `render`) against the scalar
-/// one, path after path: every sample has its own random stream and every
-/// batched ray query returns the scalar query's hit, so the images must be
-/// equal bit for bit — in every strategy and both modes, with the glossy
-/// BSDFs and glass, with the environment, with a planted fault, at a square
-/// spp (stratified) and at one that leaves a partial batch.
+/// one where no vertex is shaded over lanes (an environment, several light
+/// samples, every light in turn: `trace::lanes` does not apply): every
+/// sample has its own random stream and every batched ray query returns the
+/// scalar query's hit, so the images must be equal bit for bit — in both
+/// modes, every strategy, with a planted fault, at a square spp
+/// (stratified) and at one that leaves a partial batch.
 #[test]
-fn wavefront_render_equals_the_scalar_render_bit_for_bit() {
+fn wavefront_render_equals_the_scalar_render_bit_for_bit_outside_the_lanes() {
     use neumann::trace::render::{render_with, Integrator};
     use neumann::trace::DirectStrategy;
     let env = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/env_sun.toml");
@@ -524,6 +525,7 @@ fn wavefront_render_equals_the_scalar_render_bit_for_bit() {
                 strategy,
                 mode,
                 seed: 5,
+                light_samples: 2,
                 ..Default::default()
             };
             cases.push(("cornell", cfg, 16));
@@ -533,15 +535,19 @@ fn wavefront_render_equals_the_scalar_render_bit_for_bit() {
         seed: 7,
         ..Default::default()
     };
-    cases.push(("cornell", plain, 5));
-    cases.push(("cornell-glossy", plain, 9));
+    let all = TraceConfig {
+        all_lights: true,
+        ..plain
+    };
+    cases.push(("cornell", all, 5));
+    cases.push(("cornell-glossy", all, 9));
     cases.push((env, plain, 4));
     #[cfg(feature = "faults")]
     cases.push((
         "cornell",
         TraceConfig {
             fault: Some(neumann::trace::Fault::WrongPdf),
-            ..plain
+            ..all
         },
         4,
     ));
@@ -562,5 +568,109 @@ fn wavefront_render_equals_the_scalar_render_bit_for_bit() {
             assert_eq!(a.bounce[k].data, b.bounce[k].data, "{what}: bounce {k}");
             assert_eq!(a.stderr[k].data, b.stderr[k].data, "{what}: bounce {k}");
         }
+    }
+}
+
+/// The lane shading (f32, `trace::lanes`) against the scalar f64 steps, in
+/// distribution: per bounce k = 0..=5 and per quadrant of the image, the
+/// mean over the quadrant's pixels of each integrator's image with its
+/// standard error sqrt(Σ se²)/n (the pixels are independent: every sample
+/// has its own stream), z = (lanes − scalar)/sqrt(se_l² + se_s²), the two
+/// renders from different seeds so that they are independent. Every
+/// strategy in continuous mode, the discrete chain, the glossy box (its
+/// diffuse walls in lanes, its glossy and glass vertices scalar) and a
+/// planted fault (the lanes must carry it: WrongPdf's bias is the same on
+/// both sides). Per case 6 bounces × 4 quadrants × 3 channels = 72 z's,
+/// 7 cases: |z| ≤ 4.5 (two-sided p 6.8e-6 each, a family-wise false
+/// alarm below 0.35% for 504 z's by Bonferroni) and the mean z² per case
+/// within 1 ± 0.6 (72 correlated χ²₁'s: the three channels share their
+/// paths, so about 24 independent, sd √(2/24) = 0.29; ±0.6 is 2 sd).
+/// The f32 rounding moves each sample by about 1e-6 relative, far below
+/// one standard error here (about 1% of a quadrant's bounce-k mean), so
+/// a lane bug of a few percent (a pdf, a MIS weight, a cosine) fails it.
+#[test]
+fn lane_shading_agrees_with_the_scalar_steps_in_distribution() {
+    use neumann::trace::render::{render_with, Integrator, RenderResult};
+    use neumann::trace::DirectStrategy;
+    let mut cases: Vec<(&str, TraceConfig)> = Vec::new();
+    for (strategy, _) in DirectStrategy::ALL {
+        cases.push((
+            "cornell",
+            TraceConfig {
+                strategy,
+                ..Default::default()
+            },
+        ));
+    }
+    cases.push((
+        "cornell",
+        TraceConfig {
+            mode: Mode::Discrete,
+            ..Default::default()
+        },
+    ));
+    cases.push(("cornell-glossy", TraceConfig::default()));
+    #[cfg(feature = "faults")]
+    cases.push((
+        "cornell",
+        TraceConfig {
+            fault: Some(neumann::trace::Fault::WrongPdf),
+            ..Default::default()
+        },
+    ));
+    let quadrant_means = |r: &RenderResult, k: usize| {
+        let (w, h) = (r.bounce[k].width as usize, r.bounce[k].height as usize);
+        let mut out = vec![([0.0f64; 3], [0.0f64; 3], 0usize); 4];
+        for y in 0..h {
+            for x in 0..w {
+                let q = (2 * y / h) * 2 + 2 * x / w;
+                let (m, v, n) = &mut out[q];
+                for c in 0..3 {
+                    m[c] += r.bounce[k].data[y * w + x][c] as f64;
+                    v[c] += (r.stderr[k].data[y * w + x][c] as f64).powi(2);
+                }
+                *n += 1;
+            }
+        }
+        out.into_iter()
+            .map(|(m, v, n)| (m.map(|a| a / n as f64), v.map(|a| a.sqrt() / n as f64)))
+            .collect::<Vec<_>>()
+    };
+    let mut worst = 0.0f64;
+    for (name, cfg) in cases {
+        let s = load_scene(name, &[], false).expect("scene");
+        let p = discretise(&s, Discretisation::Count(200)).expect("patches");
+        let mut cam = s.camera.clone().expect("camera");
+        cam.resolution = [32, 24];
+        let scalar = Tracer::new(&s, &p, TraceConfig { seed: 21, ..cfg });
+        let lanes = Tracer::new(&s, &p, TraceConfig { seed: 22, ..cfg });
+        let a = render_with(&scalar, &cam, 64, Integrator::Scalar, false);
+        let b = render_with(&lanes, &cam, 64, Integrator::Wavefront, false);
+        let what = format!("{name} {} {}", cfg.strategy, cfg.mode);
+        let (mut sum_z2, mut count) = (0.0, 0);
+        for k in 0..=5 {
+            for (qa, qb) in quadrant_means(&a, k).iter().zip(quadrant_means(&b, k)) {
+                for c in 0..3 {
+                    let se = (qa.1[c].powi(2) + qb.1[c].powi(2)).sqrt();
+                    if se == 0.0 {
+                        assert_eq!(qa.0[c], qb.0[c], "{what}: bounce {k} without noise");
+                        continue;
+                    }
+                    let z = (qb.0[c] - qa.0[c]) / se;
+                    assert!(
+                        z.abs() <= 4.5,
+                        "{what}: bounce {k} channel {c}: lanes {} scalar {} (z = {z:.2})",
+                        qb.0[c],
+                        qa.0[c]
+                    );
+                    worst = worst.max(z.abs());
+                    sum_z2 += z * z;
+                    count += 1;
+                }
+            }
+        }
+        let mean_z2 = sum_z2 / count as f64;
+        eprintln!("{what}: mean z² {mean_z2:.3} over {count}, max |z| so far {worst:.2}");
+        assert!((mean_z2 - 1.0).abs() < 0.6, "{what}: mean z² = {mean_z2}");
     }
 }

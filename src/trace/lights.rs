@@ -119,8 +119,7 @@ impl LightSampler {
             return None;
         }
         let (idx, choice) = if which == usize::MAX {
-            let u = rng.next_f64();
-            let i = self.cdf.partition_point(|&c| c <= u).min(self.len() - 1);
+            let i = self.choose(rng.next_f64());
             (i, self.prob[i])
         } else {
             (which, 1.0)
@@ -158,6 +157,28 @@ impl LightSampler {
             delta: false,
             intensity: Rgb::ZERO,
         })
+    }
+
+    /// The light chosen ∝ power by u ∈ [0, 1) (an index of
+    /// [`LightSampler::area_lights`] while below their count).
+    pub(super) fn choose(&self, u: f64) -> usize {
+        self.cdf.partition_point(|&c| c <= u).min(self.len() - 1)
+    }
+
+    /// Whether any point light is among the lights.
+    pub(super) fn has_point_lights(&self) -> bool {
+        !self.points.is_empty()
+    }
+
+    /// The area lights in choice order: (surface, shape, area, unit
+    /// normal, choice probability P(s)).
+    pub(super) fn area_lights(
+        &self,
+    ) -> impl Iterator<Item = (SurfaceId, Shape, f64, DVec3, f64)> + '_ {
+        self.surfaces
+            .iter()
+            .zip(&self.prob)
+            .map(|(&(id, shape, area, n), &p)| (id, shape, area, n, p))
     }
 
     /// Solid-angle density with which light sampling from x produces the

@@ -19,6 +19,7 @@
 
 pub mod cells;
 pub mod hierarchical;
+mod lanes;
 pub mod lights;
 pub mod probe;
 pub mod render;

@@ -23,18 +23,23 @@
 //! scalar query puts 8 primitives in the lanes and reduces horizontally).
 //!
 //! Precision: the ray queries are `f32` with the robust offsets of
-//! [`crate::accel::offset_point`], exactly as in the scalar tracer; the
-//! shading (sampling, BSDFs, MIS weights, throughput) stays `f64`, the same
-//! code as [`Tracer::trace_path`], and so do the per-pixel sums (f64
-//! power sums). Every sample draws from its own stream (seed, pixel,
-//! sample) in the same order as the scalar loop and every query returns
-//! the scalar query's hit bit for bit, so the images equal
-//! [`super::render::Integrator::Scalar`]'s bit for bit (tests/trace.rs),
-//! in every strategy, mode, BSDF, with the environment and the planted
-//! faults, at any thread count.
+//! [`crate::accel::offset_point`], exactly as in the scalar tracer. The
+//! diffuse vertices of a batch are shaded over lanes in `f32`
+//! ([`super::lanes`]: light sampling, cosines, pdfs, MIS weights and the
+//! cosine direction), where the tracer's lights allow it (area lights
+//! only, one sample per vertex, no environment: [`LaneLights::new`]); every
+//! other vertex (glossy, conductor, plastic, glass, or any vertex of a
+//! scene with point lights or an environment) takes the scalar `f64` steps
+//! of [`Tracer::trace_path`] ([`PathState`]). Per-pixel sums stay f64
+//! power sums. Every sample draws from its own stream (seed, pixel,
+//! sample), so the images do not depend on the batch or the thread count;
+//! where no vertex goes through the lanes they equal
+//! [`super::render::Integrator::Scalar`]'s bit for bit, and elsewhere they
+//! agree with it in distribution (tests/trace.rs).
 
+use super::lanes::{DiffuseLanes, LaneLights};
 use super::render::{Pixel, PixelRenderer, PixelSums};
-use super::{add, PathRay, PathState, PathStats, Shadow};
+use super::{add, PathRay, PathState, PathStats, Scatter, Shadow};
 use crate::accel::{between_ray, Hit, RayBatch};
 use crate::radiance::Rgb;
 use crate::sampling::Pcg32;
@@ -44,14 +49,14 @@ use crate::sampling::Pcg32;
 pub const BATCH_PATHS: usize = 256;
 
 /// One path of the batch.
-struct Lane {
-    rng: Pcg32,
-    st: PathState,
+pub(super) struct Lane {
+    pub(super) rng: Pcg32,
+    pub(super) st: PathState,
     /// The scattered ray of this bounce.
-    ray: Option<PathRay>,
+    pub(super) ray: Option<PathRay>,
     /// This bounce's next-event estimate: Σ of its unblocked samples, the
     /// throughput and bin it is added with.
-    direct: Option<(Rgb, Rgb, usize)>,
+    pub(super) direct: Option<(Rgb, Rgb, usize)>,
 }
 
 /// Reused storage of one thread's batches.
@@ -69,6 +74,10 @@ pub(super) struct Wavefront<'a> {
     /// `shadow` or `None` when it cannot be blocked, its contribution).
     pending: Vec<(usize, Option<usize>, Rgb)>,
     blocked: Vec<bool>,
+    /// The lights in lane form (`None`: every vertex scalar).
+    lane_lights: Option<LaneLights>,
+    /// This bounce's diffuse vertices, shaded over lanes.
+    diffuse: DiffuseLanes,
 }
 
 impl<'a> Wavefront<'a> {
@@ -85,6 +94,8 @@ impl<'a> Wavefront<'a> {
             shadow: RayBatch::default(),
             pending: Vec::new(),
             blocked: Vec::new(),
+            lane_lights: LaneLights::new(ctx.tracer),
+            diffuse: DiffuseLanes::default(),
         }
     }
 
@@ -166,11 +177,13 @@ impl<'a> Wavefront<'a> {
     }
 
     /// Step 2a: every live path scatters; shadow rays and scattered rays
-    /// are queued.
+    /// are queued. Diffuse vertices go to the lanes (when the lights
+    /// allow), the others through the scalar steps.
     fn scatter(&mut self, stats: &mut PathStats) {
         let tracer = self.ctx.tracer;
         self.shadow.clear();
         self.pending.clear();
+        self.diffuse.clear();
         for &j in &self.alive {
             let lane = self.lanes[j].as_mut().expect("a live path has a lane");
             lane.direct = None;
@@ -178,6 +191,10 @@ impl<'a> Wavefront<'a> {
             let Some(sc) = tracer.path_vertex(&mut lane.st, stats) else {
                 continue;
             };
+            if let (Some(_), Scatter::Diffuse(rho)) = (&self.lane_lights, sc) {
+                self.diffuse.push(j, rho);
+                continue;
+            }
             if tracer.samples_lights(&sc) {
                 let (shadow, pending) = (&mut self.shadow, &mut self.pending);
                 tracer.sample_direct(&lane.st.v, &sc, &mut lane.rng, stats, |q, c| {
@@ -186,6 +203,16 @@ impl<'a> Wavefront<'a> {
                 lane.direct = Some((Rgb::ZERO, lane.st.beta, lane.st.bin));
             }
             lane.ray = tracer.path_extend(&mut lane.st, &sc, &mut lane.rng);
+        }
+        if let (Some(ll), false) = (&self.lane_lights, self.diffuse.is_empty()) {
+            self.diffuse.shade(
+                tracer,
+                ll,
+                &mut self.lanes,
+                stats,
+                &mut self.shadow,
+                &mut self.pending,
+            );
         }
     }
 

@@ -1,0 +1,376 @@
+//! Shading over lanes: the diffuse vertices of a wavefront batch
+//! ([`super::wavefront`]) scatter in structure-of-arrays `f32` loops that
+//! the compiler vectorises 8 lanes wide (AVX2), the rest of the batch
+//! through the scalar `f64` steps of [`Tracer::trace_path`].
+//!
+//! At a diffuse vertex (ρ/π, no BSDF) with area lights only, one light
+//! sample per vertex chosen ∝ power, and no environment
+//! ([`LaneLights::new`] says when), one pass over the lanes computes, for
+//! every lane at once:
+//! - the next-event sample: the point y = o + s·e₁ + t·e₂ on the chosen
+//!   light, uniform by area (the triangle's √u fold), the cosines cos θₓ,
+//!   cos θ_y, the solid-angle pdf p_L = pdf_A·r²/cos θ_y and the power
+//!   heuristic w = p_L²/(p_L² + p_B²) against the cosine pdf
+//!   p_B = cos θₓ/π, so that the contribution is ρ·Le·g with
+//!   g = (cos θₓ/π)·w/p_L (0 where the sample cannot count);
+//! - the scattered direction: Malley's cosine warp (or the uniform
+//!   hemisphere) with [`sincos_2pi_f32`] and the Duff et al. basis, its
+//!   cosine (the pdf cos θ/π).
+//!
+//! What stays `f64` and scalar, per lane, after that pass: the light's
+//! choice from the power CDF (a gather), Russian roulette
+//! ([`Tracer::roulette`], with its planted faults), the throughput β and
+//! the contribution ρ·Le·g (per-pixel sums stay f64 power sums), the
+//! shadow rays' and scattered rays' offset origins
+//! ([`crate::accel::offset_point`] / [`crate::accel::between_ray`] from the
+//! vertex's f64 position; the light point is widened from f32, an error
+//! of an f32 ulp of the scene's extent, below the offsets' 32 ulps), and
+//! the emission an arriving ray finds with its MIS weight (scalar
+//! `path_arrive`). The f32 rounding changes each sample's value by a
+//! relative 1e-6 or so, not its expectation beyond that: the equivalence
+//! with the scalar integrator is a statistical test (tests/trace.rs).
+//!
+//! Random numbers: every path keeps its own stream (seed, pixel, sample);
+//! a lane vertex draws, in this order, the light choice and its point
+//! (three `f32`) when it samples lights, the direction (two `f32`), then
+//! the roulette's `f64` — so images do not depend on the batch or the
+//! thread count.
+
+use super::wavefront::Lane;
+use super::{DirectStrategy, PathRay, PathStats, Tracer};
+use crate::accel::{offset_point, RayBatch, LANES};
+use crate::radiance::Rgb;
+use crate::sampling::{hemisphere_dir_f32, RandomStream};
+use crate::scene::Shape;
+use glam::DVec3;
+use std::f32::consts::FRAC_1_PI;
+
+/// One area light as the lanes read it.
+#[derive(Clone, Copy, Debug)]
+struct LaneLight {
+    origin: [f32; 3],
+    e1: [f32; 3],
+    e2: [f32; 3],
+    triangle: bool,
+    /// Unit front normal (f64 for the shadow ray's offset).
+    n: DVec3,
+    /// pdf per unit area with the choice: P(s)/A_s.
+    pdf_area: f32,
+    surface: u32,
+    /// Emission (constant over the surface).
+    le: Rgb,
+}
+
+/// The lights in lane form, or why the lanes do not apply.
+#[derive(Clone, Debug)]
+pub(super) struct LaneLights {
+    lights: Vec<LaneLight>,
+    /// Light sampling at every vertex (Mis, Light).
+    sample_lights: bool,
+    mis: bool,
+    uniform: bool,
+}
+
+impl LaneLights {
+    /// The lane form of the tracer's lights, when the lanes implement its
+    /// estimator: area lights only (at least one), one sample per vertex
+    /// chosen ∝ power, no environment. `None` sends every vertex to the
+    /// scalar steps (bit-identical to [`Tracer::trace_path`]).
+    pub(super) fn new(tracer: &Tracer) -> Option<LaneLights> {
+        let cfg = &tracer.cfg;
+        if tracer.lights.is_empty()
+            || tracer.lights.has_point_lights()
+            || cfg.all_lights
+            || cfg.light_samples != 1
+            || tracer.scene.environment.is_some()
+        {
+            return None;
+        }
+        let f = |v: DVec3| [v.x as f32, v.y as f32, v.z as f32];
+        let lights = tracer
+            .lights
+            .area_lights()
+            .map(|(id, shape, area, n, prob)| {
+                let (origin, e1, e2, triangle) = match shape {
+                    Shape::Quad { origin, u, v } => (origin, u, v, false),
+                    Shape::Triangle {
+                        vertices: [a, b, c],
+                    } => (a, b - a, c - a, true),
+                };
+                #[allow(unused_mut)]
+                let mut choice = prob;
+                #[cfg(feature = "faults")]
+                if cfg.fault == Some(super::Fault::LightChoiceNoPdf) {
+                    choice = 1.0;
+                }
+                LaneLight {
+                    origin: f(origin),
+                    e1: f(e1),
+                    e2: f(e2),
+                    triangle,
+                    n,
+                    pdf_area: (choice / area) as f32,
+                    surface: id.0,
+                    le: tracer.scene.material_of(id).emission,
+                }
+            })
+            .collect();
+        Some(LaneLights {
+            lights,
+            sample_lights: matches!(cfg.strategy, DirectStrategy::Mis | DirectStrategy::Light),
+            mis: cfg.strategy == DirectStrategy::Mis,
+            uniform: cfg.strategy == DirectStrategy::UniformHemisphere,
+        })
+    }
+}
+
+/// [`LANES`] lanes of one `f32` quantity.
+type L = [f32; LANES];
+
+/// The structure-of-arrays buffers of one pass, reused between bounces:
+/// packets of [`LANES`] lanes, lane i at `[i / LANES][i % LANES]`, so that
+/// the kernel's fixed-width inner loops vectorise as the ray queries' do.
+#[derive(Default)]
+pub(super) struct DiffuseLanes {
+    /// (path index in the batch, its albedo ρ, its light's index).
+    items: Vec<(usize, Rgb, usize)>,
+    // Inputs, one entry per lane.
+    p: [Vec<L>; 3],
+    n: [Vec<L>; 3],
+    lo: [Vec<L>; 3],
+    le1: [Vec<L>; 3],
+    le2: [Vec<L>; 3],
+    ln: [Vec<L>; 3],
+    /// 1 on a triangle light, else 0 (masks are f32 so the kernel vectorises).
+    tri: Vec<L>,
+    /// 1 where the light is the vertex's own surface (it cannot light itself).
+    same: Vec<L>,
+    pdf_a: Vec<L>,
+    ul: [Vec<L>; 2],
+    ud: [Vec<L>; 2],
+    // Outputs.
+    y: [Vec<L>; 3],
+    g: Vec<L>,
+    dir: [Vec<L>; 3],
+    cos: Vec<L>,
+}
+
+impl DiffuseLanes {
+    /// Forgets the last pass's lanes.
+    pub(super) fn clear(&mut self) {
+        self.items.clear();
+    }
+
+    /// Queues path `j` (its vertex diffuse with albedo ρ) for this pass.
+    pub(super) fn push(&mut self, j: usize, rho: Rgb) {
+        self.items.push((j, rho, 0));
+    }
+
+    /// Whether no lane is queued.
+    pub(super) fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    /// One pass over the queued lanes: their random numbers and lights
+    /// gathered, the f32 kernel, then each lane's shadow ray (into
+    /// `shadow`, its sample into `pending` as (path, ray index or `None`
+    /// where nothing can block it, contribution), as
+    /// [`crate::accel::between_ray`] would build it) and scattered ray.
+    /// Both leave from the vertex's front offset point: the light and the
+    /// direction are on its front side, where [`offset_point`] gives the
+    /// same point, so it is computed once.
+    pub(super) fn shade(
+        &mut self,
+        tracer: &Tracer,
+        ll: &LaneLights,
+        lanes: &mut [Option<Lane>],
+        stats: &mut PathStats,
+        shadow: &mut RayBatch,
+        pending: &mut Vec<(usize, Option<usize>, Rgb)>,
+    ) {
+        self.gather(tracer, ll, lanes);
+        self.kernel(ll);
+        let at = |a: &Vec<L>, i: usize| a[i / LANES][i % LANES];
+        for (i, &(j, rho, li)) in self.items.iter().enumerate() {
+            let lane = lanes[j].as_mut().expect("a live path has a lane");
+            let v = lane.st.v;
+            let o = offset_point(v.p, v.n, v.n);
+            if ll.sample_lights {
+                let g = at(&self.g, i);
+                if g > 0.0 {
+                    stats.rays += 1;
+                    let light = &ll.lights[li];
+                    let [yx, yy, yz] = self.y.each_ref().map(|a| at(a, i) as f64);
+                    let y = DVec3::new(yx, yy, yz);
+                    // between_ray(v.p, v.n, y, n_y) with its first end reused.
+                    let d = offset_point(y, light.n, v.p - y) - o;
+                    let len = d.length();
+                    let q = (len > 0.0 && len.is_finite()).then(|| {
+                        shadow.push(o, d / len, len, v.surface.0, light.surface);
+                        shadow.len() - 1
+                    });
+                    pending.push((j, q, rho * light.le * g as f64));
+                }
+                lane.direct = Some((Rgb::ZERO, lane.st.beta, lane.st.bin));
+            }
+            // Russian roulette and the depth cap, then β ← β·ρ·weight.
+            if !tracer.roulette(lane.st.depth, &mut lane.st.beta, &mut lane.rng)
+                || lane.st.depth >= tracer.cfg.max_depth
+            {
+                continue;
+            }
+            let [dx, dy, dz] = self.dir.each_ref().map(|a| at(a, i));
+            let dir = DVec3::new(dx as f64, dy as f64, dz as f64);
+            let cos = at(&self.cos, i) as f64;
+            let (weight, pdf) = if ll.uniform {
+                (2.0 * cos, 1.0 / (2.0 * std::f64::consts::PI))
+            } else {
+                (cosine_weight(tracer, cos), cos / std::f64::consts::PI)
+            };
+            lane.st.beta *= rho * weight;
+            lane.ray = Some(PathRay {
+                o,
+                d: glam::Vec3A::new(dx, dy, dz),
+                dir,
+                exclude: v.surface.0,
+                pdf,
+                delta: false,
+            });
+        }
+    }
+
+    /// Scalar gather: each lane's vertex, its random numbers (from its own
+    /// stream) and its light's geometry into the arrays.
+    fn gather(&mut self, tracer: &Tracer, ll: &LaneLights, lanes: &mut [Option<Lane>]) {
+        let m = self.items.len().div_ceil(LANES);
+        for a in self
+            .p
+            .iter_mut()
+            .chain(&mut self.n)
+            .chain(&mut self.lo)
+            .chain(&mut self.le1)
+            .chain(&mut self.le2)
+            .chain(&mut self.ln)
+            .chain(&mut self.ul)
+            .chain(&mut self.ud)
+            .chain(&mut self.y)
+            .chain(&mut self.dir)
+            .chain([&mut self.pdf_a, &mut self.g, &mut self.cos, &mut self.tri])
+        {
+            a.clear();
+            a.resize(m, [0.0; LANES]);
+        }
+        self.same.clear();
+        self.same.resize(m, [1.0; LANES]);
+        for (i, item) in self.items.iter_mut().enumerate() {
+            let (q, k) = (i / LANES, i % LANES);
+            let lane = lanes[item.0].as_mut().expect("a live path has a lane");
+            let v = &lane.st.v;
+            for c in 0..3 {
+                self.p[c][q][k] = v.p[c] as f32;
+                self.n[c][q][k] = v.n[c] as f32;
+            }
+            let rng = &mut lane.rng;
+            if ll.sample_lights {
+                let li = tracer.lights.choose(rng.next_f32() as f64);
+                let l = &ll.lights[li];
+                item.2 = li;
+                for c in 0..3 {
+                    self.lo[c][q][k] = l.origin[c];
+                    self.le1[c][q][k] = l.e1[c];
+                    self.le2[c][q][k] = l.e2[c];
+                    self.ln[c][q][k] = l.n[c] as f32;
+                }
+                self.tri[q][k] = if l.triangle { 1.0 } else { 0.0 };
+                // A planar surface cannot light itself.
+                self.same[q][k] = if l.surface == v.surface.0 { 1.0 } else { 0.0 };
+                self.pdf_a[q][k] = l.pdf_area;
+                self.ul[0][q][k] = rng.next_f32();
+                self.ul[1][q][k] = rng.next_f32();
+            }
+            self.ud[0][q][k] = rng.next_f32();
+            self.ud[1][q][k] = rng.next_f32();
+        }
+    }
+
+    /// The f32 kernel over the packets (branch-free; each inner loop over
+    /// [`LANES`] is one ymm instruction per operation).
+    fn kernel(&mut self, ll: &LaneLights) {
+        let (mis, uniform) = (ll.mis, ll.uniform);
+        for c in 0..self.g.len() {
+            let [px, py, pz] = self.p.each_ref().map(|a| &a[c]);
+            let [nx, ny, nz] = self.n.each_ref().map(|a| &a[c]);
+            let [ox, oy, oz] = self.lo.each_ref().map(|a| &a[c]);
+            let [ax, ay, az] = self.le1.each_ref().map(|a| &a[c]);
+            let [bx, by, bz] = self.le2.each_ref().map(|a| &a[c]);
+            let [lx, ly, lz] = self.ln.each_ref().map(|a| &a[c]);
+            let [ul1, ul2] = self.ul.each_ref().map(|a| &a[c]);
+            let [u1, u2] = self.ud.each_ref().map(|a| &a[c]);
+            let (tri, same, pdf_a) = (&self.tri[c], &self.same[c], &self.pdf_a[c]);
+            let (mut y, mut dir, mut g, mut cos) = (
+                [[0.0; LANES]; 3],
+                [[0.0; LANES]; 3],
+                [0.0; LANES],
+                [0.0; LANES],
+            );
+            for i in 0..LANES {
+                // The light point, uniform by area.
+                let r = ul1[i].sqrt();
+                let (s, t) = if tri[i] > 0.5 {
+                    (r * (1.0 - ul2[i]), r * ul2[i])
+                } else {
+                    (ul1[i], ul2[i])
+                };
+                let yl = [
+                    ax[i].mul_add(s, bx[i].mul_add(t, ox[i])),
+                    ay[i].mul_add(s, by[i].mul_add(t, oy[i])),
+                    az[i].mul_add(s, bz[i].mul_add(t, oz[i])),
+                ];
+                let d = [yl[0] - px[i], yl[1] - py[i], yl[2] - pz[i]];
+                let r2 = d[0].mul_add(d[0], d[1].mul_add(d[1], d[2] * d[2]));
+                let inv_r = 1.0 / r2.sqrt();
+                let cos_x = nx[i].mul_add(d[0], ny[i].mul_add(d[1], nz[i] * d[2])) * inv_r;
+                let cos_y = -lx[i].mul_add(d[0], ly[i].mul_add(d[1], lz[i] * d[2])) * inv_r;
+                // p_L = pdf_A r²/cos θ_y, p_B = cos θₓ/π, w = p_L²/(p_L² + p_B²).
+                let p_l = pdf_a[i] * r2 / cos_y;
+                let p_b = cos_x * FRAC_1_PI;
+                let w = if mis {
+                    p_l * p_l / p_l.mul_add(p_l, p_b * p_b)
+                } else {
+                    1.0
+                };
+                // `&`, not `&&`: no branch in the lanes.
+                let ok = (cos_x > 0.0) & (cos_y > 0.0) & (same[i] < 0.5);
+                g[i] = if ok { p_b * w / p_l } else { 0.0 };
+                (y[0][i], y[1][i], y[2][i]) = (yl[0], yl[1], yl[2]);
+                // The scattered direction: cosine (r = √u₁, z = √(1−u₁)) or
+                // uniform (z = u₁, r = √(1−z²)).
+                let (r, z) = if uniform {
+                    ((1.0 - u1[i] * u1[i]).max(0.0).sqrt(), u1[i])
+                } else {
+                    (u1[i].sqrt(), (1.0 - u1[i]).max(0.0).sqrt())
+                };
+                let o = hemisphere_dir_f32([nx[i], ny[i], nz[i]], r, z, u2[i]);
+                let inv = 1.0 / o[0].mul_add(o[0], o[1].mul_add(o[1], o[2] * o[2])).sqrt();
+                (dir[0][i], dir[1][i], dir[2][i]) = (o[0] * inv, o[1] * inv, o[2] * inv);
+                cos[i] = z;
+            }
+            (self.y[0][c], self.y[1][c], self.y[2][c]) = (y[0], y[1], y[2]);
+            (self.dir[0][c], self.dir[1][c], self.dir[2][c]) = (dir[0], dir[1], dir[2]);
+            (self.g[c], self.cos[c]) = (g, cos);
+        }
+    }
+}
+
+/// The cosine-sampled direction's throughput weight f·cos/(ρ·pdf): 1, or
+/// a planted fault's (as in [`Tracer::sample_scatter`]).
+fn cosine_weight(tracer: &Tracer, cos: f64) -> f64 {
+    #[cfg(feature = "faults")]
+    match tracer.cfg.fault {
+        Some(super::Fault::WrongPdf) => return 2.0 * cos,
+        Some(super::Fault::PdfMix(eps)) => return 1.0 - eps + eps * 2.0 * cos,
+        _ => {}
+    }
+    let _ = (tracer, cos);
+    1.0
+}
