@@ -2,8 +2,8 @@
 //! 64 spp, paths of at most 8 bounces (Russian roulette from bounce 5, as
 //! Mitsuba's `path` integrator at max_depth 9 and rr_depth 5), reported as
 //! paths/s through criterion's throughput, with the wavefront integrator
-//! (`render`'s default) and the scalar one side by side (the same images,
-//! bit for bit). The side-by-side comparison with
+//! (`render`'s default, diffuse shading over f32 lanes) and the scalar one
+//! side by side (the same estimator). The side-by-side comparison with
 //! Mitsuba 3 is `scripts/compare_mitsuba.py` (README "Performance").
 
 use criterion::{criterion_group, criterion_main, Criterion, SamplingMode, Throughput};

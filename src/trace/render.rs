@@ -3,8 +3,9 @@
 //!
 //! Sample s of pixel (x, y) draws from the stream (seed, pixel index, s),
 //! and rows are rendered in parallel, so the images are bit-identical
-//! whatever the thread count, and the same from the scalar and the
-//! wavefront integrator ([`Integrator`]).
+//! whatever the thread count. The scalar and the wavefront integrator
+//! ([`Integrator`]) have the same expectation; their images are the same
+//! bit for bit where the wavefront shades no vertex over f32 lanes.
 
 use super::{Mode, PathStats, Tracer, Vertex};
 use crate::accel::Hit;
@@ -97,14 +98,16 @@ pub fn check_render_memory(
     )))
 }
 
-/// How a render traces its paths. Both give the same images bit for bit
-/// (each sample has its own random stream); they differ in speed.
+/// How a render traces its paths: the same estimator, the speed differs.
+/// The wavefront shades diffuse vertices over f32 lanes (`trace::lanes`),
+/// so its images agree with the scalar one's in distribution, and bit for
+/// bit where no vertex goes through the lanes (tests/trace.rs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Integrator {
     /// One path after another ([`Tracer::trace_path`]).
     Scalar,
     /// Batches of paths advanced bounce by bounce with batched ray queries
-    /// (`trace::wavefront`); the default.
+    /// and the diffuse shading over lanes (`trace::wavefront`); the default.
     Wavefront,
 }
 
