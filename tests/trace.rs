@@ -84,7 +84,16 @@ fn furnace_render_every_pixel_matches_albedo_power() {
             seed: 5,
             ..Default::default()
         };
-        let r = render(&Tracer::new(&s, &p, cfg), &cam, 256, false);
+        // 1024 samples per pixel: at 256 the per-pixel means are skewed
+        // enough that z's tail is heavier than the normal one the threshold
+        // assumes. Measured over seeds 1..=300, both modes (259,200 z's per
+        // integrator; normal: 6 above 4.23): at 256 spp 25 z's above 4.23
+        // for the scalar steps and 29 for the lane shading, failing 25 and
+        // 27 seeds of 300 (8–9%, the nominal rate of the two modes is 2%);
+        // at 1024 spp 6 and 8, failing 6 and 8 seeds (2.0%, 2.7%), mean z²
+        // 1.002 and 1.004. 4× the samples halve the skew of a mean, and
+        // double a bias's z.
+        let r = render(&Tracer::new(&s, &p, cfg), &cam, 1024, false);
         // 144 pixels × 3 bounces (1..=3) compared; Šidák threshold at α = 0.01.
         let z_crit = sidak_z(0.01, 144 * 3);
         for k in 1..=3usize {
