@@ -214,9 +214,12 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     // only, by its noise-debiased relative L2 difference: with the books'
     // coincident side faces (before 2026-12-16) it was 3.0e-2 at every
     // setting tried (τ 8e-3 and 4e-3, 2000 and 8000 paths), a bias on the
-    // book faces; without them it is 0 at seed 1, 3.3e-3 at seed 2 (0 with
-    // τ = 2e-3), so 1e-2 sits 3× above the noise and 3× below the bias. Its
-    // sum test is not asserted: at 2000 paths per patch the room's bounce 3
+    // book faces; without them it is 0 at seed 1 (this test's), and over
+    // seeds 2..=7 3.3e-3, 0, 1.1e-2, 4.7e-3, 1.4e-3, 1.4e-2: the bound is
+    // 3× below the old bias but not above the noise at every seed, so it
+    // holds for this seed only (a per-part bias test is the better check:
+    // no part's summed operator-minus-tracer z exceeded 2.7 over those
+    // seeds). Its sum test is not asserted: at 2000 paths per patch the room's bounce 3
     // has χ²/dof 1.08 (seed 1, p 0.0012) and 1.12 (seed 2, p < 1e-4; the
     // same at τ = 2e-3, so not T's noise), at 8000 paths (seed 2) 1.04,
     // p 0.027, a pass: an excess that shrinks with the paths, which a bias
