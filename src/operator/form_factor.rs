@@ -743,6 +743,36 @@ mod tests {
         )
     }
 
+    /// A uniformly random unit vector's direction (normalised cube point).
+    fn random_unit(rng: &mut crate::sampling::Pcg32) -> DVec3 {
+        use crate::sampling::RandomStream;
+        DVec3::new(
+            rng.next_f64() - 0.5,
+            rng.next_f64() - 0.5,
+            rng.next_f64() - 0.5,
+        )
+        .normalize()
+    }
+
+    /// A random square (edge vectors of length ≤ 1) or triangle centred
+    /// near `c`, with its front normal: the shapes of the near- and
+    /// far-pair quadrature tests.
+    fn random_facing_shape(rng: &mut crate::sampling::Pcg32, c: DVec3) -> (Polygon, DVec3) {
+        use crate::sampling::RandomStream;
+        let (u, w) = (random_unit(rng) * 0.5, random_unit(rng) * 0.5);
+        if rng.next_f64() < 0.5 {
+            (
+                Polygon::new(&[c - u - w, c + u - w, c + u + w, c - u + w]),
+                u.cross(w).normalize(),
+            )
+        } else {
+            (
+                Polygon::new(&[c - u, c + u, c + w]),
+                (2.0 * u).cross(w + u).normalize(),
+            )
+        }
+    }
+
     /// Parallel unit squares at distance 1 (C-11 with X = Y = 1): 0.1998248.
     const F_PARALLEL: f64 = 0.19982489569838746;
     /// Perpendicular unit squares sharing an edge (C-14, W = H = 1): 0.2000438.
@@ -897,28 +927,7 @@ mod tests {
             max_depth: 12,
         };
         let cfg = FormFactorConfig::default();
-        let unit = |rng: &mut Pcg32| {
-            DVec3::new(
-                rng.next_f64() - 0.5,
-                rng.next_f64() - 0.5,
-                rng.next_f64() - 0.5,
-            )
-            .normalize()
-        };
-        let shape = |rng: &mut Pcg32, c: DVec3| {
-            let (u, w) = (unit(rng) * 0.5, unit(rng) * 0.5);
-            if rng.next_f64() < 0.5 {
-                (
-                    Polygon::new(&[c - u - w, c + u - w, c + u + w, c - u + w]),
-                    u.cross(w).normalize(),
-                )
-            } else {
-                (
-                    Polygon::new(&[c - u, c + u, c + w]),
-                    (2.0 * u).cross(w + u).normalize(),
-                )
-            }
-        };
+        let (unit, shape) = (random_unit, random_facing_shape);
         let (mut worst, mut tested) = (0.0f64, 0);
         while tested < 300 {
             let (a, na) = shape(&mut rng, DVec3::ZERO);
@@ -968,38 +977,14 @@ mod tests {
             ..FormFactorConfig::default()
         };
         let cfg = FormFactorConfig::default();
-        let mut unit = |rng: &mut Pcg32| {
-            let v = DVec3::new(
-                rng.next_f64() - 0.5,
-                rng.next_f64() - 0.5,
-                rng.next_f64() - 0.5,
-            );
-            v.normalize()
-        };
+        let unit = random_unit;
         let (mut worst, mut tested, mut worst_old) = (0.0f64, 0, 0.0f64);
         while tested < 400 {
-            let shape = |rng: &mut Pcg32, unit: &mut dyn FnMut(&mut Pcg32) -> DVec3, c: DVec3| {
-                let (u, w) = (unit(rng) * 0.5, unit(rng) * 0.5);
-                if rng.next_f64() < 0.5 {
-                    (
-                        Polygon::new(&[c - u - w, c + u - w, c + u + w, c - u + w]),
-                        u.cross(w).normalize(),
-                    )
-                } else {
-                    (
-                        Polygon::new(&[c - u, c + u, c + w]),
-                        (2.0 * u).cross(w + u).normalize(),
-                    )
-                }
-            };
-            let (a, na) = shape(&mut rng, &mut unit, DVec3::ZERO);
+            let (a, na) = random_facing_shape(&mut rng, DVec3::ZERO);
             let dist = 3.0 + 17.0 * rng.next_f64();
             let dir = unit(&mut rng);
-            let (b, nb) = shape(
-                &mut rng,
-                &mut unit,
-                dir * (dist * 2.0 * a.radius().max(0.5) + 2.0),
-            );
+            let (b, nb) =
+                random_facing_shape(&mut rng, dir * (dist * 2.0 * a.radius().max(0.5) + 2.0));
             let g_ref = area_form_factor(&a, na, &b, nb, &reference);
             let diam = 2.0 * a.radius().max(b.radius());
             let gap = (a.vertex_mean() - b.vertex_mean()).length() - a.radius() - b.radius();
