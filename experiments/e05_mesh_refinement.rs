@@ -171,6 +171,7 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn Error>> {
         let mc = rd.time("probe", || probe_patches(&tracer, cfg.samples, false));
         let report = cross_check(
             &terms,
+            None,
             &mc,
             Mode::Continuous,
             &neumann::verify::VerdictConfig {

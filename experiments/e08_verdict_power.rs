@@ -225,7 +225,14 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
             let tracer = Tracer::new(&scene, &patches, tracer_cfg(s, None));
             let mc = dir.time("probe", || probe_patches(&tracer, samples, false));
             for (f, (_, _, ft)) in op_faults.iter().enumerate() {
-                by_fault[f].push(cross_check(ft, &mc, Mode::Discrete, &verdict, &checked));
+                by_fault[f].push(cross_check(
+                    ft,
+                    None,
+                    &mc,
+                    Mode::Discrete,
+                    &verdict,
+                    &checked,
+                ));
             }
             bar.inc(1);
         }
@@ -258,7 +265,14 @@ pub fn run(args: &ExperimentArgs) -> Result<Summary, Box<dyn std::error::Error>>
                 }
                 let tracer = Tracer::new(&scene, &patches, tc);
                 let mc = dir.time("probe", || probe_patches(&tracer, samples, false));
-                reports.push(cross_check(&terms, &mc, Mode::Discrete, &verdict, &checked));
+                reports.push(cross_check(
+                    &terms,
+                    None,
+                    &mc,
+                    Mode::Discrete,
+                    &verdict,
+                    &checked,
+                ));
                 bar.inc(1);
             }
             points.push(tally(name, eps, samples, &reports));

@@ -434,7 +434,13 @@ fn directional_discrete_crosscheck_passes_and_catches_planted_faults() {
     };
     assert!(check(None));
     assert!(!check(Some(Fault::WrongPdf)));
-    assert!(!check(Some(Fault::PdfMix(0.05))));
+    // The uniform pdf mixed in at 0.1 (a bias of 1 + ε/3 per bounce). At
+    // 0.05 it failed bounce 3 until the verdict stopped testing directions
+    // with less than a tenth of the largest variance (cond_cut 0.1,
+    // docs/verdict.md V1); since then, at this seed, bounce 3's sum p is
+    // 0.0048 against the per-test level 0.00083: a pass, the power given
+    // for calibration (README "Cross-check").
+    assert!(!check(Some(Fault::PdfMix(0.1))));
     assert!(!check(Some(Fault::RouletteNoReweight)));
 }
 

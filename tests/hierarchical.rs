@@ -256,11 +256,16 @@ fn the_links_cover_every_transporting_pair_of_leaves_exactly_once() {
     // blocked or of zero factor can hold leaf pairs of tiny dense transport
     // (measured: one pair of 9.7e-7 at ε = 1e-2; at 5e-2 a share of
     // 9.2e-8): their share of the dense transport Σ Aᵢ Tᵢₗ must stay below
-    // 1e-3.
+    // 1e-3. The dense T samples its pairs as the links do, one stratified
+    // sample each (no noise target: with one, the cross-check's T samples
+    // two independent halves, docs/verdict.md V6, and a pair of 1.6e-6 that
+    // the links' sample found blocked came out visible).
+    let mut dense_cfg = check_config(None).operator;
+    dense_cfg.visibility.row_noise = 0.0;
     let d = prepare(
         &builtin::cornell(),
         Discretisation::Count(200),
-        &check_config(None).operator,
+        &dense_cfg,
         Solver::Neumann,
         false,
     )
@@ -398,16 +403,37 @@ fn the_hierarchical_chain_checks_the_hierarchical_k_not_the_dense_one() {
     );
     assert!(run.report.bounces_tested() >= 4);
     // The hierarchical chain's paths against the dense K.
-    let against_dense = cross_check(&td, &run.mc, Mode::Discrete, &cfg.verdict, &cfg.checked());
+    let against_dense = cross_check(
+        &td,
+        None,
+        &run.mc,
+        Mode::Discrete,
+        &cfg.verdict,
+        &cfg.checked(),
+    );
     assert_eq!(against_dense.outcome, Outcome::Fail);
     assert!(against_dense.bounces[2].outcome == Outcome::Fail);
     // The dense chain (the tracer's discrete mode, same strategy and seed)
     // against the hierarchical K.
     let tracer = Tracer::new(&scene, &dp.patches, cfg.trace_config());
     let dense_mc = probe_patches(&tracer, cfg.samples, false);
-    let own = cross_check(&td, &dense_mc, Mode::Discrete, &cfg.verdict, &cfg.checked());
+    let own = cross_check(
+        &td,
+        None,
+        &dense_mc,
+        Mode::Discrete,
+        &cfg.verdict,
+        &cfg.checked(),
+    );
     assert_eq!(own.outcome, Outcome::Pass, "{:#?}", own.bounces);
-    let wrong = cross_check(&th, &dense_mc, Mode::Discrete, &cfg.verdict, &cfg.checked());
+    let wrong = cross_check(
+        &th,
+        None,
+        &dense_mc,
+        Mode::Discrete,
+        &cfg.verdict,
+        &cfg.checked(),
+    );
     assert_eq!(wrong.outcome, Outcome::Fail);
     assert!(wrong.bounces[2].outcome == Outcome::Fail);
 }

@@ -210,21 +210,15 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     // default is a pilot of 4096 and 32 000 paths). 64 fixed segments per
     // pair failed bounces 2 and 3 (T's noise where a small face meets a
     // large triangle: 324 rows of T above 1.01, max 1.107; adaptive: 10,
-    // max 1.016). Bounces 0..=2 must pass. Bounce 3 is checked for bias
-    // only, by its noise-debiased relative L2 difference: with the books'
-    // coincident side faces (before 2026-12-16) it was 3.0e-2 at every
-    // setting tried (τ 8e-3 and 4e-3, 2000 and 8000 paths), a bias on the
-    // book faces; without them it is 0 at seed 1 (this test's), and over
-    // seeds 2..=7 3.3e-3, 0, 1.1e-2, 4.7e-3, 1.4e-3, 1.4e-2: the bound is
-    // 3× below the old bias but not above the noise at every seed, so it
-    // holds for this seed only (a per-part bias test is the better check:
-    // no part's summed operator-minus-tracer z exceeded 2.7 over those
-    // seeds). Its sum test is not asserted: at 2000 paths per patch the room's bounce 3
-    // has χ²/dof 1.08 (seed 1, p 0.0012) and 1.12 (seed 2, p < 1e-4; the
-    // same at τ = 2e-3, so not T's noise), at 8000 paths (seed 2) 1.04,
-    // p 0.027, a pass: an excess that shrinks with the paths, which a bias
-    // would not (README "Meshes"). 2000 paths per patch make bounce 1
-    // testable (about 240 needed).
+    // max 1.016). Every bounce 0..=3 must pass: the verdict adds T's own
+    // noise to the tracer's (docs/verdict.md V6) and tests only the
+    // directions with a tenth of the largest variance (V1, cond_cut 0.1);
+    // before both, bounce 3's χ²/dof ran 1.02–1.12 over seeds 1–7 and
+    // failed 3 of 7, and with the books' coincident side faces (before
+    // 2026-12-16) its relative L2 was 3.0e-2 at every setting tried, 465
+    // comparisons at |z| > 5 on the book faces (README "Meshes" gives the
+    // room's false-alarm count over 20 seeds). 2000 paths per patch make
+    // bounce 1 testable (about 240 needed).
     let mut cfg = CrossCheckConfig {
         samples: 2000,
         bounces: 3,
@@ -281,20 +275,12 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     assert_eq!(floor.len(), 2, "the floor is one quad, two triangles");
     assert!(floor.iter().all(|&i| report.bounces[1][i][0] > 0.0));
     let check = crosscheck_prepared(&room, &cfg, prep, false).expect("crosscheck");
-    // Every bounce 0..=2 tested, and none failed.
+    // Every bounce 0..=3 tested, and none failed; T's noise is in the
+    // tests where it was sampled.
     let outcomes: Vec<_> = check.report.bounces.iter().map(|b| b.outcome).collect();
-    assert_eq!(
-        outcomes[..3],
-        [Outcome::Pass; 3],
-        "{:#?}",
-        check.report.bounces
-    );
-    let b3 = &check.report.bounces[3];
-    assert!(
-        b3.rel_diff_debiased < 1e-2,
-        "bounce 3: relative L2 {:e} (a bias; 3.0e-2 with coincident book faces)",
-        b3.rel_diff_debiased
-    );
+    assert_eq!(outcomes, [Outcome::Pass; 4], "{:#?}", check.report.bounces);
+    let share = check.report.bounces[1].operator_variance_share;
+    assert!(share > 0.0 && share < 0.2, "bounce 1: T's share {share}");
     // The command line renders it (the tracer needs no operator).
     let dir = temp_dir();
     ok(
@@ -566,4 +552,69 @@ fn mesh_coincident_check_on_a_flat_grid_is_fast_and_finds_no_shared_edges() {
     // Quadratic would be 3.4e7 clipped pairs (minutes); 15 s is 45× the
     // measured time, room for a loaded machine.
     assert!(check < 15.0, "coincident check took {check:.1} s");
+}
+
+/// Power of the room's check against a planted fault, over seeds (a
+/// measurement for README, not a pass/fail test: `cargo test --release
+/// --features faults --test tests power_of_the_room_check -- --ignored
+/// --nocapture`). The furnished room at the setting of the test above
+/// (1890 patches × 2000 paths, pilot 16, τ = 4e-3), T built per seed and
+/// scaled by 1 + ε, so Lₖ × (1 + ε)ᵏ; the same paths for every ε.
+#[test]
+#[ignore]
+fn power_of_the_room_check() {
+    use neumann::verify::calibrate::calibration_seed;
+    let seeds: u64 = std::env::var("POWER_SEEDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(6);
+    let room = load_scene(&scene_path("furniture_room.toml"), &[], false).expect("room");
+    let eps = [0.0, 0.005, 0.01];
+    let mut detected = vec![(0usize, vec![0usize; 6]); eps.len()];
+    for j in 0..seeds {
+        let mut cfg = CrossCheckConfig {
+            samples: 2000,
+            bounces: 5,
+            discretisation: Discretisation::Count(1),
+            seed: calibration_seed(7, j),
+            ..Default::default()
+        };
+        cfg.operator.visibility.rays = 16;
+        cfg.operator.visibility.row_noise = check_row_noise(cfg.samples);
+        cfg.operator.seed = cfg.seed;
+        let prep = prepare(
+            &room,
+            cfg.discretisation,
+            &cfg.operator,
+            Solver::Neumann,
+            false,
+        )
+        .expect("prepare");
+        for (e, d) in eps.iter().zip(detected.iter_mut()) {
+            let mut p = prep.clone();
+            p.op.scale_transport(1.0 + e);
+            let r = crosscheck_prepared(&room, &cfg, p, false)
+                .expect("check")
+                .report;
+            d.0 += usize::from(r.outcome == Outcome::Fail);
+            for b in &r.bounces {
+                d.1[b.k] += usize::from(b.outcome == Outcome::Fail);
+            }
+            println!(
+                "seed {j}, T x {}: {:?}, chi2/dof {:?}",
+                1.0 + e,
+                r.outcome,
+                r.bounces
+                    .iter()
+                    .map(|b| (b.chi2 / b.dof.max(1) as f64 * 1000.0).round() / 1000.0)
+                    .collect::<Vec<_>>()
+            );
+        }
+    }
+    for (e, (fails, per)) in eps.iter().zip(&detected) {
+        println!(
+            "T x {}: detected {fails} of {seeds}; per bounce k = 0..: {per:?}",
+            1.0 + e
+        );
+    }
 }

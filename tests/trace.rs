@@ -59,6 +59,7 @@ fn furnace_probe_bounce_k_equals_albedo_power_in_both_modes() {
             // (family-wise α = 0.01, Šidák/Bonferroni) must pass.
             let r = cross_check(
                 &furnace_terms(albedo, p.len(), 5),
+                None,
                 &mc,
                 mode,
                 &VerdictConfig::default(),
@@ -134,6 +135,7 @@ fn discrete_verdict(
 ) -> CrossCheckReport {
     cross_check(
         terms,
+        None,
         mc,
         Mode::Discrete,
         &VerdictConfig::default(),
@@ -352,6 +354,7 @@ mod power {
         assert!(
             !cross_check(
                 &terms,
+                None,
                 &mc,
                 Mode::Discrete,
                 &VerdictConfig::default(),
@@ -442,7 +445,7 @@ fn point_light_probe_matches_the_operator_in_both_modes() {
             ..Default::default()
         };
         let mc = probe_patches(&Tracer::new(&s, &prep.patches, cfg), 8000, false);
-        let r = cross_check(&terms, &mc, mode, &VerdictConfig::default(), &checked);
+        let r = cross_check(&terms, None, &mc, mode, &VerdictConfig::default(), &checked);
         assert!(r.pass, "{mode:?}: {:#?}", r.bounces);
     }
 }
@@ -502,6 +505,7 @@ fn point_light_with_occluders_passes_the_cornell_discrete_crosscheck() {
     let mc = probe_patches(&Tracer::new(&s, &prep.patches, cfg), 32000, false);
     let r = cross_check(
         &terms,
+        None,
         &mc,
         Mode::Discrete,
         &VerdictConfig::default(),

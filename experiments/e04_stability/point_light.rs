@@ -99,6 +99,7 @@ pub fn part_point_light(
         let mc = rd.time("d_probe", || probe_patches(&tracer, c.samples, false));
         let report = cross_check(
             &terms,
+            None,
             &mc,
             Mode::Continuous,
             &neumann::verify::VerdictConfig::default(),

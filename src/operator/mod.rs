@@ -34,7 +34,9 @@ pub mod point_lights;
 pub mod transport;
 pub mod visibility;
 
-pub use transport::{assemble_transport, AssemblyStats, OperatorConfig, TransportMatrix};
+pub use transport::{
+    assemble_transport, AssemblyStats, OperatorConfig, PairNoise, TransportMatrix,
+};
 
 use crate::patches::PatchSet;
 use crate::radiance::{Rgb, CHANNELS};
@@ -164,6 +166,16 @@ impl Operator {
     pub fn hierarchical(&self) -> Option<&hierarchical::HierarchicalOperator> {
         match &self.storage {
             Storage::Hierarchical(h) => Some(h),
+            _ => None,
+        }
+    }
+
+    /// The sampling noise of T's sampled pairs, where the backend records
+    /// it (dense T; the directional and hierarchical backends do not, and
+    /// their verdict leaves the operator's noise out, docs/verdict.md (V6)).
+    pub fn transport_noise(&self) -> Option<&[PairNoise]> {
+        match &self.storage {
+            Storage::Dense { t, .. } => Some(t.noise()),
             _ => None,
         }
     }

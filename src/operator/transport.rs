@@ -17,8 +17,8 @@ use super::form_factor::{
     clipped_area_form_factor, facing_parts_within, FormFactorConfig, Polygon,
 };
 use super::visibility::{
-    adaptive_segments, occluder, occluders_of, sample_fraction, shaft_test, Occluder, TileShafts,
-    VisibilityConfig,
+    adaptive_segments, occluder, occluders_of, sample_fraction, sample_fraction_halves, shaft_test,
+    Occluder, TileShafts, VisibilityConfig,
 };
 use crate::patches::PatchSet;
 use crate::progress::progress_bar;
@@ -89,11 +89,28 @@ impl Default for OperatorConfig {
     }
 }
 
-/// Dense N×N matrix of form factors, Fᵢⱼ at `data[i·N + j]`.
+/// Dense N×N matrix of form factors, Fᵢⱼ at `data[i·N + j]`, with the
+/// sampling noise of its sampled pairs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TransportMatrix {
     n: usize,
     data: Vec<f64>,
+    noise: Vec<PairNoise>,
+}
+
+/// The sampling noise of one pair whose visibility was sampled: the
+/// standard deviation of its estimate of Gᵢⱼ = AᵢFᵢⱼ = AⱼFⱼᵢ (the entry's
+/// G⁰ times the standard deviation of its visible fraction V̄,
+/// [`super::visibility::SampledFraction::variance`]). The two entries of
+/// the pair share it: δFᵢⱼ = δG/Aᵢ, δFⱼᵢ = δG/Aⱼ (docs/verdict.md (V6)).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairNoise {
+    /// The pair, i < j.
+    pub i: u32,
+    /// The pair's other patch.
+    pub j: u32,
+    /// Standard deviation of the estimate of Gᵢⱼ.
+    pub sd_g: f64,
 }
 
 /// Counts and timings of one assembly.
@@ -136,7 +153,24 @@ impl TransportMatrix {
     /// If `data.len() != n²`.
     pub fn from_row_major(n: usize, data: Vec<f64>) -> Self {
         assert_eq!(data.len(), n * n, "row-major data of an {n}×{n} matrix");
-        TransportMatrix { n, data }
+        TransportMatrix {
+            n,
+            data,
+            noise: Vec::new(),
+        }
+    }
+
+    /// The same matrix with the given sampling noise of its pairs (tests
+    /// build small noisy operators with it).
+    pub fn with_noise(mut self, noise: Vec<PairNoise>) -> Self {
+        self.noise = noise;
+        self
+    }
+
+    /// The sampled pairs' noise, in row order (empty when every pair was
+    /// integrated exactly or proved clear or blocked).
+    pub fn noise(&self) -> &[PairNoise] {
+        &self.noise
     }
 
     /// N.
@@ -161,9 +195,11 @@ impl TransportMatrix {
         &self.data[i * self.n..(i + 1) * self.n]
     }
 
-    /// Multiplies every entry by `factor` (tests plant faults with it).
+    /// Multiplies every entry, and its noise, by `factor` (tests plant
+    /// faults with it).
     pub fn scale(&mut self, factor: f64) {
         self.data.iter_mut().for_each(|x| *x *= factor);
+        self.noise.iter_mut().for_each(|p| p.sd_g *= factor.abs());
     }
 
     /// Row sums Σⱼ Fᵢⱼ (the fraction of light leaving i that lands anywhere).
@@ -288,19 +324,31 @@ pub fn assemble_transport(
     let bar = progress_bar(progress, n as u64, "form factors");
     let counts = [(); 6].map(|_| AtomicU64::new(0));
     let mut data = vec![0.0f64; n * n];
-    // Upper triangle: G_ij = A_i F_ij for j > i.
-    data.par_chunks_mut(n.max(1))
+    // Upper triangle: G_ij = A_i F_ij for j > i, and the sampled pairs'
+    // noise, row by row (collected in row order: the same for any thread
+    // count).
+    let noise_rows: Vec<Vec<PairNoise>> = data
+        .par_chunks_mut(n.max(1))
         .enumerate()
-        .for_each(|(i, row)| {
+        .map(|(i, row)| {
             let mut c = PairCounts::default();
             let mut cands = Vec::new();
+            let mut noise = Vec::new();
             let sa = patches.patches[i].surface.0 as usize;
             for (sb, r) in ranges.iter().enumerate() {
                 if !faces[sa * ns + sb] {
                     continue;
                 }
                 for j in r.start.max(i + 1)..r.end {
-                    row[j] = pairs.g(i, j, &mut cands, &mut c);
+                    let (g, sd_g) = pairs.g(i, j, &mut cands, &mut c);
+                    row[j] = g;
+                    if sd_g > 0.0 {
+                        noise.push(PairNoise {
+                            i: i as u32,
+                            j: j as u32,
+                            sd_g,
+                        });
+                    }
                 }
             }
             for (total, v) in counts.iter().zip([
@@ -309,7 +357,9 @@ pub fn assemble_transport(
                 total.fetch_add(v, Ordering::Relaxed);
             }
             bar.inc(1);
-        });
+            noise
+        })
+        .collect();
     bar.finish_and_clear();
     let inv_area: Vec<f64> = patches.patches.iter().map(|p| 1.0 / p.area).collect();
     reciprocal_rows(&mut data, &inv_area);
@@ -324,7 +374,8 @@ pub fn assemble_transport(
         segments,
         seconds: start.elapsed().as_secs_f64(),
     };
-    (TransportMatrix { n, data }, stats)
+    let noise = noise_rows.into_iter().flatten().collect();
+    (TransportMatrix { n, data, noise }, stats)
 }
 
 /// Candidate occluders per surface: the surfaces with a corner strictly in
@@ -402,8 +453,9 @@ impl PairIntegrator<'_> {
     /// integrated whole with exact visibility when few occluders remain.
     /// Visibility is decided before the quadrature, so a blocked pair costs
     /// no integral: first the patches' tiles ([`TileShafts`]), then the
-    /// per-pair shaft tests against the occluders the tiles leave.
-    fn g(&self, i: usize, j: usize, cands: &mut Vec<u32>, c: &mut PairCounts) -> f64 {
+    /// per-pair shaft tests against the occluders the tiles leave. Returns
+    /// G and the standard deviation of its estimate (0 unless sampled).
+    fn g(&self, i: usize, j: usize, cands: &mut Vec<u32>, c: &mut PairCounts) -> (f64, f64) {
         let (cfg, occ) = (self.cfg, &self.occ);
         let (pi, pj) = (&self.patches.patches[i], &self.patches.patches[j]);
         // Integrate over the smaller patch (fewer cells for the same accuracy).
@@ -414,7 +466,7 @@ impl PairIntegrator<'_> {
         let Some((clip_o, clip_q)) =
             facing_parts_within(poly_o, po.normal, bo, poly_q, pq.normal, bq)
         else {
-            return 0.0;
+            return (0.0, 0.0);
         };
         let (sa, sb) = (pi.surface.0, pj.surface.0);
         let (pa, pb) = match &self.tiles {
@@ -422,7 +474,7 @@ impl PairIntegrator<'_> {
                 Some(pool) => (pool, pool),
                 None => {
                     c.facing += 1;
-                    return 0.0;
+                    return (0.0, 0.0);
                 }
             },
             None => (&self.pools[sa as usize][..], &self.pools[sb as usize][..]),
@@ -431,21 +483,21 @@ impl PairIntegrator<'_> {
         let shaft = shaft_test(occ, pa, pb, pi.vertices(), sa, pj.vertices(), sb, cands);
         let Some(partial) = shaft else {
             c.facing += 1;
-            return 0.0;
+            return (0.0, 0.0);
         };
         let g = clipped_area_form_factor(&clip_o, po.normal, &clip_q, pq.normal, &cfg.form_factors);
         if g <= 0.0 {
-            return 0.0;
+            return (0.0, 0.0);
         }
         c.facing += 1;
         if !partial {
-            g
+            (g, 0.0)
         } else if cands.len() <= self.exact_max {
             // Few occluders: exact visibility, G integrated whole.
             c.exact += 1;
             let os: Vec<_> = cands.iter().map(|&s| occluder(occ, s)).collect();
             let tol = cfg.visibility.exact_tolerance * g;
-            exact_area_form_factor(
+            let g = exact_area_form_factor(
                 &os,
                 poly_o,
                 po.normal,
@@ -453,7 +505,8 @@ impl PairIntegrator<'_> {
                 pq.normal,
                 &cfg.form_factors,
                 tol,
-            )
+            );
+            (g, 0.0)
         } else {
             c.sampled += 1;
             let mut rng = Pcg32::for_item(cfg.seed, i as u64, j as u64);
@@ -462,7 +515,15 @@ impl PairIntegrator<'_> {
             let emitter = emits(pi.emission) || emits(pj.emission);
             let boost = if emitter { vis.emitter_boost.max(1) } else { 1 };
             let (a, b) = ((pi.vertices(), pi.normal), (pj.vertices(), pj.normal));
-            let mut f = sample_fraction(occ, cands, a, b, vis.rays * boost, &mut rng);
+            // With a noise target (the cross-check's T) every sample is two
+            // independent halves, so that the verdict knows each pair's
+            // noise (docs/verdict.md (V6)); else one stratified sample.
+            let sample = if vis.row_noise > 0.0 {
+                sample_fraction_halves
+            } else {
+                sample_fraction
+            };
+            let mut f = sample(occ, cands, a, b, vis.rays * boost, &mut rng);
             c.segments += f.segments as u64;
             // Adaptive segments: the pilot's variance decides how many the
             // pair needs; the pair is then sampled afresh (the pilot is
@@ -471,12 +532,12 @@ impl PairIntegrator<'_> {
             // counts against the entry: bounce 1 rests on it alone).
             let f0 = if emitter { 1.0 } else { g / po.area };
             if let Some(n) = adaptive_segments(&f, f0, vis.row_noise, vis.max_rays) {
-                f = sample_fraction(occ, cands, a, b, n, &mut rng);
+                f = sample(occ, cands, a, b, n, &mut rng);
                 c.segments += f.segments as u64;
                 c.refined += 1;
                 c.capped += (n >= vis.max_rays) as u64;
             }
-            g * f.value
+            (g * f.value, g * f.noise_variance.sqrt())
         }
     }
 }

@@ -543,7 +543,14 @@ pub struct SampledFraction {
     /// Σ wₛ² (Vₛ − V̄)² / (Σ wₛ)² (an over-estimate under stratification),
     /// at least 1/n² (as if one of the n segments had disagreed, so a pilot
     /// whose segments all agree still asks for more on a large factor).
+    /// The refinement ([`adaptive_segments`]) uses this one.
     pub variance: f64,
+    /// The estimate's variance as the verdict's operator noise uses it
+    /// (docs/verdict.md (V6)): from two independent halves
+    /// ([`sample_fraction_halves`]), (V̄_A − V̄_B)²/4, unbiased with one
+    /// degree of freedom; from one stratified sample, `variance` (an upper
+    /// bound: 2.4× the seeds' spread on the kernel test's pair).
+    pub noise_variance: f64,
 }
 
 /// Ratio-estimator sums Σw, ΣwV, Σw², Σw²V (V ∈ {0, 1}).
@@ -575,14 +582,36 @@ impl RatioSums {
                 value: 1.0,
                 segments,
                 variance: floor,
+                noise_variance: floor,
             };
         }
-        let r = self.wv / self.w;
+        let r = self.ratio();
         let ss = self.w2v * (1.0 - r) * (1.0 - r) + (self.w2 - self.w2v) * r * r;
+        let variance = (ss / (self.w * self.w)).max(floor);
         SampledFraction {
             value: r,
             segments,
-            variance: (ss / (self.w * self.w)).max(floor),
+            variance,
+            noise_variance: variance,
+        }
+    }
+
+    /// V̄ = ΣwV / Σw (1 where no segment carried weight).
+    fn ratio(&self) -> f64 {
+        if self.w > 0.0 {
+            self.wv / self.w
+        } else {
+            1.0
+        }
+    }
+
+    /// The sums of two samples together.
+    fn merged(&self, o: &RatioSums) -> RatioSums {
+        RatioSums {
+            w: self.w + o.w,
+            wv: self.wv + o.wv,
+            w2: self.w2 + o.w2,
+            w2v: self.w2v + o.w2v,
         }
     }
 }
@@ -625,7 +654,6 @@ pub fn adaptive_segments(
 /// a quad is two triangles, one chosen ∝ its solid angle), y where ω meets
 /// it, weight w = Ω(x)·cosθₓ(ω), and V̄ = Σ w V(x, y) / Σ w. The same
 /// value for (a, b) and (b, a): the roles follow the areas.
-#[allow(clippy::needless_range_loop)] // stratum index k drives both patches
 pub fn sample_fraction(
     occ: &[Occluder],
     cands: &[u32],
@@ -634,8 +662,47 @@ pub fn sample_fraction(
     rays: usize,
     rng: &mut Pcg32,
 ) -> SampledFraction {
-    let (pa, pb) = (Polygon::new(a.0), Polygon::new(b.0));
     let m = (rays as f64).sqrt().ceil().max(1.0) as usize;
+    stratified_sums(occ, cands, a, b, m, rng).fraction(m * m)
+}
+
+/// [`sample_fraction`] as two independent stratified halves of m² segments
+/// each (m = ⌈√(rays/2)⌉), pooled into one V̄, with the halves' difference
+/// as the estimate's variance: (V̄_A − V̄_B)²/4, unbiased for the variance
+/// of their mean, one degree of freedom (`noise_variance`, docs/verdict.md
+/// (V6)). The cross-check's T uses it, so that the verdict knows T's noise:
+/// one stratified sample cannot estimate its own variance (the
+/// independent-segment formula was 2.4× the seeds' spread on the kernel
+/// test's pair, 5–7× at the furnished room's bounce 1). Two halves of n/2
+/// strata spread a little more per segment than one sample of n (1.15× on
+/// that pair).
+pub fn sample_fraction_halves(
+    occ: &[Occluder],
+    cands: &[u32],
+    a: (&[DVec3], DVec3),
+    b: (&[DVec3], DVec3),
+    rays: usize,
+    rng: &mut Pcg32,
+) -> SampledFraction {
+    let m = (rays as f64 / 2.0).sqrt().ceil().max(1.0) as usize;
+    let half_a = stratified_sums(occ, cands, a, b, m, rng);
+    let half_b = stratified_sums(occ, cands, a, b, m, rng);
+    let mut f = half_a.merged(&half_b).fraction(2 * m * m);
+    f.noise_variance = (half_a.ratio() - half_b.ratio()).powi(2) / 4.0;
+    f
+}
+
+/// The ratio sums of one stratified sample of m² segments ([`sample_fraction`]).
+#[allow(clippy::needless_range_loop)] // stratum index k drives both patches
+fn stratified_sums(
+    occ: &[Occluder],
+    cands: &[u32],
+    a: (&[DVec3], DVec3),
+    b: (&[DVec3], DVec3),
+    m: usize,
+    rng: &mut Pcg32,
+) -> RatioSums {
+    let (pa, pb) = (Polygon::new(a.0), Polygon::new(b.0));
     let total = m * m;
     // Latin-style pairing: stratum k of x with a random permutation stratum
     // of y's (or the direction's) unit square.
@@ -645,7 +712,7 @@ pub fn sample_fraction(
     }
     let gap = (pa.vertex_mean() - pb.vertex_mean()).length() - pa.radius() - pb.radius();
     if gap >= FAR_GAP * 2.0 * pa.radius().max(pb.radius()) {
-        return uniform_pairs(occ, cands, a, b, m, &perm, rng).fraction(total);
+        return uniform_pairs(occ, cands, a, b, m, &perm, rng);
     }
     // Points on the smaller patch (ties keep a), directions to the larger.
     let (src, dst) = if pa.area() <= pb.area() {
@@ -707,7 +774,7 @@ pub fn sample_fraction(
         let w = omega * cos_x;
         sums.add(w, !cands.iter().any(|&s| occ[s as usize].blocks(x, y)));
     }
-    sums.fraction(total)
+    sums
 }
 
 /// Far pairs (module docs): both bounding spheres at least `FAR_GAP`
@@ -1214,6 +1281,33 @@ mod tests {
             (mean / v_exact - 1.0).abs() < 0.02 && sd < 0.1,
             "sampled {mean} ± {sd} vs exact {v_exact}"
         );
+        // The verdict's estimate of T's noise (docs/verdict.md (V6)): two
+        // independent halves of 36 segments each; over 256 seeds the mean of
+        // their (V̄_A − V̄_B)²/4 must match the spread of their pooled V̄
+        // (each side has a relative σ of about √(2/256) ≈ 9%, 1-dof
+        // estimates a little more: 0.7–1.4 is beyond 3σ), where the
+        // independent-segment variance of one sample over-estimates.
+        let (mut vals, mut est, mut iid) = (Vec::new(), 0.0, 0.0);
+        for k in 0..seeds {
+            let mut rng = Pcg32::for_item(13, k, 0);
+            let f =
+                sample_fraction_halves(&occ, &c, (&face, n_face), (&floor, n_floor), 72, &mut rng);
+            assert_eq!(f.segments, 72, "two halves of 6 × 6");
+            vals.push(f.value);
+            est += f.noise_variance / seeds as f64;
+            iid += f.variance / seeds as f64;
+        }
+        let mh = vals.iter().sum::<f64>() / seeds as f64;
+        let spread = vals.iter().map(|x| (x - mh).powi(2)).sum::<f64>() / (seeds - 1) as f64;
+        eprintln!(
+            "var V̄: one sample {:.3e}, halves {spread:.3e}, halves' estimate {est:.3e}, independent-segment {iid:.3e}",
+            sd * sd
+        );
+        assert!(
+            est > 0.7 * spread && est < 1.4 * spread,
+            "{est:e} vs {spread:e}"
+        );
+        assert!(iid > 1.4 * spread, "{iid:e} vs {spread:e}");
         // Adaptive segments on the same pair: a pilot of 64, then as many
         // as var F ≤ τ² F⁰ asks (τ = 1e-2). Over 64 seeds the spread of
         // F = F⁰ V̄ must be at most τ √F⁰ (the bound, times 1.3: the sample
@@ -1259,6 +1353,7 @@ mod tests {
             value: 0.5,
             segments: 64,
             variance: 1e-3,
+            noise_variance: 1e-3,
         };
         assert_eq!(adaptive_segments(&pilot, 0.5, 1e-2, 1 << 20), Some(320));
         assert_eq!(adaptive_segments(&pilot, 1.0, 1e-2, 1 << 20), Some(640));

@@ -8,7 +8,7 @@
 //! Kolmogorov–Smirnov distance from U(0, 1) and its p-value say how far
 //! they are, and a QQ plot shows where (docs/verdict.md).
 
-use super::{cross_check, CrossCheckReport, Outcome, VerdictConfig};
+use super::{cross_check, operator_noise, CrossCheckReport, Outcome, VerdictConfig};
 use crate::operator::hierarchical::{HierarchicalConfig, HierarchicalStats};
 use crate::operator::OperatorConfig;
 use crate::patches::Discretisation;
@@ -211,7 +211,20 @@ pub fn crosscheck_prepared(
         }
         (None, None) => (terms, probe_patches(&tracer, cfg.samples, progress)),
     };
-    let report = cross_check(&terms, &mc, cfg.mode, &cfg.verdict, &cfg.checked());
+    let op_cov = operator_noise::bounce_covariances(
+        &prep.op,
+        &terms,
+        cfg.verdict.operator_noise_replicates,
+        cfg.seed,
+    );
+    let report = cross_check(
+        &terms,
+        op_cov.as_deref(),
+        &mc,
+        cfg.mode,
+        &cfg.verdict,
+        &cfg.checked(),
+    );
     Ok(CrossCheckRun {
         prep,
         terms,

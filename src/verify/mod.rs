@@ -10,9 +10,12 @@
 //! 1. **Channels jointly** (V1). The channels of one path are strongly
 //!    correlated — at bounce 1 exactly proportional — so each patch is tested
 //!    once over its channels in the eigenbasis of the sample covariance S:
-//!    tᵢⱼ = wⱼᵀ(m − o)/√(λⱼ/n) for the directions with λⱼ ≥ `cond_cut`·λ_max.
-//!    Directions with less variance than that carry ≤ `cond_cut` of it and are
-//!    estimated from a handful of colour-changing paths: they are not tested.
+//!    tᵢⱼ = wⱼᵀ(m − o)/√(λⱼ/n + wⱼᵀΣwⱼ) for the directions with
+//!    λⱼ ≥ `cond_cut`·λ_max (Σ the operator's own covariance, V6).
+//!    Directions with less variance than that carry ≤ `cond_cut` of it and
+//!    are estimated from the colour-changing paths: their t² ran 5–11% high
+//!    on the furnished room at 2000 paths (docs/verdict.md V1), so they are
+//!    not tested.
 //!    Directions with no variance at all (λ ≤ 1e-12 λ_max: constant
 //!    emission, proportional channels) are compared exactly (V4).
 //! 2. **Testability** (V2). The mean along wⱼ has skewness γⱼ/√n, γⱼ the
@@ -40,6 +43,9 @@
 //!    bounce, a mean δ needs events of probability ≥ δ/M, missed by n paths
 //!    with probability ≤ exp(−n δ/M). Fail when that is below the per-test
 //!    level; otherwise the comparison is untestable.
+//! 6. **The operator's noise** (V6). Where T was sampled, the variance its
+//!    sampling puts into o (propagated through the bounces,
+//!    [`operator_noise`]) joins the tracer's in each t.
 //!
 //! A bounce with nothing tested is `untestable`; the check passes when no
 //! bounce fails and one was tested, fails when any bounce fails, and is
@@ -56,7 +62,10 @@ use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 pub mod calibrate;
 pub mod command;
 pub mod images;
+pub mod operator_noise;
 pub mod pixel_reference;
+
+use operator_noise::Cov3;
 
 /// Fewest contributing samples for a pixel of the camera check (its home is
 /// the renderer that computes the check).
@@ -68,7 +77,7 @@ pub struct VerdictConfig {
     /// Family-wise false-alarm rate α of the whole check.
     pub alpha: f64,
     /// Channel directions with sample variance below `cond_cut` × the
-    /// largest are not tested (V1); typical 1e-3.
+    /// largest are not tested (V1); typical 0.1.
     pub cond_cut: f64,
     /// Largest |skewness of the mean| γ/√n of a tested direction (V2);
     /// typical 0.1.
@@ -80,16 +89,25 @@ pub struct VerdictConfig {
     /// tested (V2, a Lindeberg-type condition: at most 1/share effective
     /// events); typical 0.01.
     pub max_sample_share: f64,
+    /// Replicates of the operator-noise recursion (V6); 0 leaves the
+    /// operator's own noise out of the tests.
+    #[serde(default = "default_noise_replicates")]
+    pub operator_noise_replicates: usize,
+}
+
+fn default_noise_replicates() -> usize {
+    operator_noise::DEFAULT_REPLICATES
 }
 
 impl Default for VerdictConfig {
     fn default() -> Self {
         VerdictConfig {
             alpha: 0.01,
-            cond_cut: 1e-3,
+            cond_cut: 0.1,
             max_mean_skew: 0.1,
             miss_bound_factor: 10.0,
             max_sample_share: 0.01,
+            operator_noise_replicates: operator_noise::DEFAULT_REPLICATES,
         }
     }
 }
@@ -151,6 +169,9 @@ pub struct BounceCheck {
     pub p_max: Option<f64>,
     /// Largest |t| of a tested direction.
     pub max_abs_z: f64,
+    /// Mean over the tested directions of the operator's share of the
+    /// variance, σ²ₒₚ / (λ/n + σ²ₒₚ) (V6): 0 where T was not sampled.
+    pub operator_variance_share: f64,
     /// Patches with at least one tested direction.
     pub patches_tested: usize,
     /// (patch, channel) comparisons covered by a test: 3 per patch with a
@@ -260,6 +281,8 @@ struct PatchTest {
     r: usize,
     /// The tested t's.
     ts: Vec<f64>,
+    /// Σ over the tested directions of the operator's variance share (V6).
+    op_share: f64,
     /// Directions too skewed to test, with their |γ|/√n.
     skewed: Vec<f64>,
     /// Never-reached part: |δ| (largest component), if any.
@@ -271,14 +294,16 @@ struct PatchTest {
 /// Relative eigenvalue below which a direction has no sample variance.
 const NULL_EIGEN: f64 = 1e-12;
 
-/// Tests one patch's mean against the operator at one bounce (V1–V4).
-fn test_patch(m: &MomentSummary, o: Rgb, cfg: &VerdictConfig) -> PatchTest {
+/// Tests one patch's mean against the operator at one bounce (V1–V4, V6:
+/// `op_cov` the operator's own covariance of `o`, if known).
+fn test_patch(m: &MomentSummary, o: Rgb, op_cov: Option<&Cov3>, cfg: &VerdictConfig) -> PatchTest {
     let n = m.n as f64;
     let d = Vector3::new(m.mean[0] - o[0], m.mean[1] - o[1], m.mean[2] - o[2]);
     let mut out = PatchTest {
         t2: 0.0,
         r: 0,
         ts: Vec::new(),
+        op_share: 0.0,
         skewed: Vec::new(),
         unreached: None,
         covered: false,
@@ -327,9 +352,21 @@ fn test_patch(m: &MomentSummary, o: Rgb, cfg: &VerdictConfig) -> PatchTest {
                 out.skewed.push(a.abs());
                 continue;
             }
+            // V6: the operator's own variance along w joins the tracer's;
+            // the difference's skewness is the mean's, diluted by it.
+            let var_mc = lam / n;
+            let var_op = op_cov.map_or(0.0, |c| {
+                (0..3)
+                    .map(|r| (0..3).map(|q| wa[r] * c[r][q] * wa[q]).sum::<f64>())
+                    .sum::<f64>()
+                    .max(0.0)
+            });
+            let var = var_mc + var_op;
+            let a = a * (var_mc / var).powf(1.5);
             // V3: Hall's transformation of the studentised mean.
-            let t = w.dot(&d) / (lam / n).sqrt();
+            let t = w.dot(&d) / var.sqrt();
             let t = t + a / 6.0 + a * t * t / 3.0 + a * a * t * t * t / 27.0;
+            out.op_share += var_op / var;
             out.t2 += t * t;
             out.r += 1;
             out.ts.push(t);
@@ -352,9 +389,12 @@ fn test_patch(m: &MomentSummary, o: Rgb, cfg: &VerdictConfig) -> PatchTest {
 }
 
 /// Compares operator bounce terms `op[k][i]` (k = 0..=K) with a probe.
-/// `bounces_checked` lists which k enter the verdict (others are reported).
+/// `bounces_checked` lists which k enter the verdict (others are reported);
+/// `op_cov[k][i]`, when given, is the operator's own covariance of
+/// `op[k][i]` (V6, [`operator_noise::bounce_covariances`]).
 pub fn cross_check(
     op: &[Vec<Rgb>],
+    op_cov: Option<&[Vec<Cov3>]>,
     mc: &ProbeResult,
     mode: Mode,
     cfg: &VerdictConfig,
@@ -367,7 +407,10 @@ pub fn cross_check(
     let mut bounces = Vec::new();
     for (k, op_k) in op.iter().enumerate() {
         let tests: Vec<PatchTest> = (0..n_patches)
-            .map(|i| test_patch(&mc.moments[i][k], op_k[i], cfg))
+            .map(|i| {
+                let cov = op_cov.and_then(|c| c.get(k)).map(|c| &c[i]);
+                test_patch(&mc.moments[i][k], op_k[i], cov, cfg)
+            })
             .collect();
         for (i, t) in tests.iter().enumerate() {
             if t.r > 0 {
@@ -514,6 +557,8 @@ fn check_bounce(
         p_value,
         p_max,
         max_abs_z: ts.iter().fold(0.0f64, |a, t| a.max(t.abs())),
+        operator_variance_share: tests.iter().map(|t| t.op_share).sum::<f64>()
+            / ts.len().max(1) as f64,
         patches_tested: tests.iter().filter(|t| t.r > 0).count(),
         tested,
         untestable: skews.len(),
@@ -606,16 +651,43 @@ mod tests {
             .collect();
         let m = summary(&xs);
         let mean = m.mean;
-        let t = test_patch(&m, mean, &VerdictConfig::default());
+        let t = test_patch(&m, mean, None, &VerdictConfig::default());
         assert_eq!(t.r, 1);
         assert!(t.t2.abs() < 1e-6, "{}", t.t2);
         assert!(t.unreached.is_none());
         let t = test_patch(
             &m,
             Rgb::new(mean[0] * 1.01, mean[1], mean[2]),
+            None,
             &VerdictConfig::default(),
         );
         assert!(t.unreached.is_some());
+    }
+
+    #[test]
+    fn the_operators_own_variance_widens_the_test() {
+        // V6: grey samples, symmetric about their mean (no skewness), one
+        // direction (1, 1, 1)/√3 with variance λ; the operator off by
+        // 3 standard errors along it. Without the operator's noise t² = 9;
+        // with an operator covariance whose variance along w equals the
+        // tracer's λ/n, t² = 9/2 and its share is 1/2.
+        let xs: Vec<Rgb> = (0..4000)
+            .map(|i| Rgb::from(1.0 + if i % 2 == 0 { 0.5 } else { -0.5 }))
+            .collect();
+        let m = summary(&xs);
+        let lam_over_n = m.cov_matrix()[0][0] * 3.0 / m.n as f64;
+        let off = 3.0 * lam_over_n.sqrt() / 3f64.sqrt();
+        let o = m.mean - Rgb::from(off);
+        let cfg = VerdictConfig::default();
+        let t = test_patch(&m, o, None, &cfg);
+        assert_eq!(t.r, 1);
+        assert!((t.t2 - 9.0).abs() < 1e-9, "{}", t.t2);
+        // Σ = c·𝟙𝟙ᵀ: wᵀΣw = 3c = λ/n.
+        let c = lam_over_n / 3.0;
+        let cov = [[c; 3]; 3];
+        let t = test_patch(&m, o, Some(&cov), &cfg);
+        assert!((t.t2 - 4.5).abs() < 1e-9, "{}", t.t2);
+        assert!((t.op_share - 0.5).abs() < 1e-12, "{}", t.op_share);
     }
 
     #[test]
@@ -624,7 +696,7 @@ mod tests {
         xs[17] = Rgb([5.0, 4.0, 3.0]);
         xs[18] = Rgb([1e-3, 2e-3, 3e-3]);
         let m = summary(&xs);
-        let t = test_patch(&m, Rgb([1e-4, 1e-4, 1e-4]), &VerdictConfig::default());
+        let t = test_patch(&m, Rgb([1e-4, 1e-4, 1e-4]), None, &VerdictConfig::default());
         assert_eq!(t.r, 0);
         assert!(!t.skewed.is_empty());
     }
