@@ -8,7 +8,7 @@ use crate::common::{neumann_in, read_json, temp_dir, Run};
 use neumann::operator::OperatorConfig;
 use neumann::patches::Discretisation;
 use neumann::radiance::Rgb;
-use neumann::run::{prepare, solve_prepared};
+use neumann::run::{prepare, solve_prepared, Prepared};
 use neumann::scene::{load_scene, Scene};
 use neumann::solve::{solve_with_direct, SolveConfig, Solver};
 use neumann::verify::calibrate::{check_row_noise, crosscheck_prepared, CrossCheckConfig};
@@ -179,6 +179,33 @@ fn mesh_cornell_obj_crosscheck_passes() {
     assert_eq!(c["outcome"].as_str(), Some("pass"), "{c}");
 }
 
+/// The room's cross-check at 2000 paths per patch, one patch per triangle,
+/// bounces 0..=`bounces`, and its operator: T with a pilot of 16 segments
+/// per partly visible pair (256 with an emitting patch) and row noise
+/// τ = 4e-3 (check_row_noise(2000), rounded as measured), seeded with the
+/// check's seed as the command builds it.
+fn room_check(room: &Scene, seed: u64, bounces: usize) -> (CrossCheckConfig, Prepared) {
+    let mut cfg = CrossCheckConfig {
+        samples: 2000,
+        bounces,
+        discretisation: Discretisation::Count(1),
+        seed,
+        ..Default::default()
+    };
+    cfg.operator.visibility.rays = 16;
+    cfg.operator.visibility.row_noise = 4e-3;
+    cfg.operator.seed = seed;
+    let prep = prepare(
+        room,
+        cfg.discretisation,
+        &cfg.operator,
+        Solver::Neumann,
+        false,
+    )
+    .expect("prepare");
+    (cfg, prep)
+}
+
 #[test]
 fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     let s = scene_path("furniture_room.toml");
@@ -219,24 +246,8 @@ fn mesh_furniture_room_runs_through_solve_render_and_crosscheck() {
     // comparisons at |z| > 5 on the book faces (README "Meshes" gives the
     // room's false-alarm count over 20 seeds). 2000 paths per patch make
     // bounce 1 testable (about 240 needed).
-    let mut cfg = CrossCheckConfig {
-        samples: 2000,
-        bounces: 3,
-        discretisation: Discretisation::Count(1),
-        ..Default::default()
-    };
-    cfg.operator.visibility.rays = 16;
-    cfg.operator.visibility.row_noise = 4e-3; // check_row_noise(2000), rounded as measured
+    let (cfg, prep) = room_check(&room, CrossCheckConfig::default().seed, 3);
     assert!((check_row_noise(cfg.samples) / 4e-3 - 1.0).abs() < 0.01);
-    cfg.operator.seed = cfg.seed; // T as the command builds it
-    let prep = prepare(
-        &room,
-        cfg.discretisation,
-        &cfg.operator,
-        Solver::Neumann,
-        false,
-    )
-    .expect("prepare");
     assert_eq!(prep.patches.len(), 1890, "one patch per triangle");
     let rows = prep.op.row_sums();
     let high = rows.iter().filter(|r| **r > 1.01).count();
@@ -558,7 +569,7 @@ fn mesh_coincident_check_on_a_flat_grid_is_fast_and_finds_no_shared_edges() {
 /// measurement for README, not a pass/fail test: `cargo test --release
 /// --features faults --test tests power_of_the_room_check -- --ignored
 /// --nocapture`). The furnished room at the setting of the test above
-/// (1890 patches × 2000 paths, pilot 16, τ = 4e-3), T built per seed and
+/// ([`room_check`]: 1890 patches × 2000 paths), T built per seed and
 /// scaled by 1 + ε, so Lₖ × (1 + ε)ᵏ; the same paths for every ε.
 #[test]
 #[ignore]
@@ -572,24 +583,7 @@ fn power_of_the_room_check() {
     let eps = [0.0, 0.005, 0.01];
     let mut detected = vec![(0usize, vec![0usize; 6]); eps.len()];
     for j in 0..seeds {
-        let mut cfg = CrossCheckConfig {
-            samples: 2000,
-            bounces: 5,
-            discretisation: Discretisation::Count(1),
-            seed: calibration_seed(7, j),
-            ..Default::default()
-        };
-        cfg.operator.visibility.rays = 16;
-        cfg.operator.visibility.row_noise = check_row_noise(cfg.samples);
-        cfg.operator.seed = cfg.seed;
-        let prep = prepare(
-            &room,
-            cfg.discretisation,
-            &cfg.operator,
-            Solver::Neumann,
-            false,
-        )
-        .expect("prepare");
+        let (cfg, prep) = room_check(&room, calibration_seed(7, j), 5);
         for (e, d) in eps.iter().zip(detected.iter_mut()) {
             let mut p = prep.clone();
             p.op.scale_transport(1.0 + e);
