@@ -56,9 +56,11 @@ pub struct CrossCheckConfig {
 /// The row noise τ of T (`VisibilityConfig::row_noise`) a cross-check at
 /// `samples` paths per patch asks for: τ = 0.18 / √samples (4.0e-3 at
 /// 2000, 1.0e-3 at 32 000), so T's sampling noise stays the same fraction
-/// of the tracer's standard error, which falls like 1/√samples. Measured
-/// on the furnished room at 2000 paths (README "Meshes"): τ = 8e-3 failed
-/// bounces 1–3 by the sum test, τ = 4e-3 passed every bounce.
+/// of the tracer's standard error, which falls like 1/√samples: about 3%
+/// of its variance, which the verdict adds to each test (docs/verdict.md
+/// V6) rather than neglects. Measured on the furnished room at 2000 paths
+/// (README "Meshes"): τ = 8e-3 failed bounces 1–3 by the sum test (one
+/// seed, before V6); at τ = 4e-3 with V6, 0 of 20 seeds failed.
 pub fn check_row_noise(samples: usize) -> f64 {
     0.18 / (samples.max(1) as f64).sqrt()
 }
