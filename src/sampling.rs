@@ -45,6 +45,11 @@ pub trait RandomStream: Sized {
     /// Uniform in [0, 1) as f32 (24 bits).
     fn next_f32(&mut self) -> f32;
 
+    /// Uniform in [0, 1) with 32 random bits (one output), as f64: the
+    /// jitter within one of m strata, (i + u)/m, where 53 bits buy nothing
+    /// and the second output costs a generator step.
+    fn next_f64_32(&mut self) -> f64;
+
     /// Uniform integer in 0..n (Lemire's multiply-shift without the
     /// rejection step: a bias below n/2³², exact enough for shuffles).
     fn below(&mut self, n: u32) -> u32;
@@ -64,6 +69,10 @@ impl RandomStream for Pcg32 {
 
     fn next_f32(&mut self) -> f32 {
         (self.next_u32() >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
+    }
+
+    fn next_f64_32(&mut self) -> f64 {
+        self.next_u32() as f64 * (1.0 / (1u64 << 32) as f64)
     }
 
     fn below(&mut self, n: u32) -> u32 {
@@ -102,9 +111,65 @@ pub fn sample_uniform_planar(
 /// Uniform point on a parallelogram (4 corners in order) or a triangle (3)
 /// from (u₁, u₂) ∈ [0,1)²; density 1/A per unit area.
 pub fn sample_uniform_polygon(corners: &[DVec3], u1: f64, u2: f64) -> DVec3 {
-    let c = corners;
-    let far = if c.len() == 4 { c[3] } else { c[2] };
-    sample_uniform_planar(c[0], c[1] - c[0], far - c[0], c.len() == 3, u1, u2).0
+    PolygonSampler::new(corners).point(u1, u2)
+}
+
+/// [`sample_uniform_polygon`] with the corners' edges set up once, for the
+/// many points of one patch (the shadow segments of a pair).
+#[derive(Clone, Copy, Debug)]
+pub struct PolygonSampler {
+    origin: DVec3,
+    e1: DVec3,
+    e2: DVec3,
+    triangle: bool,
+}
+
+impl PolygonSampler {
+    /// The sampler of a parallelogram (4 corners in order) or a triangle (3).
+    pub fn new(corners: &[DVec3]) -> Self {
+        let c = corners;
+        let far = if c.len() == 4 { c[3] } else { c[2] };
+        PolygonSampler {
+            origin: c[0],
+            e1: c[1] - c[0],
+            e2: far - c[0],
+            triangle: c.len() == 3,
+        }
+    }
+
+    /// The point of (u₁, u₂) ∈ [0,1)², as [`sample_uniform_planar`].
+    #[inline]
+    pub fn point(&self, u1: f64, u2: f64) -> DVec3 {
+        let (s, t) = if self.triangle {
+            sample_triangle_barycentric(u1, u2)
+        } else {
+            (u1, u2)
+        };
+        self.origin + self.e1 * s + self.e2 * t
+    }
+
+    /// [`PolygonSampler::point`] for `L` parameter pairs at once, as
+    /// structure of arrays (`out[c][l]`, component c of point l), with the
+    /// same arithmetic per point (the loops over l vectorise).
+    #[inline]
+    pub fn points<const L: usize>(&self, u1: &[f64; L], u2: &[f64; L], out: &mut [[f64; L]; 3]) {
+        let (mut s, mut t) = (*u1, *u2);
+        if self.triangle {
+            for l in 0..L {
+                (s[l], t[l]) = sample_triangle_barycentric(u1[l], u2[l]);
+            }
+        }
+        let (o, e1, e2) = (
+            self.origin.to_array(),
+            self.e1.to_array(),
+            self.e2.to_array(),
+        );
+        for c in 0..3 {
+            for l in 0..L {
+                out[c][l] = o[c] + e1[c] * s[l] + e2[c] * t[l];
+            }
+        }
+    }
 }
 
 /// An orthonormal basis (t, b, n) around the unit vector n (Duff et al. 2017).
@@ -218,6 +283,34 @@ pub fn hemisphere_dir_f32(n: [f32; 3], r: f32, z: f32, u: f32) -> [f32; 3] {
 mod tests {
     use super::*;
     use rand_pcg::rand_core::Rng;
+
+    #[test]
+    fn polygon_sampler_lanes_give_its_points_to_the_bit() {
+        let mut r = Pcg32::new(4, 4);
+        for corners in [
+            vec![
+                DVec3::new(0.1, 0.2, 0.3),
+                DVec3::new(1.3, 0.2, 0.1),
+                DVec3::new(0.4, 2.0, 0.5),
+            ],
+            vec![
+                DVec3::new(0.0, 0.0, 1.0),
+                DVec3::new(0.5, 0.0, 1.0),
+                DVec3::new(0.5, 0.7, 1.2),
+                DVec3::new(0.0, 0.7, 1.2),
+            ],
+        ] {
+            let s = PolygonSampler::new(&corners);
+            let u: [[f64; 8]; 2] = [(); 2].map(|_| [(); 8].map(|_| r.next_f64_32()));
+            let mut out = [[0.0; 8]; 3];
+            s.points(&u[0], &u[1], &mut out);
+            for l in 0..8 {
+                let p = s.point(u[0][l], u[1][l]);
+                assert_eq!([out[0][l], out[1][l], out[2][l]], p.to_array());
+                assert_eq!(p, sample_uniform_polygon(&corners, u[0][l], u[1][l]));
+            }
+        }
+    }
 
     #[test]
     fn pcg32_matches_the_reference_stream() {

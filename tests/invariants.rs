@@ -19,18 +19,14 @@ const DISCRETISATIONS: [Discretisation; 4] = [
     Discretisation::Size(0.3),
 ];
 
-/// Row-sum slack allowed by `validate` for a built-in. The scenes without
-/// occluders have analytic factors: 1e-3 is the accuracy `FormFactorConfig`
-/// documents (measured on 2026-12-12: rows ≤ 1 + 2.3e-5). The Cornell box's
-/// occluded pairs carry the visibility estimate's error: 1e-2 is the slack
-/// the library's own debug check uses (`run::prepare`); measured on
-/// 2026-12-12: rows up to 1 + 3.3e-3 at `Size(0.3)` (see the report).
-fn row_sum_slack(b: Builtin) -> f64 {
-    match b {
-        Builtin::Cornell | Builtin::CornellGlossy => 1e-2,
-        Builtin::Furnace | Builtin::Plates | Builtin::Corner => 1e-3,
-    }
-}
+/// Row-sum slack allowed by `validate`, on top of the sampling noise it
+/// allows each row (5 σ of its sampled pairs' recorded noise). The scenes
+/// without occluders have analytic factors: 1e-3 is the accuracy
+/// `FormFactorConfig` documents (measured on 2026-12-12: rows ≤ 1 +
+/// 2.3e-5); the Cornell box's rows carry the same quadrature error plus the
+/// visibility estimate's noise, which `validate` takes from T itself (at
+/// `Count(1)` a row's σ is ~0.6%, and a fixed 1e-2 failed 3 of 24 seeds).
+const ROW_SUM_SLACK: f64 = 1e-3;
 
 fn check_invariants(a: &Assembled, what: &str, slack: f64) {
     let areas = a.areas();
@@ -64,13 +60,21 @@ fn transport_validates_on_every_builtin_and_discretisation() {
         Builtin::Plates,
         Builtin::Corner,
     ] {
+        // The sampled box at several seeds: its rows' noise differs by seed.
+        let seeds = if b == Builtin::Cornell { 0..8 } else { 0..1 };
         for disc in DISCRETISATIONS {
-            let a = assemble(scene(b.name(), &[]), disc, &OperatorConfig::default());
-            check_invariants(
-                &a,
-                &format!("{} {disc:?} ({} patches)", b.name(), a.n()),
-                row_sum_slack(b),
-            );
+            for seed in seeds.clone() {
+                let cfg = OperatorConfig {
+                    seed,
+                    ..Default::default()
+                };
+                let a = assemble(scene(b.name(), &[]), disc, &cfg);
+                check_invariants(
+                    &a,
+                    &format!("{} {disc:?} ({} patches), seed {seed}", b.name(), a.n()),
+                    ROW_SUM_SLACK,
+                );
+            }
         }
     }
 }

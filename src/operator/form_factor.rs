@@ -120,6 +120,16 @@ impl Polygon {
     /// touches the plane is empty, one that only touches it from the front is
     /// kept whole.
     pub fn clip_front(&self, p: DVec3, n: DVec3, tol: f64) -> Polygon {
+        match self.front_part(p, n, tol) {
+            FrontPart::Empty => Polygon::new(&[]),
+            FrontPart::Whole => *self,
+            FrontPart::Part(part) => part,
+        }
+    }
+
+    /// [`Polygon::clip_front`] without copying the polygon when it is kept
+    /// whole or dropped (the common outcomes for the pairs of a mesh).
+    pub fn front_part(&self, p: DVec3, n: DVec3, tol: f64) -> FrontPart {
         let mut d = [0.0; 8];
         for (dk, x) in d.iter_mut().zip(self.vertices()) {
             *dk = n.dot(*x - p);
@@ -128,10 +138,10 @@ impl Polygon {
             .iter()
             .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
         if hi <= tol {
-            return Polygon::new(&[]);
+            return FrontPart::Empty;
         }
         if lo >= -tol {
-            return *self;
+            return FrontPart::Whole;
         }
         let mut out = Polygon::new(&[]);
         let mut push = |q: DVec3| {
@@ -150,8 +160,19 @@ impl Polygon {
                 push(a + (b - a) * (da / (da - db)));
             }
         }
-        out
+        FrontPart::Part(out)
     }
+}
+
+/// The part of a polygon in front of a plane ([`Polygon::front_part`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FrontPart {
+    /// Nothing in front (or only touching the plane).
+    Empty,
+    /// All of it.
+    Whole,
+    /// The clipped polygon.
+    Part(Polygon),
 }
 
 /// Unoccluded point-to-polygon form factor F(x → P), Lambert's contour
@@ -273,27 +294,35 @@ impl Cell {
     /// Σ w f(x) ≈ ∫_cell f dA with an order×order rule (collapsed square
     /// for triangles: (ξ, η) ↦ a + ξ(b−a) + η(1−ξ)(c−a), Jacobian 2A(1−ξ)).
     pub(crate) fn integrate(&self, order: usize, f: &mut impl FnMut(DVec3) -> f64) -> f64 {
-        let gl = gauss_legendre(order);
         let mut sum = 0.0;
+        let scale = self.nodes(order, |p, w| sum += w * f(p));
+        sum * scale
+    }
+
+    /// The Gauss–Legendre nodes of order `order` on the cell, each visited
+    /// with its weight w, in order; returns the scale J with ∫ f ≈ J Σ w f.
+    /// A parallelogram: the product rule, w = wₛ wₜ, J its area. A triangle:
+    /// the collapsed square (Duffy), p = a + ξ(b − a) + η(1 − ξ)(c − a),
+    /// w = w_ξ w_η (1 − ξ), J twice its area.
+    fn nodes(&self, order: usize, mut visit: impl FnMut(DVec3, f64)) -> f64 {
+        let gl = gauss_legendre(order);
         match *self {
             Cell::Para { o, u, v } => {
-                let area = u.cross(v).length();
                 for &(s, ws) in gl {
                     for &(t, wt) in gl {
-                        sum += ws * wt * f(o + u * s + v * t);
+                        visit(o + u * s + v * t, ws * wt);
                     }
                 }
-                sum * area
+                u.cross(v).length()
             }
             Cell::Tri { a, b, c } => {
-                let area2 = (b - a).cross(c - a).length();
                 for &(xi, wx) in gl {
                     for &(eta, we) in gl {
                         let p = a + (b - a) * xi + (c - a) * (eta * (1.0 - xi));
-                        sum += wx * we * (1.0 - xi) * f(p);
+                        visit(p, wx * we * (1.0 - xi));
                     }
                 }
-                sum * area2
+                (b - a).cross(c - a).length()
             }
         }
     }
@@ -389,21 +418,52 @@ pub fn facing_parts(
 pub fn facing_parts_within(
     outer: &Polygon,
     n_outer: DVec3,
+    bounds_o: (DVec3, f64),
+    inner: &Polygon,
+    n_inner: DVec3,
+    bounds_i: (DVec3, f64),
+) -> Option<(Polygon, Polygon)> {
+    let part = |f: FrontPart, p: &Polygon| match f {
+        FrontPart::Part(c) => c,
+        _ => *p,
+    };
+    facing_fronts(outer, n_outer, bounds_o, inner, n_inner, bounds_i)
+        .map(|(fo, fi)| (part(fo, outer), part(fi, inner)))
+}
+
+/// [`facing_parts_within`] as clips ([`Polygon::front_part`]): `None` when
+/// either part is empty, else (outer's, inner's), each `Whole` when the
+/// other's plane leaves it uncut.
+pub fn facing_fronts(
+    outer: &Polygon,
+    n_outer: DVec3,
     (mean_o, radius_o): (DVec3, f64),
     inner: &Polygon,
     n_inner: DVec3,
     (mean_i, radius_i): (DVec3, f64),
-) -> Option<(Polygon, Polygon)> {
+) -> Option<(FrontPart, FrontPart)> {
     let scale = radius_o + radius_i + (mean_o - mean_i).length();
     let tol = 1e-12 * scale;
     // Only the part of `inner` above x's horizon is seen, and only the part of
     // `outer` in front of `inner` sees its front side.
-    let inner_c = inner.clip_front(outer.v[0], n_outer, tol);
-    if inner_c.is_empty() {
+    // A bounding sphere wholly in front of the plane, or wholly behind it,
+    // by more than tol (≫ rounding) decides without the corners.
+    let front = |p: &Polygon, (mean, radius): (DVec3, f64), o: DVec3, n: DVec3| {
+        let c = n.dot(mean - o);
+        if c - radius > tol {
+            FrontPart::Whole
+        } else if c + radius < -tol {
+            FrontPart::Empty
+        } else {
+            p.front_part(o, n, tol)
+        }
+    };
+    let inner_c = front(inner, (mean_i, radius_i), outer.v[0], n_outer);
+    if inner_c == FrontPart::Empty {
         return None;
     }
-    let outer_c = outer.clip_front(inner.v[0], n_inner, tol);
-    if outer_c.is_empty() {
+    let outer_c = front(outer, (mean_o, radius_o), inner.v[0], n_inner);
+    if outer_c == FrontPart::Empty {
         return None;
     }
     Some((outer_c, inner_c))
@@ -417,16 +477,36 @@ pub fn clipped_area_form_factor(
     n_inner: DVec3,
     cfg: &FormFactorConfig,
 ) -> f64 {
-    let (outer_c, inner_c) = (*outer_c, *inner_c);
+    let bounds = |p: &Polygon| (p.vertex_mean(), p.radius());
+    clipped_area_form_factor_within(
+        outer_c,
+        n_outer,
+        bounds(outer_c),
+        inner_c,
+        n_inner,
+        bounds(inner_c),
+        cfg,
+    )
+}
+
+/// [`clipped_area_form_factor`] with each part's (vertex mean, radius)
+/// given (assembly has them for the patches that are not clipped).
+pub fn clipped_area_form_factor_within(
+    outer_c: &Polygon,
+    n_outer: DVec3,
+    (mean_o, radius_o): (DVec3, f64),
+    inner_c: &Polygon,
+    n_inner: DVec3,
+    (mean_i, radius_i): (DVec3, f64),
+    cfg: &FormFactorConfig,
+) -> f64 {
     // Far pairs (F3): the point kernel by the product rule, no contour.
-    let diam = 2.0 * outer_c.radius().max(inner_c.radius());
-    let gap = (outer_c.vertex_mean() - inner_c.vertex_mean()).length()
-        - outer_c.radius()
-        - inner_c.radius();
+    let diam = 2.0 * radius_o.max(radius_i);
+    let gap = (mean_o - mean_i).length() - radius_o - radius_i;
     if cfg.order_scale * diam <= gap {
-        return far_pair_factor(&outer_c, n_outer, &inner_c, n_inner, cfg.min_order);
+        return far_pair_factor(outer_c, n_outer, inner_c, n_inner, cfg.min_order);
     }
-    double_contour_factor(&outer_c, &inner_c, cfg)
+    double_contour_factor(outer_c, inner_c, cfg)
 }
 
 /// ∫_{A_outer} F(x → inner) dx for near pairs by the double contour
@@ -581,21 +661,104 @@ fn far_pair_factor(
     order: usize,
 ) -> f64 {
     let inner_cells = cells_of(inner);
+    let Some(nodes) = InnerNodes::of(inner_cells, order) else {
+        // More nodes than the lanes hold (a high `min_order`): one at a time.
+        let mut total = 0.0;
+        for cell in cells_of(outer) {
+            total += cell.integrate(order, &mut |x: DVec3| {
+                let mut g = 0.0;
+                for c in inner_cells {
+                    g += c.integrate(order, &mut |y: DVec3| far_kernel(x, y, n_outer, n_inner));
+                }
+                g
+            });
+        }
+        return total / PI;
+    };
     let mut total = 0.0;
     for cell in cells_of(outer) {
-        total += cell.integrate(order, &mut |x: DVec3| {
-            let mut g = 0.0;
-            for c in &inner_cells {
-                g += c.integrate(order, &mut |y: DVec3| {
-                    let d = y - x;
-                    let r2 = d.length_squared();
-                    (n_outer.dot(d) * -n_inner.dot(d)).max(0.0) / (r2 * r2)
-                });
-            }
-            g
-        });
+        total += cell.integrate(order, &mut |x: DVec3| nodes.integrate(x, n_outer, n_inner));
     }
     total / PI
+}
+
+/// The point kernel of the product rule, cosθₓ cosθᵧ / r² · 1/r² … as
+/// (n_x·d)(−n_y·d)/r⁴ with d = y − x (π is applied once, by the caller).
+#[inline]
+fn far_kernel(x: DVec3, y: DVec3, n_x: DVec3, n_y: DVec3) -> f64 {
+    let d = y - x;
+    let r2 = d.length_squared();
+    (n_x.dot(d) * -n_y.dot(d)).max(0.0) / (r2 * r2)
+}
+
+/// Most inner nodes [`InnerNodes`] holds: six cells at order 2.
+const MAX_INNER_NODES: usize = 24;
+
+/// The inner polygon's quadrature nodes as structure of arrays, so that
+/// the kernel from one outer point to all of them runs lane by lane; the
+/// sums are then taken cell by cell in node order, as [`Cell::integrate`]
+/// takes them (the same value to the bit).
+struct InnerNodes {
+    p: [[f64; MAX_INNER_NODES]; 3],
+    w: [f64; MAX_INNER_NODES],
+    n: usize,
+    /// Per cell: the end of its nodes and its scale J.
+    cells: [(usize, f64); 6],
+    n_cells: usize,
+}
+
+impl InnerNodes {
+    /// `None` when the cells have more than `MAX_INNER_NODES` nodes.
+    fn of(cells: CellList, order: usize) -> Option<Self> {
+        let per_cell = gauss_legendre(order).len().pow(2);
+        if cells.n * per_cell > MAX_INNER_NODES {
+            return None;
+        }
+        let mut out = InnerNodes {
+            p: [[0.0; MAX_INNER_NODES]; 3],
+            w: [0.0; MAX_INNER_NODES],
+            n: 0,
+            cells: [(0, 0.0); 6],
+            n_cells: 0,
+        };
+        for cell in cells {
+            let scale = cell.nodes(order, |p, w| {
+                let k = out.n;
+                (out.p[0][k], out.p[1][k], out.p[2][k], out.w[k]) = (p.x, p.y, p.z, w);
+                out.n += 1;
+            });
+            out.cells[out.n_cells] = (out.n, scale);
+            out.n_cells += 1;
+        }
+        Some(out)
+    }
+
+    /// Σ over the inner cells of J Σ w k(x, y), [`far_kernel`]'s
+    /// arithmetic lane by lane.
+    #[inline]
+    #[allow(clippy::needless_range_loop)] // lane l indexes p's three arrays and k
+    fn integrate(&self, x: DVec3, n_x: DVec3, n_y: DVec3) -> f64 {
+        let mut k = [0.0; MAX_INNER_NODES];
+        // Whole AVX2 registers (the padding lanes are computed, not used).
+        let lanes = self.n.next_multiple_of(4).min(MAX_INNER_NODES);
+        for l in 0..lanes {
+            let d = [self.p[0][l] - x.x, self.p[1][l] - x.y, self.p[2][l] - x.z];
+            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            let cx = n_x.x * d[0] + n_x.y * d[1] + n_x.z * d[2];
+            let cy = n_y.x * d[0] + n_y.y * d[1] + n_y.z * d[2];
+            k[l] = (cx * -cy).max(0.0) / (r2 * r2);
+        }
+        let (mut g, mut start) = (0.0, 0);
+        for &(end, scale) in &self.cells[..self.n_cells] {
+            let mut sum = 0.0;
+            for (w, k) in self.w[start..end].iter().zip(&k[start..end]) {
+                sum += w * k;
+            }
+            g += sum * scale;
+            start = end;
+        }
+        g
+    }
 }
 
 pub(crate) fn integrate_cell(
@@ -956,6 +1119,53 @@ mod tests {
         }
         eprintln!("near pairs: worst relative difference {worst:e}");
         assert!(worst < 1e-6, "{worst:e}");
+    }
+
+    #[test]
+    fn far_pair_lanes_give_the_one_at_a_time_sums_to_the_bit() {
+        // The product rule over lanes (InnerNodes) against the same rule one
+        // node at a time (Cell::integrate of far_kernel), on random squares
+        // and triangles, whole and clipped to 5–6 corners (fans of 3–4
+        // triangles): the same sums in the same order, so the same bits.
+        use crate::sampling::Pcg32;
+        let mut rng = Pcg32::new(11, 7);
+        let (mut nonzero, mut clipped) = (0, 0);
+        for k in 0..300 {
+            let (a, na) = random_facing_shape(&mut rng, DVec3::ZERO);
+            let centre = random_unit(&mut rng) * 8.0;
+            let (mut b, nb) = random_facing_shape(&mut rng, centre);
+            if k % 3 == 0 {
+                // Cut a corner off b: a polygon of up to 5 corners.
+                let c = b.vertex_mean() + random_unit(&mut rng) * (0.5 * b.radius());
+                b = b.clip_front(c, random_unit(&mut rng), 0.0);
+            }
+            if b.is_empty() {
+                continue;
+            }
+            let lanes = far_pair_factor(&a, na, &b, nb, 2);
+            let mut one_at_a_time = 0.0;
+            for cell in cells_of(&a) {
+                one_at_a_time += cell.integrate(2, &mut |x: DVec3| {
+                    let mut g = 0.0;
+                    for c in cells_of(&b) {
+                        g += c.integrate(2, &mut |y: DVec3| far_kernel(x, y, na, nb));
+                    }
+                    g
+                });
+            }
+            let one_at_a_time = one_at_a_time / PI;
+            assert_eq!(
+                lanes.to_bits(),
+                one_at_a_time.to_bits(),
+                "pair {k}: {lanes} vs {one_at_a_time}"
+            );
+            nonzero += (lanes > 0.0) as usize;
+            clipped += (b.n > 4) as usize;
+        }
+        assert!(
+            nonzero > 50 && clipped > 10,
+            "{nonzero} non-zero, {clipped} clipped to 5+"
+        );
     }
 
     #[test]

@@ -14,7 +14,7 @@
 
 use super::exact_visibility::{exact_area_form_factor, MAX_OCCLUDERS};
 use super::form_factor::{
-    clipped_area_form_factor, facing_parts_within, FormFactorConfig, Polygon,
+    clipped_area_form_factor_within, facing_fronts, FormFactorConfig, FrontPart, Polygon,
 };
 use super::visibility::{
     adaptive_segments, occluder, occluders_of, sample_fraction, sample_fraction_halves, shaft_test,
@@ -141,6 +141,12 @@ pub struct AssemblyStats {
     pub seconds: f64,
 }
 
+/// Standard deviations of a row's sampling noise that its sum may exceed
+/// 1 by ([`TransportMatrix::validate`]). The recorded noise of the solve's
+/// T is the independent-segment formula, itself an over-estimate under
+/// stratification, so a correct T essentially never exceeds it.
+pub const NOISE_SIGMAS: f64 = 5.0;
+
 /// Bytes a dense N×N f64 matrix takes.
 pub fn dense_bytes(n: usize) -> u128 {
     n as u128 * n as u128 * 8
@@ -237,10 +243,20 @@ impl TransportMatrix {
     }
 
     /// Checks the invariants of a form-factor matrix:
-    /// finite, Fᵢⱼ ≥ 0, Fᵢᵢ = 0 (planar patches), row sums ≤ 1 + `tol`,
-    /// reciprocity within `tol` relative. Returns a description of the first
-    /// violation.
+    /// finite, Fᵢⱼ ≥ 0, Fᵢᵢ = 0 (planar patches), row sums ≤ 1 + `tol` +
+    /// `NOISE_SIGMAS`·σᵢ, reciprocity within `tol` relative. σᵢ is row i's
+    /// sampling noise from the record of its sampled pairs, σᵢ² = Σⱼ
+    /// (sd Gᵢⱼ / Aᵢ)² (0 without sampled pairs): a row of a sampled T
+    /// exceeds 1 by its noise (at one patch per wall of the Cornell box σᵢ
+    /// is ~0.6%, and 3 of 24 seeds had a row above 1 + 1e-2).
+    /// Returns a description of the first violation.
     pub fn validate(&self, areas: &[f64], tol: f64) -> Result<(), String> {
+        let mut var = vec![0.0; self.n];
+        for p in &self.noise {
+            let (i, j) = (p.i as usize, p.j as usize);
+            var[i] += (p.sd_g / areas[i]).powi(2);
+            var[j] += (p.sd_g / areas[j]).powi(2);
+        }
         for i in 0..self.n {
             let row = self.row(i);
             if let Some(j) = row.iter().position(|f| !f.is_finite() || *f < 0.0) {
@@ -256,9 +272,11 @@ impl TransportMatrix {
                 ));
             }
             let s: f64 = row.iter().sum();
-            if s > 1.0 + tol {
+            let noise = NOISE_SIGMAS * var[i].sqrt();
+            if s > 1.0 + tol + noise {
                 return Err(format!(
-                    "row {i} sums to {s} > 1 + {tol}: the factors over-count"
+                    "row {i} sums to {s} > 1 + {tol} + {noise:.3e} ({NOISE_SIGMAS} σ of \
+                     its sampling noise): the factors over-count"
                 ));
             }
         }
@@ -463,8 +481,9 @@ impl PairIntegrator<'_> {
         let (po, pq) = (&self.patches.patches[o], &self.patches.patches[q]);
         let (poly_o, poly_q) = (&self.polys[o], &self.polys[q]);
         let (bo, bq) = (self.bounds[o], self.bounds[q]);
-        let Some((clip_o, clip_q)) =
-            facing_parts_within(poly_o, po.normal, bo, poly_q, pq.normal, bq)
+        // The parts that face each other, kept as clips until the pair
+        // proves visible.
+        let Some((front_o, front_q)) = facing_fronts(poly_o, po.normal, bo, poly_q, pq.normal, bq)
         else {
             return (0.0, 0.0);
         };
@@ -485,7 +504,20 @@ impl PairIntegrator<'_> {
             c.facing += 1;
             return (0.0, 0.0);
         };
-        let g = clipped_area_form_factor(&clip_o, po.normal, &clip_q, pq.normal, &cfg.form_factors);
+        let part = |front: FrontPart, poly: &Polygon, b: (DVec3, f64)| match front {
+            FrontPart::Part(p) => (p, (p.vertex_mean(), p.radius())),
+            _ => (*poly, b),
+        };
+        let ((clip_o, bo), (clip_q, bq)) = (part(front_o, poly_o, bo), part(front_q, poly_q, bq));
+        let g = clipped_area_form_factor_within(
+            &clip_o,
+            po.normal,
+            bo,
+            &clip_q,
+            pq.normal,
+            bq,
+            &cfg.form_factors,
+        );
         if g <= 0.0 {
             return (0.0, 0.0);
         }

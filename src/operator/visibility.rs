@@ -42,7 +42,7 @@
 //! exactly (`VisibilityConfig::exact_max_occluders`).
 
 use super::form_factor::Polygon;
-use crate::sampling::{sample_uniform_polygon, Pcg32, RandomStream};
+use crate::sampling::{Pcg32, PolygonSampler, RandomStream};
 use crate::scene::Scene;
 use glam::DVec3;
 
@@ -181,6 +181,9 @@ pub fn occluders_of(scene: &Scene) -> Vec<Occluder> {
 
 impl Occluder {
     /// True when the open segment x→y crosses this polygon's interior.
+    /// The crossing p = x + (y − x)·t, t = dx/(dx − dy), is tested without
+    /// the division: with D = dx − dy and q = x·D + (y − x)·dx = p·D, each
+    /// edge's m·p ≥ c is (m·q − c·D)·sign D ≥ 0.
     #[inline]
     pub fn blocks(&self, x: DVec3, y: DVec3) -> bool {
         let dx = self.normal.dot(x) - self.offset;
@@ -188,9 +191,12 @@ impl Occluder {
         if (dx > 0.0) == (dy > 0.0) || dx == 0.0 || dy == 0.0 {
             return false;
         }
-        let t = dx / (dx - dy);
-        let p = x + (y - x) * t;
-        self.edges.iter().all(|(m, c)| m.dot(p) >= *c)
+        let den = dx - dy;
+        let q = x * den + (y - x) * dx;
+        let sign = den.signum();
+        self.edges
+            .iter()
+            .all(|(m, c)| (m.dot(q) - c * den) * sign >= 0.0)
     }
 }
 
@@ -703,13 +709,7 @@ fn stratified_sums(
     rng: &mut Pcg32,
 ) -> RatioSums {
     let (pa, pb) = (Polygon::new(a.0), Polygon::new(b.0));
-    let total = m * m;
-    // Latin-style pairing: stratum k of x with a random permutation stratum
-    // of y's (or the direction's) unit square.
-    let mut perm: Vec<usize> = (0..total).collect();
-    for k in (1..total).rev() {
-        perm.swap(k, rng.below(k as u32 + 1) as usize);
-    }
+    let perm = stratum_pairing(m, rng);
     let gap = (pa.vertex_mean() - pb.vertex_mean()).length() - pa.radius() - pb.radius();
     if gap >= FAR_GAP * 2.0 * pa.radius().max(pb.radius()) {
         return uniform_pairs(occ, cands, a, b, m, &perm, rng);
@@ -727,18 +727,20 @@ fn stratified_sums(
         "a patch has at most {} corners",
         MAX_FAN + 2
     );
+    let on_src = PolygonSampler::new(src.0);
+    let inv_m = 1.0 / m as f64;
     let mut sums = RatioSums::default();
-    for k in 0..total {
+    let mut batch = SegmentLanes::default();
+    for (k, &cell) in perm.iter().enumerate() {
         let (ia, ja) = (k % m, k / m);
-        let (ib, jb) = (perm[k] % m, perm[k] / m);
-        let x = sample_uniform_polygon(
-            src.0,
-            (ia as f64 + rng.next_f64()) / m as f64,
-            (ja as f64 + rng.next_f64()) / m as f64,
+        let (ib, jb) = unpack_stratum(cell);
+        let x = on_src.point(
+            (ia as f64 + rng.next_f64_32()) * inv_m,
+            (ja as f64 + rng.next_f64_32()) * inv_m,
         );
         let (u1, u2) = (
-            (ib as f64 + rng.next_f64()) / m as f64,
-            (jb as f64 + rng.next_f64()) / m as f64,
+            (ib + rng.next_f64_32()) * inv_m,
+            (jb + rng.next_f64_32()) * inv_m,
         );
         // Seen from behind (one-sided surfaces), the kernel is zero.
         let h = n_d.dot(x - d0);
@@ -771,10 +773,36 @@ fn stratified_sums(
             continue;
         }
         let y = x + w_dir * (h / cos_y);
-        let w = omega * cos_x;
-        sums.add(w, !cands.iter().any(|&s| occ[s as usize].blocks(x, y)));
+        batch.push(x, y, omega * cos_x);
+        if batch.n == LANES {
+            batch.flush(occ, cands, &mut sums);
+        }
     }
+    batch.flush(occ, cands, &mut sums);
     sums
+}
+
+/// The Latin-style pairing of one stratified sample of m² segments: for
+/// the k-th stratum of the first unit square (row-major), the stratum
+/// (i, j) of the second, a uniformly random permutation (Fisher–Yates),
+/// packed as i | j << 16 so the loop divides by m only for the first.
+fn stratum_pairing(m: usize, rng: &mut Pcg32) -> Vec<u32> {
+    assert!(m < 1 << 16, "at most 2³² segments per pair");
+    let total = m * m;
+    let mut perm = Vec::with_capacity(total);
+    for j in 0..m as u32 {
+        perm.extend((0..m as u32).map(|i| i | j << 16));
+    }
+    for k in (1..total).rev() {
+        perm.swap(k, rng.below(k as u32 + 1) as usize);
+    }
+    perm
+}
+
+/// The stratum (i, j) of [`stratum_pairing`]'s packed cell, as floats.
+#[inline]
+fn unpack_stratum(cell: u32) -> (f64, f64) {
+    ((cell & 0xffff) as f64, (cell >> 16) as f64)
 }
 
 /// Far pairs (module docs): both bounding spheres at least `FAR_GAP`
@@ -783,41 +811,128 @@ const FAR_GAP: f64 = 2.0;
 
 /// V̄ = Σ k V / Σ k over stratified uniform point pairs (x, y), k =
 /// cosθₓ cosθᵧ / r², stratum k of a paired with stratum `perm[k]` of b:
-/// for far pairs, whose kernel varies little.
-#[allow(clippy::needless_range_loop)] // stratum index k drives both patches
+/// for far pairs, whose kernel varies little. `LANES` segments at a time:
+/// their jitters drawn in order (x's two, then y's two, per segment), the
+/// points, kernels and shadow tests lane by lane ([`SegmentLanes`]), the
+/// sums in segment order.
 fn uniform_pairs(
     occ: &[Occluder],
     cands: &[u32],
     a: (&[DVec3], DVec3),
     b: (&[DVec3], DVec3),
     m: usize,
-    perm: &[usize],
+    perm: &[u32],
     rng: &mut Pcg32,
 ) -> RatioSums {
-    let total = m * m;
+    let (on_a, on_b) = (PolygonSampler::new(a.0), PolygonSampler::new(b.0));
+    let inv_m = 1.0 / m as f64;
     let mut sums = RatioSums::default();
-    for k in 0..total {
-        let (ia, ja) = (k % m, k / m);
-        let (ib, jb) = (perm[k] % m, perm[k] / m);
-        let x = sample_uniform_polygon(
-            a.0,
-            (ia as f64 + rng.next_f64()) / m as f64,
-            (ja as f64 + rng.next_f64()) / m as f64,
-        );
-        let y = sample_uniform_polygon(
-            b.0,
-            (ib as f64 + rng.next_f64()) / m as f64,
-            (jb as f64 + rng.next_f64()) / m as f64,
-        );
-        let d = y - x;
-        let r2 = d.length_squared();
-        let kernel = (a.1.dot(d) * -b.1.dot(d)).max(0.0) / (r2 * r2);
-        if kernel == 0.0 {
-            continue;
+    let mut batch = SegmentLanes::default();
+    let (mut ia, mut ja) = (0usize, 0usize);
+    for cells in perm.chunks(LANES) {
+        // Each lane's four coordinates in the unit squares (u₁, u₂ on a; on b).
+        let mut u = [[0.0; LANES]; 4];
+        for (l, &cell) in cells.iter().enumerate() {
+            let (ib, jb) = unpack_stratum(cell);
+            u[0][l] = (ia as f64 + rng.next_f64_32()) * inv_m;
+            u[1][l] = (ja as f64 + rng.next_f64_32()) * inv_m;
+            u[2][l] = (ib + rng.next_f64_32()) * inv_m;
+            u[3][l] = (jb + rng.next_f64_32()) * inv_m;
+            ia += 1;
+            if ia == m {
+                (ia, ja) = (0, ja + 1);
+            }
         }
-        sums.add(kernel, !cands.iter().any(|&s| occ[s as usize].blocks(x, y)));
+        on_a.points(&u[0], &u[1], &mut batch.x);
+        on_b.points(&u[2], &u[3], &mut batch.y);
+        let (na, nb) = (a.1, b.1);
+        for l in 0..LANES {
+            let d = [
+                batch.y[0][l] - batch.x[0][l],
+                batch.y[1][l] - batch.x[1][l],
+                batch.y[2][l] - batch.x[2][l],
+            ];
+            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            let ca = na.x * d[0] + na.y * d[1] + na.z * d[2];
+            let cb = nb.x * d[0] + nb.y * d[1] + nb.z * d[2];
+            batch.w[l] = (ca * -cb).max(0.0) / (r2 * r2);
+        }
+        batch.n = cells.len();
+        batch.flush(occ, cands, &mut sums);
     }
     sums
+}
+
+/// Segments per batch of the lane loops: two AVX2 registers of f64.
+const LANES: usize = 8;
+
+/// Up to `LANES` shadow segments x → y with their weights, as structure of
+/// arrays (component c of lane l at `x[c][l]`), so that the shadow tests
+/// run lane by lane (the compiler vectorises the loops over l).
+#[derive(Clone, Copy, Default)]
+struct SegmentLanes {
+    x: [[f64; LANES]; 3],
+    y: [[f64; LANES]; 3],
+    w: [f64; LANES],
+    /// Lanes in use.
+    n: usize,
+}
+
+impl SegmentLanes {
+    /// Adds one segment (the caller flushes when `n` reaches `LANES`).
+    #[inline]
+    fn push(&mut self, x: DVec3, y: DVec3, w: f64) {
+        let l = self.n;
+        (self.x[0][l], self.x[1][l], self.x[2][l]) = (x.x, x.y, x.z);
+        (self.y[0][l], self.y[1][l], self.y[2][l]) = (y.x, y.y, y.z);
+        self.w[l] = w;
+        self.n += 1;
+    }
+
+    /// Each lane blocked by some candidate: [`Occluder::blocks`] with the
+    /// same arithmetic in the same order (so the same answer to the bit),
+    /// without its early exits.
+    #[inline]
+    fn blocked(&self, occ: &[Occluder], cands: &[u32]) -> [bool; LANES] {
+        let (x, y) = (&self.x, &self.y);
+        let mut hit = [false; LANES];
+        for &s in cands {
+            let o = &occ[s as usize];
+            let (n, off) = (o.normal, o.offset);
+            for l in 0..LANES {
+                let dx = n.x * x[0][l] + n.y * x[1][l] + n.z * x[2][l] - off;
+                let dy = n.x * y[0][l] + n.y * y[1][l] + n.z * y[2][l] - off;
+                let straddles = ((dx > 0.0) != (dy > 0.0)) & (dx != 0.0) & (dy != 0.0);
+                let den = dx - dy;
+                let q = [
+                    x[0][l] * den + (y[0][l] - x[0][l]) * dx,
+                    x[1][l] * den + (y[1][l] - x[1][l]) * dx,
+                    x[2][l] * den + (y[2][l] - x[2][l]) * dx,
+                ];
+                let sign = den.signum();
+                let mut inside = true;
+                for (e, c) in &o.edges {
+                    inside &= ((e.x * q[0] + e.y * q[1] + e.z * q[2]) - c * den) * sign >= 0.0;
+                }
+                hit[l] |= straddles & inside;
+            }
+        }
+        hit
+    }
+
+    /// The lanes in use into the ratio sums, in order; empties the batch.
+    fn flush(&mut self, occ: &[Occluder], cands: &[u32], sums: &mut RatioSums) {
+        if self.n == 0 {
+            return;
+        }
+        let hit = self.blocked(occ, cands);
+        for (&w, &blocked) in self.w[..self.n].iter().zip(&hit) {
+            if w != 0.0 {
+                sums.add(w, !blocked);
+            }
+        }
+        self.n = 0;
+    }
 }
 
 /// Corners of a patch (or clipped polygon) less two: triangles of its fan.
@@ -1020,6 +1135,49 @@ pub fn occluder(occ: &[Occluder], s: u32) -> &Occluder {
 mod tests {
     use super::*;
     use crate::scene::builtin;
+
+    #[test]
+    fn segment_lanes_block_exactly_where_the_scalar_test_does() {
+        // SegmentLanes::blocked against Occluder::blocks on the Cornell
+        // box's surfaces: random segments, and segments whose ends lie on
+        // an occluder's plane or whose crossing lies on its edge lines
+        // (the ties of the strict and closed comparisons).
+        let scene = builtin::cornell();
+        let occ = occluders_of(&scene);
+        let cands: Vec<u32> = (0..occ.len() as u32).collect();
+        let mut rng = Pcg32::new(5, 9);
+        let mut r = |s: f64| DVec3::new(rng.next_f64(), rng.next_f64(), rng.next_f64()) * s;
+        let (mut batch, mut segs) = (SegmentLanes::default(), Vec::new());
+        let (mut blocked, mut total) = (0, 0);
+        for k in 0..4000 {
+            let (x, mut y) = (r(0.56), r(0.56));
+            let o = &occ[k % occ.len()];
+            match k % 4 {
+                // y on the occluder's plane.
+                1 => y -= o.normal * (o.normal.dot(y) - o.offset),
+                // Through a corner of the occluder.
+                2 => y = x + (o.poly.v[k % o.poly.n] - x) * 2.0,
+                _ => {}
+            }
+            batch.push(x, y, 1.0);
+            segs.push((x, y));
+            if batch.n == LANES {
+                let hit = batch.blocked(&occ, &cands);
+                for (l, &(x, y)) in segs.iter().enumerate() {
+                    let scalar = cands.iter().any(|&s| occ[s as usize].blocks(x, y));
+                    assert_eq!(hit[l], scalar, "segment {x} → {y}");
+                    blocked += scalar as usize;
+                    total += 1;
+                }
+                batch.n = 0;
+                segs.clear();
+            }
+        }
+        assert!(
+            blocked > total / 10 && blocked < total,
+            "{blocked} of {total} blocked"
+        );
+    }
 
     #[test]
     fn tile_shafts_agree_with_the_per_pair_tests() {
