@@ -262,7 +262,7 @@ pub struct Common {
     /// Partly visible pairs with at most this many candidate occluder surfaces get exact
     /// visibility: no rays, no noise, the same T for every seed [default: 0 = sample every
     /// pair with --visibility-rays (exact visibility's tolerance is relative to the
-    /// unoccluded factor, too loose for mostly hidden pairs; src/operator/visibility.rs);
+    /// unoccluded factor, too loose for mostly hidden pairs; src/operator/visibility/mod.rs);
     /// at most 64; given, it holds at any patch count].
     #[arg(long)]
     pub exact_occluders: Option<usize>,
