@@ -257,39 +257,59 @@ impl DiffuseLanes {
             .chain(&mut self.dir)
             .chain([&mut self.pdf_a, &mut self.g, &mut self.cos, &mut self.tri])
         {
-            a.clear();
-            a.resize(m, [0.0; LANES]);
+            // Grown, never cleared: every lane of this pass is written below,
+            // and the padding lanes of the last packet (stale from an earlier
+            // pass, or 0) give results nobody reads.
+            if a.len() < m {
+                a.resize(m, [0.0; LANES]);
+            }
         }
-        self.same.clear();
-        self.same.resize(m, [1.0; LANES]);
-        for (i, item) in self.items.iter_mut().enumerate() {
-            let (q, k) = (i / LANES, i % LANES);
-            let lane = lanes[item.0].as_mut().expect("a live path has a lane");
-            let v = &lane.st.v;
-            for c in 0..3 {
-                self.p[c][q][k] = v.p[c] as f32;
-                self.n[c][q][k] = v.n[c] as f32;
-            }
-            let rng = &mut lane.rng;
-            if ll.sample_lights {
-                let li = tracer.lights.choose(rng.next_f32() as f64);
-                let l = &ll.lights[li];
-                item.2 = li;
+        if self.same.len() < m {
+            self.same.resize(m, [1.0; LANES]);
+        }
+        // Packet by packet: each array's packet is looked up once per
+        // LANES lanes (no bounds check per lane).
+        for (q, items) in self.items.chunks_mut(LANES).enumerate() {
+            let [p, n, lo, le1, le2, ln] = [
+                &mut self.p,
+                &mut self.n,
+                &mut self.lo,
+                &mut self.le1,
+                &mut self.le2,
+                &mut self.ln,
+            ]
+            .map(|a| a.each_mut().map(|v| &mut v[q]));
+            let [ul1, ul2] = self.ul.each_mut().map(|v| &mut v[q]);
+            let [ud1, ud2] = self.ud.each_mut().map(|v| &mut v[q]);
+            let (tri, same, pdf_a) = (&mut self.tri[q], &mut self.same[q], &mut self.pdf_a[q]);
+            for (k, item) in items.iter_mut().enumerate() {
+                let lane = lanes[item.0].as_mut().expect("a live path has a lane");
+                let v = &lane.st.v;
                 for c in 0..3 {
-                    self.lo[c][q][k] = l.origin[c];
-                    self.le1[c][q][k] = l.e1[c];
-                    self.le2[c][q][k] = l.e2[c];
-                    self.ln[c][q][k] = l.n[c] as f32;
+                    p[c][k] = v.p[c] as f32;
+                    n[c][k] = v.n[c] as f32;
                 }
-                self.tri[q][k] = if l.triangle { 1.0 } else { 0.0 };
-                // A planar surface cannot light itself.
-                self.same[q][k] = if l.surface == v.surface.0 { 1.0 } else { 0.0 };
-                self.pdf_a[q][k] = l.pdf_area;
-                self.ul[0][q][k] = rng.next_f32();
-                self.ul[1][q][k] = rng.next_f32();
+                let rng = &mut lane.rng;
+                if ll.sample_lights {
+                    let li = tracer.lights.choose(rng.next_f32() as f64);
+                    let l = &ll.lights[li];
+                    item.2 = li;
+                    for c in 0..3 {
+                        lo[c][k] = l.origin[c];
+                        le1[c][k] = l.e1[c];
+                        le2[c][k] = l.e2[c];
+                        ln[c][k] = l.n[c] as f32;
+                    }
+                    tri[k] = if l.triangle { 1.0 } else { 0.0 };
+                    // A planar surface cannot light itself.
+                    same[k] = if l.surface == v.surface.0 { 1.0 } else { 0.0 };
+                    pdf_a[k] = l.pdf_area;
+                    ul1[k] = rng.next_f32();
+                    ul2[k] = rng.next_f32();
+                }
+                ud1[k] = rng.next_f32();
+                ud2[k] = rng.next_f32();
             }
-            self.ud[0][q][k] = rng.next_f32();
-            self.ud[1][q][k] = rng.next_f32();
         }
     }
 
@@ -297,7 +317,7 @@ impl DiffuseLanes {
     /// [`LANES`] is one ymm instruction per operation).
     fn kernel(&mut self, ll: &LaneLights) {
         let (mis, uniform) = (ll.mis, ll.uniform);
-        for c in 0..self.g.len() {
+        for c in 0..self.items.len().div_ceil(LANES) {
             let [px, py, pz] = self.p.each_ref().map(|a| &a[c]);
             let [nx, ny, nz] = self.n.each_ref().map(|a| &a[c]);
             let [ox, oy, oz] = self.lo.each_ref().map(|a| &a[c]);

@@ -310,22 +310,7 @@ impl<'a> PixelSums<'a> {
 
     /// Adds one sample: its bins and the patch its camera ray saw.
     pub(super) fn push(&mut self, bins: &[Rgb], seen: Option<usize>) {
-        // A black bin adds exactly +0 to Σx and Σx² (the count is the
-        // spp, passed to `moments`), so it is skipped: most of a path's
-        // K + 2 bins are black, and the sums are bit-identical.
-        let mut t = Rgb::ZERO;
-        for (sk, b) in self.sums.iter_mut().zip(bins.iter()) {
-            if b.is_black() {
-                continue;
-            }
-            for c in 0..CHANNELS {
-                sk[c].push(b[c]);
-            }
-            t += *b;
-        }
-        for c in 0..CHANNELS {
-            self.tot_sums[c].push(t[c]);
-        }
+        push_power_sums(&mut self.sums, &mut self.tot_sums, bins);
         if let Some(op) = self.ctx.op {
             for k in 0..self.diff.len() {
                 if !bins[k].is_black() {
@@ -371,6 +356,26 @@ impl<'a> PixelSums<'a> {
             stderr_total,
             z,
         }
+    }
+}
+
+/// Adds one sample's bins to the per-bin power sums and their total to
+/// `tot`. Every bin is added, black or not, without a branch: a black bin
+/// adds exactly +0 to Σx, Σx² and the total (s + (±0) = s for every s the
+/// sums can hold: they start at +0 and round to nearest, so they are never
+/// −0), so the sums are the same bits as with black bins skipped, and the
+/// loop has no unpredictable branch (most of a path's K + 2 bins are black,
+/// at random).
+fn push_power_sums(sums: &mut [[PowerSums; 3]], tot: &mut [PowerSums; 3], bins: &[Rgb]) {
+    let mut t = Rgb::ZERO;
+    for (sk, b) in sums.iter_mut().zip(bins.iter()) {
+        for c in 0..CHANNELS {
+            sk[c].push(b[c]);
+        }
+        t += *b;
+    }
+    for c in 0..CHANNELS {
+        tot[c].push(t[c]);
     }
 }
 
@@ -474,5 +479,61 @@ impl PixelRenderer<'_> {
         let (v, patch) = self.first_vertex(o, d, hit.as_ref(), rng, bins)?;
         self.tracer.trace_path(v, Some(-d), rng, bins, stats);
         Some(patch)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The branch-free sums equal, bit for bit, the sums with black bins
+    /// (all channels ±0) skipped, on samples mixing black bins, −0
+    /// channels and values of very different magnitudes.
+    #[test]
+    fn power_sums_with_black_bins_added_are_the_skipped_sums() {
+        let mut rng = Pcg32::for_item(3, 1, 4);
+        let nb = 10;
+        let (mut a, mut at) = (
+            vec![[PowerSums::default(); 3]; nb],
+            [PowerSums::default(); 3],
+        );
+        let (mut b, mut bt) = (a.clone(), at);
+        let mut blacks = 0;
+        for _ in 0..5000 {
+            let bins: Vec<Rgb> = (0..nb)
+                .map(|_| match rng.below(4) {
+                    0 => Rgb([0.0; 3]),
+                    1 => Rgb([-0.0, 0.0, -0.0]),
+                    2 => Rgb([rng.next_f64() * 1e-12, -0.0, rng.next_f64() * 30.0]),
+                    _ => Rgb([rng.next_f64(), rng.next_f64() * 1e6, rng.next_f64()]),
+                })
+                .collect();
+            push_power_sums(&mut a, &mut at, &bins);
+            // The reference: black bins skipped.
+            let mut t = Rgb::ZERO;
+            for (sk, bin) in b.iter_mut().zip(&bins) {
+                if bin.is_black() {
+                    blacks += 1;
+                    continue;
+                }
+                for c in 0..CHANNELS {
+                    sk[c].push(bin[c]);
+                }
+                t += *bin;
+            }
+            for c in 0..CHANNELS {
+                bt[c].push(t[c]);
+            }
+        }
+        assert!(blacks > 10_000, "the samples hold black bins ({blacks})");
+        let bits = |p: &PowerSums| (p.sum.to_bits(), p.sum_sq.to_bits());
+        for (x, y) in a
+            .iter()
+            .flatten()
+            .chain(&at)
+            .zip(b.iter().flatten().chain(&bt))
+        {
+            assert_eq!(bits(x), bits(y));
+        }
     }
 }
