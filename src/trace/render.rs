@@ -172,30 +172,39 @@ fn render_impl(
         op: op.map(|o| &o[..o.len().min(nb - 1)]),
     };
     let bar = crate::progress::progress_bar(progress, h as u64, "render");
+    // One wavefront's buffers per rayon job, reused row after row (each
+    // batch clears what it reads, so the rows do not depend on which job
+    // renders them).
     let rows: Vec<(Vec<Pixel>, u64)> = (0..h)
         .into_par_iter()
-        .map(|y| {
-            let mut stats = PathStats::default();
-            let row = match integrator {
-                Integrator::Scalar => {
-                    let mut bins = vec![Rgb::ZERO; nb];
-                    (0..w)
-                        .map(|x| ctx.pixel(x, y, &mut bins, &mut stats))
-                        .collect()
-                }
-                Integrator::Wavefront => {
-                    let mut wf = super::wavefront::Wavefront::new(&ctx);
-                    let step = wf.batch_pixels();
-                    let mut row = Vec::with_capacity(w);
-                    for x0 in (0..w).step_by(step) {
-                        row.extend(wf.pixels(x0..(x0 + step).min(w), y, &mut stats));
+        .map_init(
+            || {
+                (integrator == Integrator::Wavefront)
+                    .then(|| super::wavefront::Wavefront::new(&ctx))
+            },
+            |wf, y| {
+                let mut stats = PathStats::default();
+                // `wf` is Some exactly with the wavefront integrator.
+                let row = match wf {
+                    None => {
+                        let mut bins = vec![Rgb::ZERO; nb];
+                        (0..w)
+                            .map(|x| ctx.pixel(x, y, &mut bins, &mut stats))
+                            .collect()
                     }
-                    row
-                }
-            };
-            bar.inc(1);
-            (row, stats.rays)
-        })
+                    Some(wf) => {
+                        let step = wf.batch_pixels();
+                        let mut row = Vec::with_capacity(w);
+                        for x0 in (0..w).step_by(step) {
+                            row.extend(wf.pixels(x0..(x0 + step).min(w), y, &mut stats));
+                        }
+                        row
+                    }
+                };
+                bar.inc(1);
+                (row, stats.rays)
+            },
+        )
         .collect();
     bar.finish_and_clear();
     let mut bounce = vec![Image::new(w as u32, h as u32); nb];
