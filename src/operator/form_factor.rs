@@ -660,20 +660,9 @@ fn far_pair_factor(
     n_inner: DVec3,
     order: usize,
 ) -> f64 {
-    let inner_cells = cells_of(inner);
-    let Some(nodes) = InnerNodes::of(inner_cells, order) else {
-        // More nodes than the lanes hold (a high `min_order`): one at a time.
-        let mut total = 0.0;
-        for cell in cells_of(outer) {
-            total += cell.integrate(order, &mut |x: DVec3| {
-                let mut g = 0.0;
-                for c in inner_cells {
-                    g += c.integrate(order, &mut |y: DVec3| far_kernel(x, y, n_outer, n_inner));
-                }
-                g
-            });
-        }
-        return total / PI;
+    // More nodes than the lanes hold (a high `min_order`): one at a time.
+    let Some(nodes) = InnerNodes::of(cells_of(inner), order) else {
+        return far_pair_one_at_a_time(outer, n_outer, inner, n_inner, order);
     };
     let mut total = 0.0;
     for cell in cells_of(outer) {
@@ -682,13 +671,42 @@ fn far_pair_factor(
     total / PI
 }
 
-/// The point kernel of the product rule, cosθₓ cosθᵧ / r² · 1/r² … as
-/// (n_x·d)(−n_y·d)/r⁴ with d = y − x (π is applied once, by the caller).
+/// [`far_pair_factor`] one inner node at a time ([`Cell::integrate`] of
+/// [`point_kernel`]): the same sums in the same order.
+fn far_pair_one_at_a_time(
+    outer: &Polygon,
+    n_outer: DVec3,
+    inner: &Polygon,
+    n_inner: DVec3,
+    order: usize,
+) -> f64 {
+    let mut total = 0.0;
+    for cell in cells_of(outer) {
+        total += cell.integrate(order, &mut |x: DVec3| {
+            let mut g = 0.0;
+            for c in cells_of(inner) {
+                g += c.integrate(order, &mut |y: DVec3| {
+                    let d = y - x;
+                    point_kernel([d.x, d.y, d.z], n_outer, n_inner)
+                });
+            }
+            g
+        });
+    }
+    total / PI
+}
+
+/// The point kernel cosθₓ cosθᵧ / r² times 1/r², as (n_x·d)(−n_y·d)/r⁴
+/// with d = y − x, 0 where either side faces away (π is the caller's).
+/// The far pairs' product rule and their shadow segments' weights
+/// (`visibility::segments`) both take it, lane by lane, in this order of
+/// operations (glam's dot order, so the same bits as `n.dot(d)`).
 #[inline]
-fn far_kernel(x: DVec3, y: DVec3, n_x: DVec3, n_y: DVec3) -> f64 {
-    let d = y - x;
-    let r2 = d.length_squared();
-    (n_x.dot(d) * -n_y.dot(d)).max(0.0) / (r2 * r2)
+pub(crate) fn point_kernel(d: [f64; 3], n_x: DVec3, n_y: DVec3) -> f64 {
+    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let cx = n_x.x * d[0] + n_x.y * d[1] + n_x.z * d[2];
+    let cy = n_y.x * d[0] + n_y.y * d[1] + n_y.z * d[2];
+    (cx * -cy).max(0.0) / (r2 * r2)
 }
 
 /// Most inner nodes [`InnerNodes`] holds: six cells at order 2.
@@ -733,7 +751,7 @@ impl InnerNodes {
         Some(out)
     }
 
-    /// Σ over the inner cells of J Σ w k(x, y), [`far_kernel`]'s
+    /// Σ over the inner cells of J Σ w k(x, y), [`point_kernel`]'s
     /// arithmetic lane by lane.
     #[inline]
     #[allow(clippy::needless_range_loop)] // lane l indexes p's three arrays and k
@@ -743,10 +761,7 @@ impl InnerNodes {
         let lanes = self.n.next_multiple_of(4).min(MAX_INNER_NODES);
         for l in 0..lanes {
             let d = [self.p[0][l] - x.x, self.p[1][l] - x.y, self.p[2][l] - x.z];
-            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            let cx = n_x.x * d[0] + n_x.y * d[1] + n_x.z * d[2];
-            let cy = n_y.x * d[0] + n_y.y * d[1] + n_y.z * d[2];
-            k[l] = (cx * -cy).max(0.0) / (r2 * r2);
+            k[l] = point_kernel(d, n_x, n_y);
         }
         let (mut g, mut start) = (0.0, 0);
         for &(end, scale) in &self.cells[..self.n_cells] {
@@ -1124,7 +1139,7 @@ mod tests {
     #[test]
     fn far_pair_lanes_give_the_one_at_a_time_sums_to_the_bit() {
         // The product rule over lanes (InnerNodes) against the same rule one
-        // node at a time (Cell::integrate of far_kernel), on random squares
+        // node at a time (far_pair_one_at_a_time), on random squares
         // and triangles, whole and clipped to 5–6 corners (fans of 3–4
         // triangles): the same sums in the same order, so the same bits.
         use crate::sampling::Pcg32;
@@ -1143,17 +1158,7 @@ mod tests {
                 continue;
             }
             let lanes = far_pair_factor(&a, na, &b, nb, 2);
-            let mut one_at_a_time = 0.0;
-            for cell in cells_of(&a) {
-                one_at_a_time += cell.integrate(2, &mut |x: DVec3| {
-                    let mut g = 0.0;
-                    for c in cells_of(&b) {
-                        g += c.integrate(2, &mut |y: DVec3| far_kernel(x, y, na, nb));
-                    }
-                    g
-                });
-            }
-            let one_at_a_time = one_at_a_time / PI;
+            let one_at_a_time = far_pair_one_at_a_time(&a, na, &b, nb, 2);
             assert_eq!(
                 lanes.to_bits(),
                 one_at_a_time.to_bits(),

@@ -6,7 +6,7 @@
 //! shadow tests run over lanes ([`SegmentLanes`]).
 
 use super::Occluder;
-use crate::operator::form_factor::Polygon;
+use crate::operator::form_factor::{point_kernel, Polygon};
 use crate::sampling::{Pcg32, PolygonSampler, RandomStream};
 use glam::DVec3;
 
@@ -340,10 +340,7 @@ fn uniform_pairs(
                 batch.y[1][l] - batch.x[1][l],
                 batch.y[2][l] - batch.x[2][l],
             ];
-            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            let ca = na.x * d[0] + na.y * d[1] + na.z * d[2];
-            let cb = nb.x * d[0] + nb.y * d[1] + nb.z * d[2];
-            batch.w[l] = (ca * -cb).max(0.0) / (r2 * r2);
+            batch.w[l] = point_kernel(d, na, nb);
         }
         batch.n = cells.len();
         batch.flush(occ, cands, &mut sums);
