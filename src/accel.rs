@@ -517,7 +517,8 @@ pub struct RayBatch {
     len: usize,
 }
 
-/// [`LANES`] rays, one array per coordinate; unused lanes accept nothing (`t_max` = 0).
+/// [`LANES`] rays, one array per coordinate. The lanes past the batch's last ray hold
+/// stale rays of an earlier use (or none: `t_max` = 0); the queries drop their answers.
 #[derive(Clone, Copy, Debug)]
 struct Packet {
     o: [[f32; LANES]; 3],
@@ -551,9 +552,9 @@ impl Packet {
 }
 
 impl RayBatch {
-    /// Removes every ray (keeps the storage).
+    /// Removes every ray (keeps the storage: the packets are overwritten, not
+    /// re-initialised, as the batch fills again).
     pub fn clear(&mut self) {
-        self.packets.clear();
         self.len = 0;
     }
 
@@ -570,13 +571,13 @@ impl RayBatch {
     /// Adds a ray with t in (0, t_max) that ignores primitives `ex_a` and `ex_b`
     /// (`u32::MAX` = none); closest-hit queries use `ex_a` only.
     pub fn push(&mut self, origin: Vec3A, dir: Vec3A, t_max: f32, ex_a: u32, ex_b: u32) {
-        let k = self.len % LANES;
-        if k == 0 {
+        let (q, k) = (self.len / LANES, self.len % LANES);
+        if q == self.packets.len() {
             self.packets.push(Packet::EMPTY);
         }
         self.len += 1;
         let r = RayF::new(origin, dir, t_max);
-        let p = self.packets.last_mut().expect("a packet was pushed");
+        let p = &mut self.packets[q];
         for c in 0..3 {
             p.o[c][k] = r.o[c];
             p.d[c][k] = r.d[c];
@@ -590,7 +591,7 @@ impl RayBatch {
     /// The packets with the number of rays in each.
     fn packets(&self) -> impl Iterator<Item = (&Packet, usize)> {
         let len = self.len;
-        self.packets
+        self.packets[..len.div_ceil(LANES)]
             .iter()
             .enumerate()
             .map(move |(i, p)| (p, LANES.min(len - i * LANES)))
@@ -770,15 +771,22 @@ fn flat_any(blocks: &[Block], r: &RayF, ex_a: u32, ex_b: u32) -> bool {
     false
 }
 
-/// Unit normal flipped to the side `towards` points into (`+n` when perpendicular).
-fn oriented_normal(n: DVec3, towards: DVec3) -> DVec3 {
-    // A normal of length exactly 1 (the usual case) normalises to itself, bit for bit:
-    // skip the square root and division.
-    let n = if n.length_squared() == 1.0 {
+/// The unit normal the offsets move along: `n` itself when |n|² is exactly 1 (the usual
+/// case: normalising would give it back bit for bit, so the square root and division are
+/// skipped), else `n` normalised (zero for a zero vector).
+#[inline]
+pub fn unit_normal(n: DVec3) -> DVec3 {
+    if n.length_squared() == 1.0 {
         n
     } else {
         n.normalize_or_zero()
-    };
+    }
+}
+
+/// The unit normal `n` (already through [`unit_normal`]) flipped to the side `towards`
+/// points into (`+n` when perpendicular).
+#[inline]
+fn flip_towards(n: DVec3, towards: DVec3) -> DVec3 {
     if towards.dot(n) < 0.0 {
         -n
     } else {
@@ -792,6 +800,13 @@ fn oriented_normal(n: DVec3, towards: DVec3) -> DVec3 {
 /// docs for the derivation), so the offset stays correct at any scene scale. Returns f32.
 #[inline]
 pub fn offset_point(p: DVec3, n: DVec3, towards: DVec3) -> Vec3A {
+    offset_point_unit(p, unit_normal(n), towards)
+}
+
+/// [`offset_point`] with its normal already through [`unit_normal`] (a light's, computed
+/// once): the same point, bit for bit.
+#[inline]
+pub fn offset_point_unit(p: DVec3, n_unit: DVec3, towards: DVec3) -> Vec3A {
     let m = p.abs().max_element().max(1.0) as f32;
     let eps = if m.is_finite() {
         // ulp of m in f32 (m >= 1, finite, so the next representable value exists).
@@ -799,13 +814,13 @@ pub fn offset_point(p: DVec3, n: DVec3, towards: DVec3) -> Vec3A {
     } else {
         0.0
     };
-    (p + oriented_normal(n, towards) * f64::from(eps)).as_vec3a()
+    (p + flip_towards(n_unit, towards) * f64::from(eps)).as_vec3a()
 }
 
 /// Same rule as [`offset_point`], but with a caller-chosen fixed epsilon (absolute units);
 /// used by a stability experiment to show shadow acne.
 pub fn offset_point_fixed(p: DVec3, n: DVec3, towards: DVec3, eps: f32) -> Vec3A {
-    (p + oriented_normal(n, towards) * f64::from(eps)).as_vec3a()
+    (p + flip_towards(unit_normal(n), towards) * f64::from(eps)).as_vec3a()
 }
 
 #[cfg(test)]
@@ -902,6 +917,98 @@ mod tests {
             Accel::build_with(prims, Backend::Flat),
             Accel::build_with(prims, Backend::Bvh),
         ]
+    }
+
+    /// A batch reused after a longer one (its packets overwritten, not
+    /// re-initialised, and its last packet's padding lanes stale) answers
+    /// exactly the scalar queries, with one answer per ray: closest hits and
+    /// shadow rays, both backends, batch lengths on and off a packet boundary.
+    #[test]
+    fn reused_ray_batches_answer_the_scalar_queries() {
+        let mut prims = Vec::new();
+        push_box(
+            &mut prims,
+            DVec3::splat(-1.0),
+            DVec3::splat(1.0),
+            3,
+            true,
+            rotation(),
+            DVec3::ZERO,
+        );
+        push_box(
+            &mut prims,
+            dvec3(-0.3, -1.0, -0.2),
+            dvec3(0.2, -0.4, 0.3),
+            1,
+            false,
+            rotation(),
+            DVec3::ZERO,
+        );
+        let mut rng = Rng(0x5eed);
+        let rays: Vec<(Vec3A, Vec3A, f32, u32, u32)> = (0..45)
+            .map(|i| {
+                let o = rotation()
+                    * dvec3(
+                        rng.range(-0.9, 0.9),
+                        rng.range(-0.3, 0.9),
+                        rng.range(-0.9, 0.9),
+                    );
+                let d = dvec3(
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                );
+                let t_max = if i % 3 == 0 {
+                    f32::INFINITY
+                } else {
+                    rng.range(0.1, 2.0) as f32
+                };
+                let ex = if i % 5 == 0 {
+                    i as u32 % prims.len() as u32
+                } else {
+                    u32::MAX
+                };
+                (o.as_vec3a(), d.as_vec3a(), t_max, ex, u32::MAX)
+            })
+            .collect();
+        for acc in both(&prims) {
+            let mut batch = RayBatch::default();
+            let (mut hits, mut blocked) = (Vec::new(), Vec::new());
+            let (mut any_hit, mut any_blocked) = (0, 0);
+            for n in [45, 13, 8, 0, 21, 45] {
+                batch.clear();
+                for &(o, d, t, a, b) in &rays[..n] {
+                    batch.push(o, d, t, a, b);
+                }
+                assert_eq!(batch.len(), n);
+                acc.closest_hits(&batch, &mut hits);
+                acc.occluded_many(&batch, &mut blocked);
+                assert_eq!((hits.len(), blocked.len()), (n, n));
+                for (k, &(o, d, t, a, b)) in rays[..n].iter().enumerate() {
+                    let want = acc.closest_hit(o, d, t, a);
+                    let got = hits[k];
+                    assert_eq!(
+                        got.map(|h| (h.id, h.t.to_bits(), h.s.to_bits(), h.t_param.to_bits())),
+                        want.map(|h| (h.id, h.t.to_bits(), h.s.to_bits(), h.t_param.to_bits())),
+                        "ray {k} of {n}"
+                    );
+                    any_hit += usize::from(got.is_some());
+                    any_blocked += usize::from(blocked[k]);
+                    assert_eq!(
+                        blocked[k],
+                        acc.occluded(o, d, t, a, b),
+                        "shadow ray {k} of {n}"
+                    );
+                }
+            }
+            // 132 rays from inside the room; two thirds end at a finite
+            // t_max, so some find nothing and some shadow rays are clear.
+            assert!(any_hit > 60, "the rays find the boxes ({any_hit} hits)");
+            assert!(
+                (20..112).contains(&any_blocked),
+                "shadow rays both blocked and clear ({any_blocked} of 132 blocked)"
+            );
+        }
     }
 
     #[test]

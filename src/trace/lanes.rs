@@ -36,9 +36,9 @@
 //! the roulette's `f64` — so images do not depend on the batch or the
 //! thread count.
 
-use super::wavefront::Lane;
+use super::wavefront::{Direct, Lane, Shadows};
 use super::{DirectStrategy, PathRay, PathStats, Tracer};
-use crate::accel::{offset_point, RayBatch, LANES};
+use crate::accel::{offset_point, offset_point_unit, unit_normal, LANES};
 use crate::radiance::Rgb;
 use crate::sampling::{hemisphere_dir_f32, RandomStream};
 use crate::scene::Shape;
@@ -52,8 +52,10 @@ struct LaneLight {
     e1: [f32; 3],
     e2: [f32; 3],
     triangle: bool,
-    /// Unit front normal (f64 for the shadow ray's offset).
+    /// Unit front normal.
     n: DVec3,
+    /// The same through [`unit_normal`], for the shadow ray's offset.
+    n_offset: DVec3,
     /// pdf per unit area with the choice: P(s)/A_s.
     pdf_area: f32,
     surface: u32,
@@ -109,6 +111,7 @@ impl LaneLights {
                     e2: f(e2),
                     triangle,
                     n,
+                    n_offset: unit_normal(n),
                     pdf_area: (choice / area) as f32,
                     surface: id.0,
                     le: tracer.scene.material_of(id).emission,
@@ -127,32 +130,76 @@ impl LaneLights {
 /// [`LANES`] lanes of one `f32` quantity.
 type L = [f32; LANES];
 
-/// The structure-of-arrays buffers of one pass, reused between bounces:
-/// packets of [`LANES`] lanes, lane i at `[i / LANES][i % LANES]`, so that
-/// the kernel's fixed-width inner loops vectorise as the ray queries' do.
+/// The kernel's inputs for one packet of [`LANES`] lanes (lane k of every
+/// quantity at `[k]`): one lookup per packet, and the kernel's fixed-width
+/// inner loop vectorises as the ray queries' do.
+#[derive(Clone, Copy)]
+struct PacketIn {
+    /// The vertex: position and unit normal.
+    p: [L; 3],
+    n: [L; 3],
+    /// The chosen light: origin, edges, unit normal.
+    lo: [L; 3],
+    le1: [L; 3],
+    le2: [L; 3],
+    ln: [L; 3],
+    /// 1 on a triangle light, else 0 (masks are f32 so the kernel vectorises).
+    tri: L,
+    /// 1 where the light is the vertex's own surface (it cannot light itself).
+    same: L,
+    pdf_a: L,
+    /// The light point's and the direction's uniform numbers.
+    ul: [L; 2],
+    ud: [L; 2],
+    /// The light whose geometry (lo, le1, le2, ln, tri, pdf_a) the lane
+    /// holds (`u32::MAX`: none yet): rewritten only when the light
+    /// changes, as the packets are reused pass after pass.
+    light: [u32; LANES],
+}
+
+/// A fresh input packet: its padding lanes sample nothing (`same` = 1).
+const EMPTY_IN: PacketIn = PacketIn {
+    p: [[0.0; LANES]; 3],
+    n: [[0.0; LANES]; 3],
+    lo: [[0.0; LANES]; 3],
+    le1: [[0.0; LANES]; 3],
+    le2: [[0.0; LANES]; 3],
+    ln: [[0.0; LANES]; 3],
+    tri: [0.0; LANES],
+    same: [1.0; LANES],
+    pdf_a: [0.0; LANES],
+    ul: [[0.0; LANES]; 2],
+    ud: [[0.0; LANES]; 2],
+    light: [u32::MAX; LANES],
+};
+
+/// The kernel's outputs for one packet.
+#[derive(Clone, Copy)]
+struct PacketOut {
+    /// The light point.
+    y: [L; 3],
+    /// The next-event factor g (0 where the sample cannot count).
+    g: L,
+    /// The scattered direction and its cosine.
+    dir: [L; 3],
+    cos: L,
+}
+
+const EMPTY_OUT: PacketOut = PacketOut {
+    y: [[0.0; LANES]; 3],
+    g: [0.0; LANES],
+    dir: [[0.0; LANES]; 3],
+    cos: [0.0; LANES],
+};
+
+/// The packets of one pass, reused between bounces: lane i is lane
+/// `i % LANES` of packet `i / LANES`.
 #[derive(Default)]
 pub(super) struct DiffuseLanes {
     /// (path index in the batch, its albedo ρ, its light's index).
     items: Vec<(usize, Rgb, usize)>,
-    // Inputs, one entry per lane.
-    p: [Vec<L>; 3],
-    n: [Vec<L>; 3],
-    lo: [Vec<L>; 3],
-    le1: [Vec<L>; 3],
-    le2: [Vec<L>; 3],
-    ln: [Vec<L>; 3],
-    /// 1 on a triangle light, else 0 (masks are f32 so the kernel vectorises).
-    tri: Vec<L>,
-    /// 1 where the light is the vertex's own surface (it cannot light itself).
-    same: Vec<L>,
-    pdf_a: Vec<L>,
-    ul: [Vec<L>; 2],
-    ud: [Vec<L>; 2],
-    // Outputs.
-    y: [Vec<L>; 3],
-    g: Vec<L>,
-    dir: [Vec<L>; 3],
-    cos: Vec<L>,
+    inputs: Vec<PacketIn>,
+    outputs: Vec<PacketOut>,
 }
 
 impl DiffuseLanes {
@@ -161,9 +208,56 @@ impl DiffuseLanes {
         self.items.clear();
     }
 
-    /// Queues path `j` (its vertex diffuse with albedo ρ) for this pass.
-    pub(super) fn push(&mut self, j: usize, rho: Rgb) {
-        self.items.push((j, rho, 0));
+    /// Queues path `j` (its vertex diffuse with albedo ρ) for this pass
+    /// and gathers its lane at once, while the path is in cache: the
+    /// vertex, its random numbers (from its own stream) and its light's
+    /// geometry.
+    pub(super) fn push(
+        &mut self,
+        tracer: &Tracer,
+        ll: &LaneLights,
+        j: usize,
+        rho: Rgb,
+        lane: &mut Lane,
+    ) {
+        let (q, k) = (self.items.len() / LANES, self.items.len() % LANES);
+        // Grown, never cleared: every lane of a pass is written here, and
+        // the padding lanes of its last packet (stale from an earlier pass,
+        // or fresh) give results nobody reads.
+        if q == self.inputs.len() {
+            self.inputs.push(EMPTY_IN);
+            self.outputs.push(EMPTY_OUT);
+        }
+        let pk = &mut self.inputs[q];
+        let v = &lane.st.v;
+        for c in 0..3 {
+            pk.p[c][k] = v.p[c] as f32;
+            pk.n[c][k] = v.n[c] as f32;
+        }
+        let rng = &mut lane.rng;
+        let mut li = 0;
+        if ll.sample_lights {
+            li = tracer.lights.choose(rng.next_f32() as f64);
+            let l = &ll.lights[li];
+            if pk.light[k] != li as u32 {
+                pk.light[k] = li as u32;
+                for c in 0..3 {
+                    pk.lo[c][k] = l.origin[c];
+                    pk.le1[c][k] = l.e1[c];
+                    pk.le2[c][k] = l.e2[c];
+                    pk.ln[c][k] = l.n[c] as f32;
+                }
+                pk.tri[k] = if l.triangle { 1.0 } else { 0.0 };
+                pk.pdf_a[k] = l.pdf_area;
+            }
+            // A planar surface cannot light itself.
+            pk.same[k] = if l.surface == v.surface.0 { 1.0 } else { 0.0 };
+            pk.ul[0][k] = rng.next_f32();
+            pk.ul[1][k] = rng.next_f32();
+        }
+        pk.ud[0][k] = rng.next_f32();
+        pk.ud[1][k] = rng.next_f32();
+        self.items.push((j, rho, li));
     }
 
     /// Whether no lane is queued.
@@ -171,11 +265,10 @@ impl DiffuseLanes {
         self.items.is_empty()
     }
 
-    /// One pass over the queued lanes: their random numbers and lights
-    /// gathered, the f32 kernel, then each lane's shadow ray (into
-    /// `shadow`, its sample into `pending` as (path, ray index or `None`
-    /// where nothing can block it, contribution), as
-    /// [`crate::accel::between_ray`] would build it) and scattered ray.
+    /// One pass over the queued (and gathered) lanes: the f32 kernel, then
+    /// each lane's next-event sample into `shadows` (its shadow ray as
+    /// [`crate::accel::between_ray`] would build it), its estimate's
+    /// throughput and bin into `direct`, and its scattered ray.
     /// Both leave from the vertex's front offset point: the light and the
     /// direction are on its front side, where [`offset_point`] gives the
     /// same point, so it is computed once.
@@ -183,27 +276,30 @@ impl DiffuseLanes {
         &mut self,
         tracer: &Tracer,
         ll: &LaneLights,
-        lanes: &mut [Option<Lane>],
+        lanes: &mut [Lane],
+        direct: &mut [Direct],
         stats: &mut PathStats,
-        shadow: &mut RayBatch,
-        pending: &mut Vec<(usize, Option<usize>, Rgb)>,
+        shadows: &mut Shadows,
     ) {
-        self.gather(tracer, ll, lanes);
+        let Shadows {
+            rays: shadow,
+            pending,
+        } = shadows;
         self.kernel(ll);
-        let at = |a: &Vec<L>, i: usize| a[i / LANES][i % LANES];
         for (i, &(j, rho, li)) in self.items.iter().enumerate() {
-            let lane = lanes[j].as_mut().expect("a live path has a lane");
+            let (out, k) = (&self.outputs[i / LANES], i % LANES);
+            let lane = &mut lanes[j];
             let v = lane.st.v;
             let o = offset_point(v.p, v.n, v.n);
             if ll.sample_lights {
-                let g = at(&self.g, i);
+                let g = out.g[k];
                 if g > 0.0 {
                     stats.rays += 1;
                     let light = &ll.lights[li];
-                    let [yx, yy, yz] = self.y.each_ref().map(|a| at(a, i) as f64);
+                    let [yx, yy, yz] = out.y.map(|a| a[k] as f64);
                     let y = DVec3::new(yx, yy, yz);
                     // between_ray(v.p, v.n, y, n_y) with its first end reused.
-                    let d = offset_point(y, light.n, v.p - y) - o;
+                    let d = offset_point_unit(y, light.n_offset, v.p - y) - o;
                     let len = d.length();
                     let q = (len > 0.0 && len.is_finite()).then(|| {
                         shadow.push(o, d / len, len, v.surface.0, light.surface);
@@ -211,7 +307,7 @@ impl DiffuseLanes {
                     });
                     pending.push((j, q, rho * light.le * g as f64));
                 }
-                lane.direct = Some((Rgb::ZERO, lane.st.beta, lane.st.bin));
+                direct[j] = Some((Rgb::ZERO, lane.st.beta, lane.st.bin));
             }
             // Russian roulette and the depth cap, then β ← β·ρ·weight.
             if !tracer.roulette(lane.st.depth, &mut lane.st.beta, &mut lane.rng)
@@ -219,9 +315,9 @@ impl DiffuseLanes {
             {
                 continue;
             }
-            let [dx, dy, dz] = self.dir.each_ref().map(|a| at(a, i));
+            let [dx, dy, dz] = out.dir.map(|a| a[k]);
             let dir = DVec3::new(dx as f64, dy as f64, dz as f64);
-            let cos = at(&self.cos, i) as f64;
+            let cos = out.cos[k] as f64;
             let (weight, pdf) = if ll.uniform {
                 (2.0 * cos, 1.0 / (2.0 * std::f64::consts::PI))
             } else {
@@ -239,94 +335,21 @@ impl DiffuseLanes {
         }
     }
 
-    /// Scalar gather: each lane's vertex, its random numbers (from its own
-    /// stream) and its light's geometry into the arrays.
-    fn gather(&mut self, tracer: &Tracer, ll: &LaneLights, lanes: &mut [Option<Lane>]) {
-        let m = self.items.len().div_ceil(LANES);
-        for a in self
-            .p
-            .iter_mut()
-            .chain(&mut self.n)
-            .chain(&mut self.lo)
-            .chain(&mut self.le1)
-            .chain(&mut self.le2)
-            .chain(&mut self.ln)
-            .chain(&mut self.ul)
-            .chain(&mut self.ud)
-            .chain(&mut self.y)
-            .chain(&mut self.dir)
-            .chain([&mut self.pdf_a, &mut self.g, &mut self.cos, &mut self.tri])
-        {
-            // Grown, never cleared: every lane of this pass is written below,
-            // and the padding lanes of the last packet (stale from an earlier
-            // pass, or 0) give results nobody reads.
-            if a.len() < m {
-                a.resize(m, [0.0; LANES]);
-            }
-        }
-        if self.same.len() < m {
-            self.same.resize(m, [1.0; LANES]);
-        }
-        // Packet by packet: each array's packet is looked up once per
-        // LANES lanes (no bounds check per lane).
-        for (q, items) in self.items.chunks_mut(LANES).enumerate() {
-            let [p, n, lo, le1, le2, ln] = [
-                &mut self.p,
-                &mut self.n,
-                &mut self.lo,
-                &mut self.le1,
-                &mut self.le2,
-                &mut self.ln,
-            ]
-            .map(|a| a.each_mut().map(|v| &mut v[q]));
-            let [ul1, ul2] = self.ul.each_mut().map(|v| &mut v[q]);
-            let [ud1, ud2] = self.ud.each_mut().map(|v| &mut v[q]);
-            let (tri, same, pdf_a) = (&mut self.tri[q], &mut self.same[q], &mut self.pdf_a[q]);
-            for (k, item) in items.iter_mut().enumerate() {
-                let lane = lanes[item.0].as_mut().expect("a live path has a lane");
-                let v = &lane.st.v;
-                for c in 0..3 {
-                    p[c][k] = v.p[c] as f32;
-                    n[c][k] = v.n[c] as f32;
-                }
-                let rng = &mut lane.rng;
-                if ll.sample_lights {
-                    let li = tracer.lights.choose(rng.next_f32() as f64);
-                    let l = &ll.lights[li];
-                    item.2 = li;
-                    for c in 0..3 {
-                        lo[c][k] = l.origin[c];
-                        le1[c][k] = l.e1[c];
-                        le2[c][k] = l.e2[c];
-                        ln[c][k] = l.n[c] as f32;
-                    }
-                    tri[k] = if l.triangle { 1.0 } else { 0.0 };
-                    // A planar surface cannot light itself.
-                    same[k] = if l.surface == v.surface.0 { 1.0 } else { 0.0 };
-                    pdf_a[k] = l.pdf_area;
-                    ul1[k] = rng.next_f32();
-                    ul2[k] = rng.next_f32();
-                }
-                ud1[k] = rng.next_f32();
-                ud2[k] = rng.next_f32();
-            }
-        }
-    }
-
     /// The f32 kernel over the packets (branch-free; each inner loop over
     /// [`LANES`] is one ymm instruction per operation).
     fn kernel(&mut self, ll: &LaneLights) {
         let (mis, uniform) = (ll.mis, ll.uniform);
-        for c in 0..self.items.len().div_ceil(LANES) {
-            let [px, py, pz] = self.p.each_ref().map(|a| &a[c]);
-            let [nx, ny, nz] = self.n.each_ref().map(|a| &a[c]);
-            let [ox, oy, oz] = self.lo.each_ref().map(|a| &a[c]);
-            let [ax, ay, az] = self.le1.each_ref().map(|a| &a[c]);
-            let [bx, by, bz] = self.le2.each_ref().map(|a| &a[c]);
-            let [lx, ly, lz] = self.ln.each_ref().map(|a| &a[c]);
-            let [ul1, ul2] = self.ul.each_ref().map(|a| &a[c]);
-            let [u1, u2] = self.ud.each_ref().map(|a| &a[c]);
-            let (tri, same, pdf_a) = (&self.tri[c], &self.same[c], &self.pdf_a[c]);
+        let m = self.items.len().div_ceil(LANES);
+        for (pk, out) in self.inputs[..m].iter().zip(&mut self.outputs[..m]) {
+            let [px, py, pz] = &pk.p;
+            let [nx, ny, nz] = &pk.n;
+            let [ox, oy, oz] = &pk.lo;
+            let [ax, ay, az] = &pk.le1;
+            let [bx, by, bz] = &pk.le2;
+            let [lx, ly, lz] = &pk.ln;
+            let [ul1, ul2] = &pk.ul;
+            let [u1, u2] = &pk.ud;
+            let (tri, same, pdf_a) = (&pk.tri, &pk.same, &pk.pdf_a);
             let (mut y, mut dir, mut g, mut cos) = (
                 [[0.0; LANES]; 3],
                 [[0.0; LANES]; 3],
@@ -375,9 +398,7 @@ impl DiffuseLanes {
                 (dir[0][i], dir[1][i], dir[2][i]) = (o[0] * inv, o[1] * inv, o[2] * inv);
                 cos[i] = z;
             }
-            (self.y[0][c], self.y[1][c], self.y[2][c]) = (y[0], y[1], y[2]);
-            (self.dir[0][c], self.dir[1][c], self.dir[2][c]) = (dir[0], dir[1], dir[2]);
-            (self.g[c], self.cos[c]) = (g, cos);
+            *out = PacketOut { y, g, dir, cos };
         }
     }
 }

@@ -49,30 +49,47 @@ use crate::sampling::Pcg32;
 pub const BATCH_PATHS: usize = 256;
 
 /// One path of the batch.
+#[derive(Clone)]
 pub(super) struct Lane {
     pub(super) rng: Pcg32,
     pub(super) st: PathState,
     /// The scattered ray of this bounce.
     pub(super) ray: Option<PathRay>,
-    /// This bounce's next-event estimate: Σ of its unblocked samples, the
-    /// throughput and bin it is added with.
-    pub(super) direct: Option<(Rgb, Rgb, usize)>,
 }
+
+/// The next-event samples of a bounce: their shadow rays, and per sample
+/// (path, its shadow ray's index in `rays` or `None` when it cannot be
+/// blocked, its contribution).
+#[derive(Default)]
+pub(super) struct Shadows {
+    pub(super) rays: RayBatch,
+    pub(super) pending: Vec<(usize, Option<usize>, Rgb)>,
+}
+
+/// A path's next-event estimate of this bounce: Σ of its unblocked
+/// samples, the throughput and bin it is added with (`None`: no estimate).
+pub(super) type Direct = Option<(Rgb, Rgb, usize)>;
 
 /// Reused storage of one thread's batches.
 pub(super) struct Wavefront<'a> {
     ctx: &'a PixelRenderer<'a>,
     bins: Vec<Rgb>,
     seen: Vec<Option<usize>>,
-    lanes: Vec<Option<Lane>>,
+    /// One per path of the batch, overwritten in place batch after batch;
+    /// only the paths in `alive` are live (the others hold stale state).
+    lanes: Vec<Lane>,
+    /// Each path's [`Direct`], beside the lanes: the shadow rays' results
+    /// are summed into it without touching the lanes.
+    direct: Vec<Direct>,
+    /// Each path's stream and camera ray between the camera rays' query
+    /// and their first vertices.
+    cam: Vec<(Pcg32, glam::DVec3, glam::DVec3)>,
     alive: Vec<usize>,
     next: Vec<usize>,
     rays: RayBatch,
     hits: Vec<Option<Hit>>,
-    shadow: RayBatch,
-    /// Per queued next-event sample: (path, its shadow ray's index in
-    /// `shadow` or `None` when it cannot be blocked, its contribution).
-    pending: Vec<(usize, Option<usize>, Rgb)>,
+    /// This bounce's next-event samples and their shadow rays.
+    shadows: Shadows,
     blocked: Vec<bool>,
     /// The lights in lane form (`None`: every vertex scalar).
     lane_lights: Option<LaneLights>,
@@ -87,12 +104,13 @@ impl<'a> Wavefront<'a> {
             bins: Vec::new(),
             seen: Vec::new(),
             lanes: Vec::new(),
+            direct: Vec::new(),
+            cam: Vec::new(),
             alive: Vec::new(),
             next: Vec::new(),
             rays: RayBatch::default(),
             hits: Vec::new(),
-            shadow: RayBatch::default(),
-            pending: Vec::new(),
+            shadows: Shadows::default(),
             blocked: Vec::new(),
             lane_lights: LaneLights::new(ctx.tracer),
             diffuse: DiffuseLanes::default(),
@@ -118,6 +136,9 @@ impl<'a> Wavefront<'a> {
         self.bins.resize(n * nb, Rgb::ZERO);
         self.seen.clear();
         self.seen.resize(n, None);
+        if self.direct.len() < n {
+            self.direct.resize(n, None);
+        }
         self.camera(xs.clone(), y, stats);
         while !self.alive.is_empty() {
             self.scatter(stats);
@@ -140,9 +161,8 @@ impl<'a> Wavefront<'a> {
         let (ctx, spp, nb) = (self.ctx, self.ctx.spp, self.ctx.nb);
         let tracer = ctx.tracer;
         self.rays.clear();
-        self.lanes.clear();
         self.alive.clear();
-        let mut cam = Vec::with_capacity(xs.len() * spp);
+        self.cam.clear();
         for x in xs.clone() {
             for s in 0..spp {
                 let mut rng = ctx.stream(x, y, s);
@@ -155,24 +175,33 @@ impl<'a> Wavefront<'a> {
                     u32::MAX,
                     u32::MAX,
                 );
-                cam.push((rng, o, d));
+                self.cam.push((rng, o, d));
             }
         }
         tracer.accel.closest_hits(&self.rays, &mut self.hits);
-        for (j, (mut rng, o, d)) in cam.into_iter().enumerate() {
+        for (j, (rng, o, d)) in self.cam.iter().enumerate() {
+            let (mut rng, o, d) = (rng.clone(), *o, *d);
             let bins = &mut self.bins[j * nb..(j + 1) * nb];
-            let first = ctx.first_vertex(o, d, self.hits[j].as_ref(), &mut rng, bins);
-            let lane = first.map(|(v, patch)| {
-                self.seen[j] = Some(patch);
-                self.alive.push(j);
-                Lane {
-                    rng,
-                    st: tracer.path_start(v, Some(-d), bins),
-                    ray: None,
-                    direct: None,
+            let Some((v, patch)) = ctx.first_vertex(o, d, self.hits[j].as_ref(), &mut rng, bins)
+            else {
+                continue;
+            };
+            self.seen[j] = Some(patch);
+            self.alive.push(j);
+            let lane = Lane {
+                rng,
+                st: tracer.path_start(v, Some(-d), bins),
+                ray: None,
+            };
+            match self.lanes.get_mut(j) {
+                Some(slot) => *slot = lane,
+                None => {
+                    // Stale slots below j (paths that found nothing) are
+                    // filled with this lane; they are never read.
+                    let fill = j + 1 - self.lanes.len();
+                    self.lanes.extend(std::iter::repeat_n(lane, fill));
                 }
-            });
-            self.lanes.push(lane);
+            }
         }
     }
 
@@ -181,26 +210,26 @@ impl<'a> Wavefront<'a> {
     /// allow), the others through the scalar steps.
     fn scatter(&mut self, stats: &mut PathStats) {
         let tracer = self.ctx.tracer;
-        self.shadow.clear();
-        self.pending.clear();
+        self.shadows.rays.clear();
+        self.shadows.pending.clear();
         self.diffuse.clear();
         for &j in &self.alive {
-            let lane = self.lanes[j].as_mut().expect("a live path has a lane");
-            lane.direct = None;
+            let lane = &mut self.lanes[j];
+            self.direct[j] = None;
             lane.ray = None;
             let Some(sc) = tracer.path_vertex(&mut lane.st, stats) else {
                 continue;
             };
-            if let (Some(_), Scatter::Diffuse(rho)) = (&self.lane_lights, sc) {
-                self.diffuse.push(j, rho);
+            if let (Some(ll), Scatter::Diffuse(rho)) = (&self.lane_lights, sc) {
+                self.diffuse.push(tracer, ll, j, rho, lane);
                 continue;
             }
             if tracer.samples_lights(&sc) {
-                let (shadow, pending) = (&mut self.shadow, &mut self.pending);
+                let Shadows { rays, pending } = &mut self.shadows;
                 tracer.sample_direct(&lane.st.v, &sc, &mut lane.rng, stats, |q, c| {
-                    pending.push((j, queue_shadow(shadow, &q), c));
+                    pending.push((j, queue_shadow(rays, &q), c));
                 });
-                lane.direct = Some((Rgb::ZERO, lane.st.beta, lane.st.bin));
+                self.direct[j] = Some((Rgb::ZERO, lane.st.beta, lane.st.bin));
             }
             lane.ray = tracer.path_extend(&mut lane.st, &sc, &mut lane.rng);
         }
@@ -209,51 +238,43 @@ impl<'a> Wavefront<'a> {
                 tracer,
                 ll,
                 &mut self.lanes,
+                &mut self.direct,
                 stats,
-                &mut self.shadow,
-                &mut self.pending,
+                &mut self.shadows,
             );
         }
     }
 
     /// Step 2b: the batch's shadow rays; each unblocked sample counts, in
-    /// the order it was drawn, and each path adds β·Σ to its bin.
+    /// the order it was drawn (each path adds β·Σ to its bin in
+    /// [`Wavefront::arrive`]'s first pass).
     fn resolve_shadows(&mut self) {
-        let nb = self.ctx.nb;
         self.ctx
             .tracer
             .accel
-            .occluded_many(&self.shadow, &mut self.blocked);
-        for &(j, q, c) in &self.pending {
+            .occluded_many(&self.shadows.rays, &mut self.blocked);
+        for &(j, q, c) in &self.shadows.pending {
             if q.is_none_or(|i| !self.blocked[i]) {
-                if let Some(Some(Lane {
-                    direct: Some((sum, ..)),
-                    ..
-                })) = self.lanes.get_mut(j)
-                {
+                if let Some((sum, ..)) = &mut self.direct[j] {
                     *sum += c;
                 }
             }
         }
-        for &j in &self.alive {
-            if let Some(Lane {
-                direct: Some((sum, beta, bin)),
-                ..
-            }) = self.lanes[j]
-            {
-                add(&mut self.bins[j * nb..(j + 1) * nb], bin, beta * sum);
-            }
-        }
     }
 
-    /// Step 2c: the batch's scattered rays; each path takes what its ray
-    /// found, and the survivors form the next bounce's list.
+    /// Step 2c: each path adds its next-event estimate β·Σ to its bin;
+    /// the batch's scattered rays; each path takes what its ray found, and
+    /// the survivors form the next bounce's list.
     fn arrive(&mut self, stats: &mut PathStats) {
         let (tracer, nb) = (self.ctx.tracer, self.ctx.nb);
         self.rays.clear();
         self.next.clear();
         for &j in &self.alive {
-            if let Some(Lane { ray: Some(r), .. }) = &self.lanes[j] {
+            let lane = &self.lanes[j];
+            if let Some((sum, beta, bin)) = self.direct[j] {
+                add(&mut self.bins[j * nb..(j + 1) * nb], bin, beta * sum);
+            }
+            if let Some(r) = &lane.ray {
                 stats.rays += 1;
                 self.rays.push(r.o, r.d, f32::INFINITY, r.exclude, u32::MAX);
                 self.next.push(j);
@@ -262,7 +283,7 @@ impl<'a> Wavefront<'a> {
         tracer.accel.closest_hits(&self.rays, &mut self.hits);
         self.alive.clear();
         for (i, &j) in self.next.iter().enumerate() {
-            let lane = self.lanes[j].as_mut().expect("a live path has a lane");
+            let lane = &mut self.lanes[j];
             let ray = lane.ray.expect("queued with its ray");
             let bins = &mut self.bins[j * nb..(j + 1) * nb];
             if tracer.path_arrive(
