@@ -331,6 +331,7 @@ impl PatchSet {
 
     /// The patch of `surface` under its parameters (s, t): for a quad,
     /// s·u + t·v with s, t ∈ [0,1]; for a triangle a + s(b−a) + t(c−a).
+    #[inline]
     pub fn locate(&self, surface: SurfaceId, s: f64, t: f64) -> PatchId {
         if let Some(r) = &self.refinement {
             return r.locate(&self.grids, surface, s, t);
@@ -359,6 +360,7 @@ impl PatchSet {
 }
 
 /// The cell (iu, iv) of an nu × nv grid under parameters (s, t) ∈ [0,1]².
+#[inline]
 fn quad_cell(nu: u32, nv: u32, s: f64, t: f64) -> (u32, u32) {
     let iu = ((s * nu as f64) as i64).clamp(0, nu as i64 - 1) as u32;
     let iv = ((t * nv as f64) as i64).clamp(0, nv as i64 - 1) as u32;

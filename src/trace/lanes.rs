@@ -36,7 +36,7 @@
 //! the roulette's `f64` — so images do not depend on the batch or the
 //! thread count.
 
-use super::wavefront::{Direct, Lane, Shadows};
+use super::wavefront::{Extensions, Lane, Shadows};
 use super::{DirectStrategy, PathRay, PathStats, Tracer};
 use crate::accel::{offset_point, offset_point_unit, unit_normal, LANES};
 use crate::radiance::Rgb;
@@ -266,9 +266,9 @@ impl DiffuseLanes {
     }
 
     /// One pass over the queued (and gathered) lanes: the f32 kernel, then
-    /// each lane's next-event sample into `shadows` (its shadow ray as
-    /// [`crate::accel::between_ray`] would build it), its estimate's
-    /// throughput and bin into `direct`, and its scattered ray.
+    /// each lane's next-event sample and estimate into `shadows` (its
+    /// shadow ray as [`crate::accel::between_ray`] would build it) and its
+    /// scattered ray into `ext`.
     /// Both leave from the vertex's front offset point: the light and the
     /// direction are on its front side, where [`offset_point`] gives the
     /// same point, so it is computed once.
@@ -277,14 +277,10 @@ impl DiffuseLanes {
         tracer: &Tracer,
         ll: &LaneLights,
         lanes: &mut [Lane],
-        direct: &mut [Direct],
         stats: &mut PathStats,
         shadows: &mut Shadows,
+        ext: &mut Extensions,
     ) {
-        let Shadows {
-            rays: shadow,
-            pending,
-        } = shadows;
         self.kernel(ll);
         for (i, &(j, rho, li)) in self.items.iter().enumerate() {
             let (out, k) = (&self.outputs[i / LANES], i % LANES);
@@ -301,13 +297,11 @@ impl DiffuseLanes {
                     // between_ray(v.p, v.n, y, n_y) with its first end reused.
                     let d = offset_point_unit(y, light.n_offset, v.p - y) - o;
                     let len = d.length();
-                    let q = (len > 0.0 && len.is_finite()).then(|| {
-                        shadow.push(o, d / len, len, v.surface.0, light.surface);
-                        shadow.len() - 1
-                    });
-                    pending.push((j, q, rho * light.le * g as f64));
+                    let ray = (len > 0.0 && len.is_finite())
+                        .then(|| (o, d / len, len, v.surface.0, light.surface));
+                    shadows.push(ray, rho * light.le * g as f64);
                 }
-                direct[j] = Some((Rgb::ZERO, lane.st.beta, lane.st.bin));
+                shadows.end_estimate(j, lane.st.beta, lane.st.bin);
             }
             // Russian roulette and the depth cap, then β ← β·ρ·weight.
             if !tracer.roulette(lane.st.depth, &mut lane.st.beta, &mut lane.rng)
@@ -324,14 +318,15 @@ impl DiffuseLanes {
                 (cosine_weight(tracer, cos), cos / std::f64::consts::PI)
             };
             lane.st.beta *= rho * weight;
-            lane.ray = Some(PathRay {
+            let ray = PathRay {
                 o,
                 d: glam::Vec3A::new(dx, dy, dz),
                 dir,
                 exclude: v.surface.0,
                 pdf,
                 delta: false,
-            });
+            };
+            ext.push(j, ray, stats);
         }
     }
 

@@ -207,6 +207,21 @@ pub struct Tracer<'a> {
     pub lights: LightSampler,
     /// Settings.
     pub cfg: TraceConfig,
+    /// Each patch's normal, albedo and emission (a copy of those fields of
+    /// `patches`) and whether its material is diffuse: 80 bytes a patch
+    /// where a [`crate::patches::Patch`] is ~200, so the lookups of every
+    /// path vertex stay within one or two cache lines.
+    shading: Vec<PatchShading>,
+}
+
+/// What a path vertex reads of its patch (see [`Tracer`]'s `shading`).
+#[derive(Clone, Copy, Debug)]
+struct PatchShading {
+    normal: DVec3,
+    albedo: Rgb,
+    emission: Rgb,
+    /// The surface's material has no BSDF (ρ/π, [`crate::scene::Material::is_diffuse`]).
+    diffuse: bool,
 }
 
 /// A point on a surface where the path is.
@@ -353,12 +368,23 @@ impl Scatter {
 impl<'a> Tracer<'a> {
     /// A tracer over a scene and its patches.
     pub fn new(scene: &'a Scene, patches: &'a PatchSet, cfg: TraceConfig) -> Self {
+        let shading = patches
+            .patches
+            .iter()
+            .map(|p| PatchShading {
+                normal: p.normal,
+                albedo: p.albedo,
+                emission: p.emission,
+                diffuse: scene.material_of(p.surface).is_diffuse(),
+            })
+            .collect();
         Tracer {
             scene,
             patches,
             accel: crate::camera::scene_accel(scene),
             lights: LightSampler::new(scene),
             cfg,
+            shading,
         }
     }
 
@@ -384,13 +410,14 @@ impl<'a> Tracer<'a> {
 
     /// The vertex a hit of `ray` found: (vertex, front side, the hit point
     /// along the offset ray).
+    #[inline]
     fn vertex_at(&self, ray: &PathRay, hit: &crate::accel::Hit) -> (Vertex, bool, DVec3) {
         let surface = SurfaceId(hit.id);
         let patch = self
             .patches
             .locate(surface, hit.s as f64, hit.t_param as f64);
         let p = ray.o.as_dvec3() + ray.dir * hit.t as f64;
-        let n = self.patches.patches[patch.0 as usize].normal;
+        let n = self.patch_normal(patch);
         (
             Vertex {
                 p,
@@ -461,11 +488,7 @@ impl<'a> Tracer<'a> {
 
     /// A path at its first vertex: the emission of `start` to bin 0.
     fn path_start(&self, start: Vertex, wi: Option<DVec3>, bins: &mut [Rgb]) -> PathState {
-        add(
-            bins,
-            0,
-            self.patches.patches[start.patch.0 as usize].emission,
-        );
+        add(bins, 0, self.shading[start.patch.0 as usize].emission);
         PathState {
             v: start,
             wi: wi.unwrap_or(start.n),
@@ -479,6 +502,7 @@ impl<'a> Tracer<'a> {
     /// Scattering event depth+1 at the path's vertex (specular events count
     /// too): how it scatters, or `None` where the path ends (a black
     /// diffuse surface).
+    #[inline]
     fn path_vertex(&self, st: &mut PathState, stats: &mut PathStats) -> Option<Scatter> {
         st.depth += 1;
         stats.vertices += 1;
@@ -488,14 +512,12 @@ impl<'a> Tracer<'a> {
             st.rest
         };
         let v = &st.v;
+        let sh = &self.shading[v.patch.0 as usize];
+        if sh.diffuse {
+            return (!sh.albedo.is_black()).then_some(Scatter::Diffuse(sh.albedo));
+        }
         Some(match self.scene.material_of(v.surface).bsdf {
-            None => {
-                let rho = self.patches.patches[v.patch.0 as usize].albedo;
-                if rho.is_black() {
-                    return None;
-                }
-                Scatter::Diffuse(rho)
-            }
+            None => unreachable!("a diffuse surface's patches are marked diffuse"),
             Some(bsdf) => {
                 let frame = Frame::from_normal(v.n);
                 Scatter::Bsdf {
@@ -532,6 +554,7 @@ impl<'a> Tracer<'a> {
     /// What the scattered `ray` found (`hit`): the environment's or an
     /// emitter's radiance, MIS-weighted, to the path's bin, and the path
     /// moved to the hit; false where the path ends.
+    #[inline]
     fn path_arrive(
         &self,
         st: &mut PathState,
@@ -565,7 +588,7 @@ impl<'a> Tracer<'a> {
             return false;
         }
         // Emission found by the scattered ray: bounce `depth`.
-        let le = self.patches.patches[hit.patch.0 as usize].emission;
+        let le = self.shading[hit.patch.0 as usize].emission;
         if front && !le.is_black() {
             let w = match cfg.strategy {
                 _ if delta => 1.0, // light sampling cannot find a delta direction
@@ -627,6 +650,12 @@ impl<'a> Tracer<'a> {
             *beta /= q;
         }
         true
+    }
+
+    /// The unit normal of a patch (from the tracer's compact copy).
+    #[inline]
+    pub(super) fn patch_normal(&self, patch: PatchId) -> DVec3 {
+        self.shading[patch.0 as usize].normal
     }
 
     /// Whether a ray reaching the back of surface `s` ends there: surfaces

@@ -459,7 +459,7 @@ impl PixelRenderer<'_> {
         let v = match tracer.cfg.mode {
             Mode::Continuous => Vertex {
                 p: o + d * hit.t as f64,
-                n: tracer.patches.patches[patch.0 as usize].normal,
+                n: tracer.patch_normal(patch),
                 surface,
                 patch,
             },

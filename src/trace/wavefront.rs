@@ -9,13 +9,15 @@
 //!
 //! 1. camera rays for every path, one batched closest-hit query;
 //! 2. per bounce: each live path scatters (BSDF, next-event light samples
-//!    with their shadow rays queued, roulette, the next direction); the
-//!    shadow rays of the whole batch are one any-hit query
-//!    ([`crate::accel::Accel::occluded_many`]); the scattered rays one
-//!    closest-hit query ([`crate::accel::Accel::closest_hits`]); each path
-//!    takes what its ray found (emission and environment, MIS-weighted) and
-//!    the survivors are compacted into the next bounce's list, so ended
-//!    paths occupy no lanes;
+//!    with their shadow rays queued in [`Shadows`], roulette, the next
+//!    direction queued in [`Extensions`]); the shadow rays of the whole
+//!    batch are one any-hit query ([`crate::accel::Accel::occluded_many`]),
+//!    after which each estimate adds β·Σ to its path's bin (as
+//!    [`Tracer::trace_path`] does before its scattered ray's query); the
+//!    scattered rays are one closest-hit query
+//!    ([`crate::accel::Accel::closest_hits`]); each path takes what its ray
+//!    found (emission and environment, MIS-weighted) and the survivors are
+//!    compacted into the next bounce's list, so ended paths occupy no lanes;
 //! 3. each pixel's samples are summed in sample order ([`PixelSums`]).
 //!
 //! The Flat backend answers a batched query ray-major: [`crate::accel::LANES`] rays in
@@ -43,6 +45,7 @@ use super::{add, PathRay, PathState, PathStats, Scatter, Shadow};
 use crate::accel::{between_ray, Hit, RayBatch};
 use crate::radiance::Rgb;
 use crate::sampling::Pcg32;
+use glam::Vec3A;
 
 /// Paths per batch (rounded to whole pixels): enough to fill the lanes
 /// after most paths have ended, few enough to stay in L1/L2.
@@ -53,22 +56,70 @@ pub const BATCH_PATHS: usize = 256;
 pub(super) struct Lane {
     pub(super) rng: Pcg32,
     pub(super) st: PathState,
-    /// The scattered ray of this bounce.
-    pub(super) ray: Option<PathRay>,
 }
 
-/// The next-event samples of a bounce: their shadow rays, and per sample
-/// (path, its shadow ray's index in `rays` or `None` when it cannot be
-/// blocked, its contribution).
+/// This bounce's next-event estimates, each a path's vertex: their
+/// samples' shadow rays, the samples, and per estimate the path, the
+/// throughput and the bin its Σ is added to. Both lists are written in
+/// the order the samples are drawn and read in that order, so resolving
+/// them walks memory once and touches no lane.
 #[derive(Default)]
 pub(super) struct Shadows {
-    pub(super) rays: RayBatch,
-    pub(super) pending: Vec<(usize, Option<usize>, Rgb)>,
+    rays: RayBatch,
+    /// Per sample: its shadow ray's index in `rays` (`None`: nothing can
+    /// block it) and its contribution.
+    samples: Vec<(Option<u32>, Rgb)>,
+    /// Per estimate: (path, β, bin, end of its samples in `samples`; they
+    /// follow the previous estimate's).
+    estimates: Vec<(usize, Rgb, usize, usize)>,
 }
 
-/// A path's next-event estimate of this bounce: Σ of its unblocked
-/// samples, the throughput and bin it is added with (`None`: no estimate).
-pub(super) type Direct = Option<(Rgb, Rgb, usize)>;
+impl Shadows {
+    fn clear(&mut self) {
+        self.rays.clear();
+        self.samples.clear();
+        self.estimates.clear();
+    }
+
+    /// A sample of the estimate being drawn: contribution `c`, counted
+    /// when its shadow ray (origin, unit direction, length, the two
+    /// surfaces it skips) is unblocked; `None`: nothing can block it.
+    pub(super) fn push(&mut self, ray: Option<(Vec3A, Vec3A, f32, u32, u32)>, c: Rgb) {
+        let q = ray.map(|(o, d, len, a, b)| {
+            self.rays.push(o, d, len, a, b);
+            (self.rays.len() - 1) as u32
+        });
+        self.samples.push((q, c));
+    }
+
+    /// Ends path `j`'s estimate (the samples pushed since the last one):
+    /// β·Σ goes to `bin`.
+    pub(super) fn end_estimate(&mut self, j: usize, beta: Rgb, bin: usize) {
+        self.estimates.push((j, beta, bin, self.samples.len()));
+    }
+}
+
+/// This bounce's scattered rays: the batch for the closest-hit query and,
+/// per ray in the same order, its path and the ray as the path took it.
+#[derive(Default)]
+pub(super) struct Extensions {
+    rays: RayBatch,
+    paths: Vec<(usize, PathRay)>,
+}
+
+impl Extensions {
+    fn clear(&mut self) {
+        self.rays.clear();
+        self.paths.clear();
+    }
+
+    /// Queues path `j`'s scattered ray.
+    pub(super) fn push(&mut self, j: usize, r: PathRay, stats: &mut PathStats) {
+        stats.rays += 1;
+        self.rays.push(r.o, r.d, f32::INFINITY, r.exclude, u32::MAX);
+        self.paths.push((j, r));
+    }
+}
 
 /// Reused storage of one thread's batches.
 pub(super) struct Wavefront<'a> {
@@ -78,19 +129,16 @@ pub(super) struct Wavefront<'a> {
     /// One per path of the batch, overwritten in place batch after batch;
     /// only the paths in `alive` are live (the others hold stale state).
     lanes: Vec<Lane>,
-    /// Each path's [`Direct`], beside the lanes: the shadow rays' results
-    /// are summed into it without touching the lanes.
-    direct: Vec<Direct>,
     /// Each path's stream and camera ray between the camera rays' query
     /// and their first vertices.
     cam: Vec<(Pcg32, glam::DVec3, glam::DVec3)>,
     alive: Vec<usize>,
-    next: Vec<usize>,
-    rays: RayBatch,
     hits: Vec<Option<Hit>>,
     /// This bounce's next-event samples and their shadow rays.
     shadows: Shadows,
     blocked: Vec<bool>,
+    /// This bounce's scattered rays (and the camera rays before them).
+    ext: Extensions,
     /// The lights in lane form (`None`: every vertex scalar).
     lane_lights: Option<LaneLights>,
     /// This bounce's diffuse vertices, shaded over lanes.
@@ -104,14 +152,12 @@ impl<'a> Wavefront<'a> {
             bins: Vec::new(),
             seen: Vec::new(),
             lanes: Vec::new(),
-            direct: Vec::new(),
             cam: Vec::new(),
             alive: Vec::new(),
-            next: Vec::new(),
-            rays: RayBatch::default(),
             hits: Vec::new(),
             shadows: Shadows::default(),
             blocked: Vec::new(),
+            ext: Extensions::default(),
             lane_lights: LaneLights::new(ctx.tracer),
             diffuse: DiffuseLanes::default(),
         }
@@ -136,14 +182,11 @@ impl<'a> Wavefront<'a> {
         self.bins.resize(n * nb, Rgb::ZERO);
         self.seen.clear();
         self.seen.resize(n, None);
-        if self.direct.len() < n {
-            self.direct.resize(n, None);
-        }
         self.camera(xs.clone(), y, stats);
         while !self.alive.is_empty() {
             self.scatter(stats);
             self.resolve_shadows();
-            self.arrive(stats);
+            self.arrive();
         }
         xs.enumerate()
             .map(|(i, _)| {
@@ -160,7 +203,8 @@ impl<'a> Wavefront<'a> {
     fn camera(&mut self, xs: std::ops::Range<usize>, y: usize, stats: &mut PathStats) {
         let (ctx, spp, nb) = (self.ctx, self.ctx.spp, self.ctx.nb);
         let tracer = ctx.tracer;
-        self.rays.clear();
+        let rays = &mut self.ext.rays;
+        rays.clear();
         self.alive.clear();
         self.cam.clear();
         for x in xs.clone() {
@@ -168,7 +212,7 @@ impl<'a> Wavefront<'a> {
                 let mut rng = ctx.stream(x, y, s);
                 let (o, d) = ctx.camera_ray(x, y, s, &mut rng);
                 stats.rays += 1;
-                self.rays.push(
+                rays.push(
                     o.as_vec3a(),
                     d.as_vec3a(),
                     f32::INFINITY,
@@ -178,9 +222,8 @@ impl<'a> Wavefront<'a> {
                 self.cam.push((rng, o, d));
             }
         }
-        tracer.accel.closest_hits(&self.rays, &mut self.hits);
-        for (j, (rng, o, d)) in self.cam.iter().enumerate() {
-            let (mut rng, o, d) = (rng.clone(), *o, *d);
+        tracer.accel.closest_hits(rays, &mut self.hits);
+        for (j, (mut rng, o, d)) in self.cam.drain(..).enumerate() {
             let bins = &mut self.bins[j * nb..(j + 1) * nb];
             let Some((v, patch)) = ctx.first_vertex(o, d, self.hits[j].as_ref(), &mut rng, bins)
             else {
@@ -191,7 +234,6 @@ impl<'a> Wavefront<'a> {
             let lane = Lane {
                 rng,
                 st: tracer.path_start(v, Some(-d), bins),
-                ray: None,
             };
             match self.lanes.get_mut(j) {
                 Some(slot) => *slot = lane,
@@ -210,13 +252,11 @@ impl<'a> Wavefront<'a> {
     /// allow), the others through the scalar steps.
     fn scatter(&mut self, stats: &mut PathStats) {
         let tracer = self.ctx.tracer;
-        self.shadows.rays.clear();
-        self.shadows.pending.clear();
+        self.shadows.clear();
+        self.ext.clear();
         self.diffuse.clear();
         for &j in &self.alive {
             let lane = &mut self.lanes[j];
-            self.direct[j] = None;
-            lane.ray = None;
             let Some(sc) = tracer.path_vertex(&mut lane.st, stats) else {
                 continue;
             };
@@ -225,85 +265,72 @@ impl<'a> Wavefront<'a> {
                 continue;
             }
             if tracer.samples_lights(&sc) {
-                let Shadows { rays, pending } = &mut self.shadows;
+                let shadows = &mut self.shadows;
                 tracer.sample_direct(&lane.st.v, &sc, &mut lane.rng, stats, |q, c| {
-                    pending.push((j, queue_shadow(rays, &q), c));
+                    shadows.push(shadow_ray(&q), c);
                 });
-                self.direct[j] = Some((Rgb::ZERO, lane.st.beta, lane.st.bin));
+                shadows.end_estimate(j, lane.st.beta, lane.st.bin);
             }
-            lane.ray = tracer.path_extend(&mut lane.st, &sc, &mut lane.rng);
+            if let Some(ray) = tracer.path_extend(&mut lane.st, &sc, &mut lane.rng) {
+                self.ext.push(j, ray, stats);
+            }
         }
         if let (Some(ll), false) = (&self.lane_lights, self.diffuse.is_empty()) {
             self.diffuse.shade(
                 tracer,
                 ll,
                 &mut self.lanes,
-                &mut self.direct,
                 stats,
                 &mut self.shadows,
+                &mut self.ext,
             );
         }
     }
 
-    /// Step 2b: the batch's shadow rays; each unblocked sample counts, in
-    /// the order it was drawn (each path adds β·Σ to its bin in
-    /// [`Wavefront::arrive`]'s first pass).
+    /// Step 2b: the batch's shadow rays; each estimate sums its unblocked
+    /// samples in the order they were drawn and adds β·Σ to its path's bin.
     fn resolve_shadows(&mut self) {
-        self.ctx
-            .tracer
-            .accel
-            .occluded_many(&self.shadows.rays, &mut self.blocked);
-        for &(j, q, c) in &self.shadows.pending {
-            if q.is_none_or(|i| !self.blocked[i]) {
-                if let Some((sum, ..)) = &mut self.direct[j] {
-                    *sum += c;
+        let nb = self.ctx.nb;
+        let Shadows {
+            rays,
+            samples,
+            estimates,
+        } = &self.shadows;
+        self.ctx.tracer.accel.occluded_many(rays, &mut self.blocked);
+        let mut first = 0;
+        for &(j, beta, bin, end) in estimates {
+            let mut sum = Rgb::ZERO;
+            for &(q, c) in &samples[first..end] {
+                if q.is_none_or(|i| !self.blocked[i as usize]) {
+                    sum += c;
                 }
             }
+            first = end;
+            add(&mut self.bins[j * nb..(j + 1) * nb], bin, beta * sum);
         }
     }
 
-    /// Step 2c: each path adds its next-event estimate β·Σ to its bin;
-    /// the batch's scattered rays; each path takes what its ray found, and
-    /// the survivors form the next bounce's list.
-    fn arrive(&mut self, stats: &mut PathStats) {
+    /// Step 2c: the batch's scattered rays; each path takes what its ray
+    /// found, and the survivors form the next bounce's list.
+    fn arrive(&mut self) {
         let (tracer, nb) = (self.ctx.tracer, self.ctx.nb);
-        self.rays.clear();
-        self.next.clear();
-        for &j in &self.alive {
-            let lane = &self.lanes[j];
-            if let Some((sum, beta, bin)) = self.direct[j] {
-                add(&mut self.bins[j * nb..(j + 1) * nb], bin, beta * sum);
-            }
-            if let Some(r) = &lane.ray {
-                stats.rays += 1;
-                self.rays.push(r.o, r.d, f32::INFINITY, r.exclude, u32::MAX);
-                self.next.push(j);
-            }
-        }
-        tracer.accel.closest_hits(&self.rays, &mut self.hits);
+        tracer.accel.closest_hits(&self.ext.rays, &mut self.hits);
         self.alive.clear();
-        for (i, &j) in self.next.iter().enumerate() {
+        for (&(j, ref ray), hit) in self.ext.paths.iter().zip(&self.hits) {
             let lane = &mut self.lanes[j];
-            let ray = lane.ray.expect("queued with its ray");
             let bins = &mut self.bins[j * nb..(j + 1) * nb];
-            if tracer.path_arrive(
-                &mut lane.st,
-                &ray,
-                self.hits[i].as_ref(),
-                &mut lane.rng,
-                bins,
-            ) {
+            if tracer.path_arrive(&mut lane.st, ray, hit.as_ref(), &mut lane.rng, bins) {
                 self.alive.push(j);
             }
         }
     }
 }
 
-/// Queues the shadow ray of a next-event sample; its index in `batch`, or
+/// The shadow ray of a next-event sample as [`Shadows::push`] takes it, or
 /// `None` where the segment is empty (nothing can block it, as in
 /// [`crate::accel::Accel::occluded_between`]).
-fn queue_shadow(batch: &mut RayBatch, q: &Shadow) -> Option<usize> {
-    let (o, dir, t_max, ex_a, ex_b) = match *q {
+fn shadow_ray(q: &Shadow) -> Option<(Vec3A, Vec3A, f32, u32, u32)> {
+    Some(match *q {
         Shadow::Between {
             p,
             n_p,
@@ -316,7 +343,5 @@ fn queue_shadow(batch: &mut RayBatch, q: &Shadow) -> Option<usize> {
             (o, dir, len, id_p, id_q)
         }
         Shadow::Ray { o, dir, t_max, id } => (o, dir, t_max, id, u32::MAX),
-    };
-    batch.push(o, dir, t_max, ex_a, ex_b);
-    Some(batch.len() - 1)
+    })
 }
