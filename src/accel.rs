@@ -499,8 +499,13 @@ impl Accel {
 /// the segment between the offset end points, or `None` when it is empty or not finite
 /// (nothing can block it).
 pub fn between_ray(p: DVec3, n_p: DVec3, q: DVec3, n_q: DVec3) -> Option<(Vec3A, Vec3A, f32)> {
-    let a = offset_point(p, n_p, q - p);
-    let b = offset_point(q, n_q, p - q);
+    segment_ray(offset_point(p, n_p, q - p), offset_point(q, n_q, p - q))
+}
+
+/// The segment from `a` to `b` as a ray: (origin `a`, unit direction, length), or `None`
+/// when it is empty or not finite (nothing can block it).
+#[inline]
+pub fn segment_ray(a: Vec3A, b: Vec3A) -> Option<(Vec3A, Vec3A, f32)> {
     let d = b - a;
     let len = d.length();
     // Unit direction: t_max is then a distance (see the module note on obvhs' node test).

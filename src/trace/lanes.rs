@@ -38,7 +38,7 @@
 
 use super::wavefront::{Extensions, Lane, Shadows};
 use super::{DirectStrategy, PathRay, PathStats, Tracer};
-use crate::accel::{offset_point, offset_point_unit, unit_normal, LANES};
+use crate::accel::{offset_point, offset_point_unit, segment_ray, unit_normal, LANES};
 use crate::radiance::Rgb;
 use crate::sampling::{hemisphere_dir_f32, RandomStream};
 use crate::scene::Shape;
@@ -295,10 +295,8 @@ impl DiffuseLanes {
                     let [yx, yy, yz] = out.y.map(|a| a[k] as f64);
                     let y = DVec3::new(yx, yy, yz);
                     // between_ray(v.p, v.n, y, n_y) with its first end reused.
-                    let d = offset_point_unit(y, light.n_offset, v.p - y) - o;
-                    let len = d.length();
-                    let ray = (len > 0.0 && len.is_finite())
-                        .then(|| (o, d / len, len, v.surface.0, light.surface));
+                    let ray = segment_ray(o, offset_point_unit(y, light.n_offset, v.p - y))
+                        .map(|(o, d, len)| (o, d, len, v.surface.0, light.surface));
                     shadows.push(ray, rho * light.le * g as f64);
                 }
                 shadows.end_estimate(j, lane.st.beta, lane.st.bin);
