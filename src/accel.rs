@@ -185,9 +185,16 @@ impl RayF {
             o: origin.to_array(),
             d: dir.to_array(),
             t_max,
-            par_eps: 1e-9 * dir.length(),
+            par_eps: par_eps(dir),
         }
     }
+}
+
+/// The plane test's parallel-ray threshold for direction `dir`: `1e-9·|dir|`
+/// (the lanes of [`crate::trace`] compute the same, `(x² + y²) + z²` in that order).
+#[inline]
+pub fn par_eps(dir: Vec3A) -> f32 {
+    1e-9 * dir.length()
 }
 
 /// The plane test shared by both backends (identical arithmetic, hence identical results).
@@ -576,19 +583,34 @@ impl RayBatch {
     /// Adds a ray with t in (0, t_max) that ignores primitives `ex_a` and `ex_b`
     /// (`u32::MAX` = none); closest-hit queries use `ex_a` only.
     pub fn push(&mut self, origin: Vec3A, dir: Vec3A, t_max: f32, ex_a: u32, ex_b: u32) {
+        let r = RayF::new(origin, dir, t_max);
+        self.push_prepared(r.o, r.d, t_max, r.par_eps, ex_a, ex_b);
+    }
+
+    /// [`RayBatch::push`] with the ray's [`par_eps`] computed by the caller (the
+    /// lanes compute it for 8 rays at once): the same ray, bit for bit.
+    #[inline]
+    pub fn push_prepared(
+        &mut self,
+        o: [f32; 3],
+        d: [f32; 3],
+        t_max: f32,
+        par_eps: f32,
+        ex_a: u32,
+        ex_b: u32,
+    ) {
         let (q, k) = (self.len / LANES, self.len % LANES);
         if q == self.packets.len() {
             self.packets.push(Packet::EMPTY);
         }
         self.len += 1;
-        let r = RayF::new(origin, dir, t_max);
         let p = &mut self.packets[q];
         for c in 0..3 {
-            p.o[c][k] = r.o[c];
-            p.d[c][k] = r.d[c];
+            p.o[c][k] = o[c];
+            p.d[c][k] = d[c];
         }
-        p.t_max[k] = r.t_max;
-        p.par_eps[k] = r.par_eps;
+        p.t_max[k] = t_max;
+        p.par_eps[k] = par_eps;
         p.ex_a[k] = ex_a;
         p.ex_b[k] = ex_b;
     }
@@ -790,7 +812,7 @@ pub fn unit_normal(n: DVec3) -> DVec3 {
 
 /// The unit normal `n` (already through [`unit_normal`]) flipped to the side `towards`
 /// points into (`+n` when perpendicular).
-#[inline]
+#[inline(always)]
 fn flip_towards(n: DVec3, towards: DVec3) -> DVec3 {
     if towards.dot(n) < 0.0 {
         -n
@@ -812,14 +834,32 @@ pub fn offset_point(p: DVec3, n: DVec3, towards: DVec3) -> Vec3A {
 /// once): the same point, bit for bit.
 #[inline]
 pub fn offset_point_unit(p: DVec3, n_unit: DVec3, towards: DVec3) -> Vec3A {
-    let m = p.abs().max_element().max(1.0) as f32;
-    let eps = if m.is_finite() {
+    Vec3A::from_array(offset_point_parts(p, n_unit, towards))
+}
+
+/// [`offset_point_unit`] as three `f32` (no SIMD type, so that a loop over
+/// lanes that calls it vectorises): the same point, bit for bit.
+#[inline(always)]
+pub fn offset_point_parts(p: DVec3, n_unit: DVec3, towards: DVec3) -> [f32; 3] {
+    let eps = offset_eps(p.to_array());
+    let q = p + flip_towards(n_unit, towards) * f64::from(eps);
+    [q.x as f32, q.y as f32, q.z as f32]
+}
+
+/// The length of [`offset_point`]'s step at `p`: [`OFFSET_ULPS`] `f32` ulps of
+/// `max(|p.x|, |p.y|, |p.z|, 1)` (0 where that is not finite). Scalar, so that
+/// the lanes of [`crate::trace`] call it in their loops and vectorise it.
+#[inline(always)]
+pub fn offset_eps(p: [f64; 3]) -> f32 {
+    // max_element's order and comparison (a NaN coordinate gives way).
+    let max = |a: f64, b: f64| if a > b { a } else { b };
+    let m = max(max(p[0].abs(), p[1].abs()), p[2].abs()).max(1.0) as f32;
+    if m.is_finite() {
         // ulp of m in f32 (m >= 1, finite, so the next representable value exists).
         (f32::from_bits(m.to_bits() + 1) - m) * OFFSET_ULPS
     } else {
         0.0
-    };
-    (p + flip_towards(n_unit, towards) * f64::from(eps)).as_vec3a()
+    }
 }
 
 /// Same rule as [`offset_point`], but with a caller-chosen fixed epsilon (absolute units);

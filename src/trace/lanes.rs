@@ -17,14 +17,18 @@
 //!   hemisphere) with [`sincos_2pi_f32`] and the Duff et al. basis, its
 //!   cosine (the pdf cos θ/π).
 //!
+//! The same pass builds both rays in `f64` lanes, with the arithmetic of
+//! the scalar tracer (so the same bits): the offset origin
+//! ([`crate::accel::offset_point`] from the vertex's f64 position), the
+//! shadow ray to the light point offset back towards the vertex (as
+//! [`crate::accel::between_ray`]; the light point is widened from f32, an
+//! error of an f32 ulp of the scene's extent, below the offsets' 32 ulps)
+//! and each ray's parallel-ray threshold ([`crate::accel::par_eps`]).
+//!
 //! What stays `f64` and scalar, per lane, after that pass: the light's
 //! choice from the power CDF (a gather), Russian roulette
 //! ([`Tracer::roulette`], with its planted faults), the throughput β and
-//! the contribution ρ·Le·g (per-pixel sums stay f64 power sums), the
-//! shadow rays' and scattered rays' offset origins
-//! ([`crate::accel::offset_point`] / [`crate::accel::between_ray`] from the
-//! vertex's f64 position; the light point is widened from f32, an error
-//! of an f32 ulp of the scene's extent, below the offsets' 32 ulps), and
+//! the contribution ρ·Le·g (per-pixel sums stay f64 power sums), and
 //! the emission an arriving ray finds with its MIS weight (scalar
 //! `path_arrive`). The f32 rounding changes each sample's value by a
 //! relative 1e-6 or so, not its expectation beyond that: the equivalence
@@ -38,7 +42,7 @@
 
 use super::wavefront::{Extensions, Lane, Shadows};
 use super::{DirectStrategy, PathRay, PathStats, Tracer};
-use crate::accel::{offset_point, offset_point_unit, segment_ray, unit_normal, LANES};
+use crate::accel::{offset_point_parts, unit_normal, LANES};
 use crate::radiance::Rgb;
 use crate::sampling::{hemisphere_dir_f32, RandomStream};
 use crate::scene::Shape;
@@ -135,9 +139,6 @@ type L = [f32; LANES];
 /// inner loop vectorises as the ray queries' do.
 #[derive(Clone, Copy)]
 struct PacketIn {
-    /// The vertex: position and unit normal.
-    p: [L; 3],
-    n: [L; 3],
     /// The chosen light: origin, edges, unit normal.
     lo: [L; 3],
     le1: [L; 3],
@@ -151,6 +152,11 @@ struct PacketIn {
     /// The light point's and the direction's uniform numbers.
     ul: [L; 2],
     ud: [L; 2],
+    /// The vertex (position, unit normal; the f32 kernel rounds them) and
+    /// the light's offset normal, in `f64` for the rays' offset origins.
+    pd: [[f64; LANES]; 3],
+    nd: [[f64; LANES]; 3],
+    lno: [[f64; LANES]; 3],
     /// The light whose geometry (lo, le1, le2, ln, tri, pdf_a) the lane
     /// holds (`u32::MAX`: none yet): rewritten only when the light
     /// changes, as the packets are reused pass after pass.
@@ -159,8 +165,6 @@ struct PacketIn {
 
 /// A fresh input packet: its padding lanes sample nothing (`same` = 1).
 const EMPTY_IN: PacketIn = PacketIn {
-    p: [[0.0; LANES]; 3],
-    n: [[0.0; LANES]; 3],
     lo: [[0.0; LANES]; 3],
     le1: [[0.0; LANES]; 3],
     le2: [[0.0; LANES]; 3],
@@ -170,26 +174,39 @@ const EMPTY_IN: PacketIn = PacketIn {
     pdf_a: [0.0; LANES],
     ul: [[0.0; LANES]; 2],
     ud: [[0.0; LANES]; 2],
+    pd: [[0.0; LANES]; 3],
+    nd: [[0.0; LANES]; 3],
+    lno: [[0.0; LANES]; 3],
     light: [u32::MAX; LANES],
 };
 
 /// The kernel's outputs for one packet.
 #[derive(Clone, Copy)]
 struct PacketOut {
-    /// The light point.
-    y: [L; 3],
+    /// The vertex's front offset point, both rays' origin.
+    o: [L; 3],
     /// The next-event factor g (0 where the sample cannot count).
     g: L,
-    /// The scattered direction and its cosine.
+    /// The shadow ray: unit direction, length (the segment is empty where
+    /// it is not > 0 and finite) and the plane test's threshold.
+    sd: [L; 3],
+    slen: L,
+    seps: L,
+    /// The scattered direction, its cosine and its threshold.
     dir: [L; 3],
     cos: L,
+    deps: L,
 }
 
 const EMPTY_OUT: PacketOut = PacketOut {
-    y: [[0.0; LANES]; 3],
+    o: [[0.0; LANES]; 3],
     g: [0.0; LANES],
+    sd: [[0.0; LANES]; 3],
+    slen: [0.0; LANES],
+    seps: [0.0; LANES],
     dir: [[0.0; LANES]; 3],
     cos: [0.0; LANES],
+    deps: [0.0; LANES],
 };
 
 /// The packets of one pass, reused between bounces: lane i is lane
@@ -231,8 +248,8 @@ impl DiffuseLanes {
         let pk = &mut self.inputs[q];
         let v = &lane.st.v;
         for c in 0..3 {
-            pk.p[c][k] = v.p[c] as f32;
-            pk.n[c][k] = v.n[c] as f32;
+            pk.pd[c][k] = v.p[c];
+            pk.nd[c][k] = v.n[c];
         }
         let rng = &mut lane.rng;
         let mut li = 0;
@@ -246,6 +263,7 @@ impl DiffuseLanes {
                     pk.le1[c][k] = l.e1[c];
                     pk.le2[c][k] = l.e2[c];
                     pk.ln[c][k] = l.n[c] as f32;
+                    pk.lno[c][k] = l.n_offset[c];
                 }
                 pk.tri[k] = if l.triangle { 1.0 } else { 0.0 };
                 pk.pdf_a[k] = l.pdf_area;
@@ -285,19 +303,19 @@ impl DiffuseLanes {
         for (i, &(j, rho, li)) in self.items.iter().enumerate() {
             let (out, k) = (&self.outputs[i / LANES], i % LANES);
             let lane = &mut lanes[j];
-            let v = lane.st.v;
-            let o = offset_point(v.p, v.n, v.n);
+            let surface = lane.st.v.surface.0;
+            let o = out.o.map(|a| a[k]);
             if ll.sample_lights {
                 let g = out.g[k];
                 if g > 0.0 {
                     stats.rays += 1;
                     let light = &ll.lights[li];
-                    let [yx, yy, yz] = out.y.map(|a| a[k] as f64);
-                    let y = DVec3::new(yx, yy, yz);
-                    // between_ray(v.p, v.n, y, n_y) with its first end reused.
-                    let ray = segment_ray(o, offset_point_unit(y, light.n_offset, v.p - y))
-                        .map(|(o, d, len)| (o, d, len, v.surface.0, light.surface));
-                    shadows.push(ray, rho * light.le * g as f64);
+                    let len = out.slen[k];
+                    let ray = (len > 0.0 && len.is_finite()).then(|| {
+                        let d = out.sd.map(|a| a[k]);
+                        (o, d, len, out.seps[k], surface, light.surface)
+                    });
+                    shadows.push_prepared(ray, rho * light.le * g as f64);
                 }
                 shadows.end_estimate(j, lane.st.beta, lane.st.bin);
             }
@@ -317,14 +335,14 @@ impl DiffuseLanes {
             };
             lane.st.beta *= rho * weight;
             let ray = PathRay {
-                o,
+                o: glam::Vec3A::from_array(o),
                 d: glam::Vec3A::new(dx, dy, dz),
                 dir,
-                exclude: v.surface.0,
+                exclude: surface,
                 pdf,
                 delta: false,
             };
-            ext.push(j, ray, stats);
+            ext.push_prepared(j, ray, out.deps[k], stats);
         }
     }
 
@@ -334,8 +352,8 @@ impl DiffuseLanes {
         let (mis, uniform) = (ll.mis, ll.uniform);
         let m = self.items.len().div_ceil(LANES);
         for (pk, out) in self.inputs[..m].iter().zip(&mut self.outputs[..m]) {
-            let [px, py, pz] = &pk.p;
-            let [nx, ny, nz] = &pk.n;
+            let f32s = |a: &[[f64; LANES]; 3]| a.map(|c| c.map(|x| x as f32));
+            let ([px, py, pz], [nx, ny, nz]) = (&f32s(&pk.pd), &f32s(&pk.nd));
             let [ox, oy, oz] = &pk.lo;
             let [ax, ay, az] = &pk.le1;
             let [bx, by, bz] = &pk.le2;
@@ -391,8 +409,40 @@ impl DiffuseLanes {
                 (dir[0][i], dir[1][i], dir[2][i]) = (o[0] * inv, o[1] * inv, o[2] * inv);
                 cos[i] = z;
             }
-            *out = PacketOut { y, g, dir, cos };
+            (out.g, out.dir, out.cos) = (g, dir, cos);
+            offsets(pk, &y, out);
         }
+    }
+}
+
+/// The f64 part of the kernel, per lane as the scalar tracer computes it
+/// (bit for bit): the vertex's front offset point o = offset_point(p, n, n)
+/// (the light and the direction lie on its front side); the shadow ray
+/// from o to the light point y offset towards the vertex, as
+/// [`crate::accel::between_ray`] builds it; both rays' plane-test
+/// thresholds ([`crate::accel::par_eps`]).
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // i is the lane of every array
+fn offsets(pk: &PacketIn, y: &[L; 3], out: &mut PacketOut) {
+    let len3 = |a: f32, b: f32, c: f32| (a * a + b * b + c * c).sqrt();
+    for i in 0..LANES {
+        let p = DVec3::new(pk.pd[0][i], pk.pd[1][i], pk.pd[2][i]);
+        let n = DVec3::new(pk.nd[0][i], pk.nd[1][i], pk.nd[2][i]);
+        let o = offset_point_parts(p, unit_normal(n), n);
+        let yd = DVec3::new(y[0][i] as f64, y[1][i] as f64, y[2][i] as f64);
+        let ln = DVec3::new(pk.lno[0][i], pk.lno[1][i], pk.lno[2][i]);
+        let q = offset_point_parts(yd, ln, p - yd);
+        // segment_ray(o, q): the unit direction and the length.
+        let d = [q[0] - o[0], q[1] - o[1], q[2] - o[2]];
+        let len = len3(d[0], d[1], d[2]);
+        let sd = [d[0] / len, d[1] / len, d[2] / len];
+        for c in 0..3 {
+            out.o[c][i] = o[c];
+            out.sd[c][i] = sd[c];
+        }
+        out.slen[i] = len;
+        out.seps[i] = 1e-9 * len3(sd[0], sd[1], sd[2]);
+        out.deps[i] = 1e-9 * len3(out.dir[0][i], out.dir[1][i], out.dir[2][i]);
     }
 }
 
@@ -407,4 +457,67 @@ fn cosine_weight(tracer: &Tracer, cos: f64) -> f64 {
     }
     let _ = (tracer, cos);
     1.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::{between_ray, offset_point, par_eps};
+    use crate::sampling::Pcg32;
+
+    /// The rays the lanes build equal the scalar tracer's bit for bit: the
+    /// origin is `offset_point(p, n, n)`, the shadow ray is
+    /// `between_ray(p, n, y, n_y)` and the thresholds are `par_eps` — on
+    /// vertices from 10⁻³ to 10³ in size (the offset's ulp changes with
+    /// the magnitude), normals that are not unit (the normalising branch),
+    /// axis-aligned unit normals (the skipped one) and light points that
+    /// are f32 (as the kernel's are), on the vertex's front side.
+    #[test]
+    #[allow(clippy::needless_range_loop)] // k is the lane of every array
+    fn lane_rays_are_the_scalar_rays_bit_for_bit() {
+        let mut rng = Pcg32::for_item(11, 2, 3);
+        let mut u = || rng.next_f64() - 0.5;
+        let mut checked = 0;
+        for trial in 0..200 {
+            let scale = 10f64.powi(trial % 7 - 3);
+            let (mut pk, mut y, mut out) = (EMPTY_IN, [[0.0f32; LANES]; 3], EMPTY_OUT);
+            let mut cases = Vec::new();
+            for k in 0..LANES {
+                let p = DVec3::new(u(), u(), u()) * 4.0 * scale;
+                let n = if k % 3 == 0 {
+                    DVec3::Y
+                } else {
+                    DVec3::new(u(), u(), u()) * 3.0
+                };
+                let n_y = DVec3::new(u(), u(), u()) * 2.0;
+                // A light point on n's side, rounded to f32.
+                let side = DVec3::new(u(), u(), u()) + unit_normal(n);
+                let yv = (p + side * scale).as_vec3a();
+                let dir = DVec3::new(u(), u(), u()).normalize_or_zero().as_vec3a();
+                for c in 0..3 {
+                    (pk.pd[c][k], pk.nd[c][k], pk.lno[c][k]) = (p[c], n[c], unit_normal(n_y)[c]);
+                    y[c][k] = yv[c];
+                    out.dir[c][k] = dir[c];
+                }
+                cases.push((p, n, yv.as_dvec3(), n_y, dir));
+            }
+            offsets(&pk, &y, &mut out);
+            for (k, &(p, n, yv, n_y, dir)) in cases.iter().enumerate() {
+                let o = out.o.map(|a| a[k]);
+                assert_eq!(o, offset_point(p, n, n).to_array(), "origin, lane {k}");
+                let sd = out.sd.map(|a| a[k]);
+                if (yv - p).dot(n) <= 0.0 {
+                    continue; // not on the front side after rounding: never a lane's sample
+                }
+                let (o2, d2, len2) = between_ray(p, n, yv, n_y).expect("a non-empty segment");
+                assert_eq!(o, o2.to_array(), "shadow origin, lane {k}");
+                assert_eq!(sd, d2.to_array(), "shadow direction, lane {k}");
+                assert_eq!(out.slen[k].to_bits(), len2.to_bits(), "length, lane {k}");
+                assert_eq!(out.seps[k].to_bits(), par_eps(d2).to_bits(), "lane {k}");
+                assert_eq!(out.deps[k].to_bits(), par_eps(dir).to_bits(), "lane {k}");
+                checked += 1;
+            }
+        }
+        assert!(checked > 1000, "only {checked} lanes checked");
+    }
 }

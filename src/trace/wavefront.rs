@@ -42,7 +42,7 @@
 use super::lanes::{DiffuseLanes, LaneLights};
 use super::render::{Pixel, PixelRenderer, PixelSums};
 use super::{add, PathRay, PathState, PathStats, Scatter, Shadow};
-use crate::accel::{between_ray, Hit, RayBatch};
+use crate::accel::{between_ray, par_eps, Hit, RayBatch};
 use crate::radiance::Rgb;
 use crate::sampling::Pcg32;
 use glam::Vec3A;
@@ -85,8 +85,20 @@ impl Shadows {
     /// when its shadow ray (origin, unit direction, length, the two
     /// surfaces it skips) is unblocked; `None`: nothing can block it.
     pub(super) fn push(&mut self, ray: Option<(Vec3A, Vec3A, f32, u32, u32)>, c: Rgb) {
-        let q = ray.map(|(o, d, len, a, b)| {
-            self.rays.push(o, d, len, a, b);
+        let ray = ray.map(|(o, d, len, a, b)| (o.to_array(), d.to_array(), len, par_eps(d), a, b));
+        self.push_prepared(ray, c);
+    }
+
+    /// [`Shadows::push`] with the ray's origin, direction, length,
+    /// threshold ([`par_eps`]) and skipped surfaces computed by the caller.
+    #[allow(clippy::type_complexity)]
+    pub(super) fn push_prepared(
+        &mut self,
+        ray: Option<([f32; 3], [f32; 3], f32, f32, u32, u32)>,
+        c: Rgb,
+    ) {
+        let q = ray.map(|(o, d, len, eps, a, b)| {
+            self.rays.push_prepared(o, d, len, eps, a, b);
             (self.rays.len() - 1) as u32
         });
         self.samples.push((q, c));
@@ -115,8 +127,16 @@ impl Extensions {
 
     /// Queues path `j`'s scattered ray.
     pub(super) fn push(&mut self, j: usize, r: PathRay, stats: &mut PathStats) {
+        self.push_prepared(j, r, par_eps(r.d), stats);
+    }
+
+    /// [`Extensions::push`] with the direction's threshold ([`par_eps`])
+    /// computed by the caller.
+    pub(super) fn push_prepared(&mut self, j: usize, r: PathRay, eps: f32, stats: &mut PathStats) {
         stats.rays += 1;
-        self.rays.push(r.o, r.d, f32::INFINITY, r.exclude, u32::MAX);
+        let (o, d) = (r.o.to_array(), r.d.to_array());
+        self.rays
+            .push_prepared(o, d, f32::INFINITY, eps, r.exclude, u32::MAX);
         self.paths.push((j, r));
     }
 }
