@@ -16,7 +16,7 @@ fn e04_stability_quick_measures_the_failures_and_writes_its_folder() {
 
     // (c) The robust offset (32 f32 ulps of the coordinates' magnitude)
     // bounds the rounding of the origin and of the plane test by
-    // construction (accel.rs module docs), so not one ray may be wrongly
+    // construction (src/accel/offset.rs module docs), so not one ray may be wrongly
     // occluded, at any scale: exactly 0.
     for &(scale, f) in &s.robust_acne_by_scale {
         assert_eq!(f, 0.0, "robust offset shows acne at scale {scale}");
