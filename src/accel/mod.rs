@@ -194,11 +194,24 @@ impl RayF {
     }
 }
 
-/// The plane test's parallel-ray threshold for direction `dir`: `1e-9·|dir|`
-/// (the lanes of [`crate::trace`] compute the same, `(x² + y²) + z²` in that order).
+/// The plane test's parallel-ray threshold for direction `dir`: `1e-9·|dir|`.
 #[inline]
 pub fn par_eps(dir: Vec3A) -> f32 {
-    1e-9 * dir.length()
+    par_eps_parts(dir.to_array())
+}
+
+/// [`par_eps`] of three `f32` (no SIMD type, so that a loop over lanes that calls it
+/// vectorises): the same threshold, bit for bit.
+#[inline(always)]
+pub fn par_eps_parts(d: [f32; 3]) -> f32 {
+    1e-9 * length_parts(d)
+}
+
+/// `|d|` with [`Vec3A::length`]'s operations in its order, `√((x² + y²) + z²)`: the
+/// same bits, from three `f32` (the lanes' form).
+#[inline(always)]
+pub fn length_parts(d: [f32; 3]) -> f32 {
+    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
 }
 
 /// The plane test shared by both backends (identical arithmetic, hence identical results).

@@ -42,7 +42,7 @@
 
 use super::wavefront::{Extensions, Lane, Shadows};
 use super::{DirectStrategy, PathRay, PathStats, Tracer};
-use crate::accel::{offset_point_parts, unit_normal, LANES};
+use crate::accel::{length_parts, offset_point_parts, par_eps_parts, unit_normal, LANES};
 use crate::radiance::Rgb;
 use crate::sampling::{hemisphere_dir_f32, RandomStream};
 use crate::scene::Shape;
@@ -420,11 +420,10 @@ impl DiffuseLanes {
 /// (the light and the direction lie on its front side); the shadow ray
 /// from o to the light point y offset towards the vertex, as
 /// [`crate::accel::between_ray`] builds it; both rays' plane-test
-/// thresholds ([`crate::accel::par_eps`]).
+/// thresholds ([`crate::accel::par_eps_parts`]).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // i is the lane of every array
 fn offsets(pk: &PacketIn, y: &[L; 3], out: &mut PacketOut) {
-    let len3 = |a: f32, b: f32, c: f32| (a * a + b * b + c * c).sqrt();
     for i in 0..LANES {
         let p = DVec3::new(pk.pd[0][i], pk.pd[1][i], pk.pd[2][i]);
         let n = DVec3::new(pk.nd[0][i], pk.nd[1][i], pk.nd[2][i]);
@@ -434,15 +433,15 @@ fn offsets(pk: &PacketIn, y: &[L; 3], out: &mut PacketOut) {
         let q = offset_point_parts(yd, ln, p - yd);
         // segment_ray(o, q): the unit direction and the length.
         let d = [q[0] - o[0], q[1] - o[1], q[2] - o[2]];
-        let len = len3(d[0], d[1], d[2]);
+        let len = length_parts(d);
         let sd = [d[0] / len, d[1] / len, d[2] / len];
         for c in 0..3 {
             out.o[c][i] = o[c];
             out.sd[c][i] = sd[c];
         }
         out.slen[i] = len;
-        out.seps[i] = 1e-9 * len3(sd[0], sd[1], sd[2]);
-        out.deps[i] = 1e-9 * len3(out.dir[0][i], out.dir[1][i], out.dir[2][i]);
+        out.seps[i] = par_eps_parts(sd);
+        out.deps[i] = par_eps_parts([out.dir[0][i], out.dir[1][i], out.dir[2][i]]);
     }
 }
 
