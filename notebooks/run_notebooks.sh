@@ -3,7 +3,7 @@
 # notebook top to bottom (nbclient, kernel python3, 300 s per cell).
 # Fails (non-zero exit) when an experiment or a notebook fails.
 #
-#   notebooks/run_notebooks.sh                 # install, run e01..e10 and e12 --quick, execute
+#   notebooks/run_notebooks.sh                 # install, build, run e01..e11 and e12 --quick, execute
 #   SKIP_EXPERIMENTS=1 notebooks/run_notebooks.sh   # only execute, on the results there are
 #   SKIP_INSTALL=1 ...                              # do not pip install
 #
@@ -26,14 +26,20 @@ if [[ -z "${SKIP_INSTALL:-}" ]]; then
 fi
 
 if [[ -z "${SKIP_EXPERIMENTS:-}" ]]; then
+    # One build for every experiment and script below, with the test
+    # command's features and targets (the binary and the examples, dev-
+    # dependencies included), so that after `cargo test --release --features
+    # faults` (.ci/run) it compiles nothing. The `faults` feature only adds
+    # the planted tracer faults, which e08 asks for; no other experiment
+    # plants one, and without one the tracer is the default build's.
+    echo "== cargo build --release --features faults --bins --examples"
+    cargo build --release --quiet --features faults --bins --examples
     for name in e01_bounce_decomposition e02_neumann_convergence e03_speed_vs_accuracy \
-        e04_stability e05_mesh_refinement e06_direct_lighting_strategies e07_spp_convergence e09_materials e10_directional e11_scaling; do
-        echo "== cargo run --release --example $name -- --quick"
-        cargo run --release --quiet --example "$name" -- --quick
+        e04_stability e05_mesh_refinement e06_direct_lighting_strategies e07_spp_convergence \
+        e08_verdict_power e09_materials e10_directional e11_scaling; do
+        echo "== target/release/examples/$name --quick"
+        "$root/target/release/examples/$name" --quick
     done
-    # e08 plants faults: it needs the `faults` feature (never in a default build).
-    echo "== cargo run --release --features faults --example e08_verdict_power -- --quick"
-    cargo run --release --quiet --features faults --example e08_verdict_power -- --quick
     # e12 checks Mitsuba 3 against the operator's per-pixel reference; it
     # skips the Mitsuba part with a message when the package is missing.
     if [[ -z "${SKIP_INSTALL:-}" ]]; then
@@ -42,8 +48,8 @@ if [[ -z "${SKIP_EXPERIMENTS:-}" ]]; then
     fi
     echo "== $python -m unittest scripts/test_export_mitsuba.py scripts/test_mitsuba_scene.py"
     "$python" -m unittest scripts/test_export_mitsuba.py scripts/test_mitsuba_scene.py
-    echo "== $python scripts/e12_verify_mitsuba.py --quick"
-    "$python" scripts/e12_verify_mitsuba.py --quick
+    echo "== $python scripts/e12_verify_mitsuba.py --quick --no-build"
+    "$python" scripts/e12_verify_mitsuba.py --quick --no-build
 fi
 
 echo "== executing notebooks"

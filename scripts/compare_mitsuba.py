@@ -82,9 +82,13 @@ AGREE_SPP = 4 if QUICK else 16
 def neumann_bin():
     if "--no-build" in sys.argv:
         return os.path.join(ROOT, "target", "release", "neumann")
-    # The faults build is the tests' binary (tests/hostile.rs needs it); a
-    # plain build would replace it. Without --fault it renders identically.
-    subprocess.run(["cargo", "build", "--release", "--quiet", "--features", "faults"], cwd=ROOT, check=True)
+    # The test command's build (`cargo test --release --features faults`
+    # builds the binary and the examples with these features, dev-
+    # dependencies included): after the tests it compiles nothing, and the
+    # tests' binary (tests/hostile.rs needs its faults) is not replaced by a
+    # plain one. Without --fault it renders identically.
+    subprocess.run(["cargo", "build", "--release", "--quiet", "--features", "faults", "--bins", "--examples"],
+                   cwd=ROOT, check=True)
     return os.path.join(ROOT, "target", "release", "neumann")
 
 

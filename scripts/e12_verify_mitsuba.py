@@ -18,7 +18,7 @@ Steps (every number lands in OUT/e12.json and the table printed at the end):
     α = 0.01; the count of failures is the measured false-alarm rate.
 
 Usage:
-  python3 scripts/e12_verify_mitsuba.py [--quick] [--out DIR] [--fa-sets N] [--mi-fa-sets N] [--power-sets N]
+  python3 scripts/e12_verify_mitsuba.py [--quick] [--out DIR] [--fa-sets N] [--mi-fa-sets N] [--power-sets N] [--no-build]
 --quick (CI): 64 x 64 pixels, 16 spp, 8 seeds, K = 0..3, 2 false-alarm sets,
 the small box's albedo 10% off (3% is below what 64 x 64 x 16 spp can see);
 full: 256 x 256 (the scene's), 64 spp, 8 seeds, K = 0..5, 4 + 1 sets.
@@ -38,11 +38,6 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, HERE)
-
-
-def neumann_bin():
-    subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
-    return os.path.join(ROOT, "target", "release", "neumann")
 
 
 def have_mitsuba():
@@ -120,6 +115,7 @@ def summary(j):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--no-build", action="store_true", help="use target/release/neumann as it is (no cargo build)")
     ap.add_argument("--out", default=os.path.join(ROOT, "results", "e12_verify_mitsuba"))
     ap.add_argument("--fa-sets", type=int, default=None)
     ap.add_argument("--mi-fa-sets", type=int, default=None)
@@ -131,6 +127,7 @@ def main():
     mi_fa_sets = a.mi_fa_sets if a.mi_fa_sets is not None else (0 if a.quick else 1)
     out = os.path.abspath(a.out)
     os.makedirs(out, exist_ok=True)
+    from compare_mitsuba import neumann_bin
     binary = neumann_bin()
     t_start = time.time()
     scenes = write_variants(out, res, 10 if a.quick else 3)
