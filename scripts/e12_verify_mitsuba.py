@@ -128,7 +128,7 @@ def main():
     out = os.path.abspath(a.out)
     os.makedirs(out, exist_ok=True)
     from compare_mitsuba import neumann_bin
-    binary = neumann_bin()
+    binary = neumann_bin()  # reads --no-build from the command line
     t_start = time.time()
     scenes = write_variants(out, res, 10 if a.quick else 3)
     mitsuba = have_mitsuba()

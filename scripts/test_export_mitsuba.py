@@ -4,7 +4,7 @@
   .venv-mitsuba/bin/python -m unittest scripts/test_export_mitsuba.py   (or run the file)
 
 Skipped, with a message, when `import mitsuba` fails. They need the neumann
-binary (built with `cargo build --release` when missing).
+binary (built as compare_mitsuba.neumann_bin builds it, when missing).
 
 - The export loads with `mitsuba.load_file` and is the same scene as
   scripts/mitsuba_scene.py's dictionary (the Python converter the
@@ -42,7 +42,8 @@ NEUMANN = os.path.join(ROOT, "target", "release", "neumann")
 
 def neumann(*args):
     if not os.path.exists(NEUMANN):
-        subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+        from compare_mitsuba import neumann_bin
+        neumann_bin()  # the test command's build
     return subprocess.run([NEUMANN, *args], check=True, capture_output=True, text=True)
 
 
