@@ -591,24 +591,41 @@ fn wavefront_render_equals_the_scalar_render_bit_for_bit_outside_the_lanes() {
 /// has its own stream), z = (lanes − scalar)/sqrt(se_l² + se_s²), the two
 /// renders from different seeds so that they are independent. Every
 /// strategy in continuous mode, the discrete chain, the glossy box (its
-/// diffuse walls in lanes, its glossy and glass vertices scalar) and a
-/// planted fault (the lanes must carry it: WrongPdf's bias is the same on
-/// both sides). Per case 6 bounces × 4 quadrants × 3 channels = 72 z's,
-/// 7 cases: |z| ≤ 4.5 (two-sided p 6.8e-6 each, a family-wise false
-/// alarm below 0.35% for 504 z's by Bonferroni) and the mean z² per case
+/// diffuse walls and plastic floor in lanes, its conductor and glass
+/// vertices scalar), the glossy box with every diffuse wall made plastic
+/// (the lanes' coating: Fresnel factors, lobe choice, the specular lobe's
+/// mirror ray; a uniform-hemisphere case keeps plastic scalar beside the
+/// lanes' uniform walls) and a planted fault (the lanes must carry it:
+/// WrongPdf's bias is the same on both sides). Per case 6 bounces × 4
+/// quadrants × 3 channels = 72 z's, 9 cases: |z| ≤ 4.5 (two-sided p
+/// 6.8e-6 each, a family-wise false alarm below 0.5% for 648 z's by
+/// Bonferroni) and the mean z² per case
 /// within 1 ± 0.6 (72 correlated χ²₁'s: the three channels share their
 /// paths, so about 24 independent, sd √(2/24) = 0.29; ±0.6 is 2 sd).
 /// The f32 rounding moves each sample by about 1e-6 relative, far below
-/// one standard error here (about 1% of a quadrant's bounce-k mean), so
-/// a lane bug of a few percent (a pdf, a MIS weight, a cosine) fails it.
+/// one standard error here (256 spp: about 0.5% of a quadrant's bounce-k
+/// mean), so a lane bug of a few percent (a pdf, a MIS weight, a cosine)
+/// fails it. Measured power: the plastic lanes without the coating's
+/// transmission 1 − F(θo) on their sampled direction (a 4–10% bias from
+/// bounce 2 on) fail it (plastic walls: mean z² 2.17, 1.78 at 64 spp);
+/// a MIS weight that forgets the lobe probability 1 − P_spec (a bias
+/// below 1%, in the direct light only) passes unseen. The glossy cases'
+/// mean z² runs higher than the diffuse ones' (1.28–1.45 here, the same
+/// with plastic kept scalar under the uniform strategy): the glass and
+/// mirror paths are heavy-tailed and their standard errors noisy. Over
+/// the whole 64×64 image at 512 spp × 3 seeds the plastic-walls case
+/// gives mean z 0.14, mean z² 0.52 over 54 bounce-channel means.
 #[test]
 fn lane_shading_agrees_with_the_scalar_steps_in_distribution() {
+    use neumann::bsdf::{Bsdf, Plastic};
     use neumann::trace::render::{render_with, Integrator, RenderResult};
     use neumann::trace::DirectStrategy;
-    let mut cases: Vec<(&str, TraceConfig)> = Vec::new();
+    // (scene, every diffuse wall made plastic, the tracer's settings)
+    let mut cases: Vec<(&str, bool, TraceConfig)> = Vec::new();
     for (strategy, _) in DirectStrategy::ALL {
         cases.push((
             "cornell",
+            false,
             TraceConfig {
                 strategy,
                 ..Default::default()
@@ -617,15 +634,26 @@ fn lane_shading_agrees_with_the_scalar_steps_in_distribution() {
     }
     cases.push((
         "cornell",
+        false,
         TraceConfig {
             mode: Mode::Discrete,
             ..Default::default()
         },
     ));
-    cases.push(("cornell-glossy", TraceConfig::default()));
+    cases.push(("cornell-glossy", false, TraceConfig::default()));
+    cases.push(("cornell-glossy", true, TraceConfig::default()));
+    cases.push((
+        "cornell-glossy",
+        true,
+        TraceConfig {
+            strategy: DirectStrategy::UniformHemisphere,
+            ..Default::default()
+        },
+    ));
     #[cfg(feature = "faults")]
     cases.push((
         "cornell",
+        false,
         TraceConfig {
             fault: Some(neumann::trace::Fault::WrongPdf),
             ..Default::default()
@@ -650,16 +678,31 @@ fn lane_shading_agrees_with_the_scalar_steps_in_distribution() {
             .collect::<Vec<_>>()
     };
     let mut worst = 0.0f64;
-    for (name, cfg) in cases {
-        let s = load_scene(name, &[], false).expect("scene");
+    for (name, coated, cfg) in cases {
+        let mut s = load_scene(name, &[], false).expect("scene");
+        if coated {
+            for m in s.materials.iter_mut() {
+                if m.bsdf.is_none() && m.emission.is_black() {
+                    m.bsdf = Some(Bsdf::Plastic(Plastic {
+                        diffuse_reflectance: m.albedo,
+                        ..Plastic::default()
+                    }));
+                }
+            }
+        }
         let p = discretise(&s, Discretisation::Count(200)).expect("patches");
         let mut cam = s.camera.clone().expect("camera");
         cam.resolution = [32, 24];
         let scalar = Tracer::new(&s, &p, TraceConfig { seed: 21, ..cfg });
         let lanes = Tracer::new(&s, &p, TraceConfig { seed: 22, ..cfg });
-        let a = render_with(&scalar, &cam, 64, Integrator::Scalar, false);
-        let b = render_with(&lanes, &cam, 64, Integrator::Wavefront, false);
-        let what = format!("{name} {} {}", cfg.strategy, cfg.mode);
+        let a = render_with(&scalar, &cam, 256, Integrator::Scalar, false);
+        let b = render_with(&lanes, &cam, 256, Integrator::Wavefront, false);
+        let what = format!(
+            "{name}{} {} {}",
+            if coated { " (plastic walls)" } else { "" },
+            cfg.strategy,
+            cfg.mode
+        );
         let (mut sum_z2, mut count) = (0.0, 0);
         for k in 0..=5 {
             for (qa, qb) in quadrant_means(&a, k).iter().zip(quadrant_means(&b, k)) {

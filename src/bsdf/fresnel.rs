@@ -55,6 +55,29 @@ pub fn fresnel_dielectric(cos_i: f64, eta: f64) -> FresnelDielectric {
     }
 }
 
+/// [`fresnel_dielectric`]'s R for light from outside (cos θi ≥ 0) in
+/// `f32` and without branches (selects), for the tracer's lanes
+/// (`trace::lanes`): (B3) with η_it = η, R = 1 at grazing incidence or
+/// beyond the critical angle (η < 1), R = 0 exactly where η = 1 (so a
+/// lane's factor 1 − R is exactly 1 for an index-matched or diffuse
+/// vertex). A negative cosine is taken as grazing (R = 1).
+#[inline(always)]
+pub fn fresnel_dielectric_f32(cos_i: f32, eta: f32) -> f32 {
+    let ci = cos_i.max(0.0);
+    let eta_ti = 1.0 / eta;
+    let cos_t2 = 1.0 - (1.0 - ci * ci) * (eta_ti * eta_ti);
+    let ct = cos_t2.max(0.0).sqrt();
+    let rs = (ci - eta * ct) / (ci + eta * ct);
+    let rp = (ct - eta * ci) / (ct + eta * ci);
+    let r = 0.5 * (rs * rs + rp * rp);
+    let r = if ci == 0.0 || cos_t2 <= 0.0 { 1.0 } else { r };
+    if eta == 1.0 {
+        0.0
+    } else {
+        r
+    }
+}
+
 /// Unpolarised Fresnel reflectance of a conductor with complex relative
 /// index η + ik, light arriving from outside at cosine `cos_i` ≥ 0
 /// (docs/bsdf.md (B4)); the closed form in real arithmetic.
@@ -217,6 +240,35 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn fresnel_dielectric_f32_is_the_f64_reflectance_to_f32_rounding() {
+        // From outside, every angle, indices above and below 1 (the critical
+        // angle), index-matched (exactly 0) and grazing (exactly 1). f32
+        // evaluates (B3) with about 10 roundings of 6e-8 each, amplified
+        // near the critical angle by the √ of cos²θt; 2e-5 absolute holds
+        // away from it (|cos θt|² > 1e-3), the comparison there is R = 1.
+        for &eta in &[1.000277, 1.33, 1.49 / 1.000277, 1.5, 2.4, 1.0 / 1.5, 1.0] {
+            for i in 0..=2000 {
+                let c = i as f64 / 2000.0;
+                let c32 = c as f32;
+                let want = fresnel_dielectric(c32 as f64, eta);
+                let got = fresnel_dielectric_f32(c32, eta as f32);
+                if eta as f32 == 1.0 {
+                    assert_eq!(got, 0.0, "eta 1, cos {c}");
+                } else if c32 == 0.0 || want.cos_t.abs() == 0.0 {
+                    assert_eq!(got, 1.0, "eta {eta}, cos {c}");
+                } else if want.cos_t * want.cos_t > 1e-3 {
+                    assert!(
+                        (got as f64 - want.r).abs() < 2e-5,
+                        "eta {eta}, cos {c}: {got} vs {}",
+                        want.r
+                    );
+                }
+            }
+        }
+        assert_eq!(fresnel_dielectric_f32(-0.3, 1.5), 1.0);
     }
 
     #[test]

@@ -1,12 +1,12 @@
-//! Shading over lanes: the diffuse vertices of a wavefront batch
-//! ([`super::wavefront`]) scatter in structure-of-arrays `f32` loops that
-//! the compiler vectorises 8 lanes wide (AVX2), the rest of the batch
-//! through the scalar `f64` steps of [`Tracer::trace_path`].
+//! Shading over lanes: the diffuse and smooth-plastic vertices of a
+//! wavefront batch ([`super::wavefront`]) scatter in structure-of-arrays
+//! `f32` loops that the compiler vectorises 8 lanes wide (AVX2), the rest
+//! of the batch through the scalar `f64` steps of [`Tracer::trace_path`].
 //!
-//! At a diffuse vertex (ρ/π, no BSDF) with area lights only, one light
-//! sample per vertex chosen ∝ power, and no environment
-//! ([`LaneLights::new`] says when), one pass over the lanes computes, for
-//! every lane at once:
+//! At a diffuse vertex (ρ/π, no BSDF) or a plastic one seen from its front
+//! ([`LaneBsdf::of`]), with area lights only, one light sample per vertex
+//! chosen ∝ power, and no environment ([`LaneLights::new`] says when), one
+//! pass over the lanes computes, for every lane at once:
 //! - the next-event sample: the point y = o + s·e₁ + t·e₂ on the chosen
 //!   light, uniform by area (the triangle's √u fold), the cosines cos θₓ,
 //!   cos θ_y, the solid-angle pdf p_L = pdf_A·r²/cos θ_y and the power
@@ -14,8 +14,19 @@
 //!   p_B = cos θₓ/π, so that the contribution is ρ·Le·g with
 //!   g = (cos θₓ/π)·w/p_L (0 where the sample cannot count);
 //! - the scattered direction: Malley's cosine warp (or the uniform
-//!   hemisphere) with [`sincos_2pi_f32`] and the Duff et al. basis, its
-//!   cosine (the pdf cos θ/π).
+//!   hemisphere) with [`crate::sampling::sincos_2pi_f32`] and the Duff et
+//!   al. basis, its cosine (the pdf cos θ/π);
+//! - for plastic (docs/bsdf.md (B18)–(B20)), whose diffuse lobe is
+//!   f·cos = ρ'(1 − Fi)(1 − Fo)/η² · cos θo/π, sampled with probability
+//!   1 − P_spec: the BSDF pdf in the MIS weight is (1 − P_spec) cos θₓ/π
+//!   and the coating's transmissions 1 − F(cos θₓ) toward the light and
+//!   1 − F(cos θo) along the direction ([`fresnel_dielectric_f32`]); the
+//!   factor ρ'(1 − Fi)/η², P_spec and the lobe's choice are f64 and
+//!   scalar, at [`LaneShading::push`], and a lane that chose the specular
+//!   lobe takes the mirror ray (weight s·Fi/P_spec) instead of the
+//!   kernel's direction. At a diffuse vertex η = 1 and P_spec = 0, so the
+//!   factors are exactly 1 and its results those of the diffuse kernel
+//!   bit for bit.
 //!
 //! The same pass builds both rays in `f64` lanes, with the arithmetic of
 //! the scalar tracer (so the same bits): the offset origin
@@ -36,16 +47,18 @@
 //!
 //! Random numbers: every path keeps its own stream (seed, pixel, sample);
 //! a lane vertex draws, in this order, the light choice and its point
-//! (three `f32`) when it samples lights, the direction (two `f32`), then
-//! the roulette's `f64` — so images do not depend on the batch or the
-//! thread count.
+//! (three `f32`) when it samples lights, plastic's lobe (one `f32`), the
+//! direction (two `f32`), then the roulette's `f64` — so images do not
+//! depend on the batch or the thread count.
 
 use super::wavefront::{Extensions, Lane, Shadows};
-use super::{DirectStrategy, PathRay, PathStats, Tracer};
+use super::{DirectStrategy, PathRay, PathStats, Scatter, Tracer};
 use crate::accel::{length_parts, offset_point_parts, par_eps_parts, unit_normal, LANES};
+use crate::bsdf::fresnel::{fresnel_dielectric, fresnel_dielectric_f32};
+use crate::bsdf::{Bsdf, Plastic};
 use crate::radiance::Rgb;
 use crate::sampling::{hemisphere_dir_f32, RandomStream};
-use crate::scene::Shape;
+use crate::scene::{Shape, SurfaceId};
 use glam::DVec3;
 use std::f32::consts::FRAC_1_PI;
 
@@ -75,6 +88,9 @@ pub(super) struct LaneLights {
     sample_lights: bool,
     mis: bool,
     uniform: bool,
+    /// Some surface is plastic: the kernel computes the coating's
+    /// transmissions (otherwise they are 1 and the lanes' η and pb stay 1).
+    coated: bool,
 }
 
 impl LaneLights {
@@ -127,6 +143,11 @@ impl LaneLights {
             sample_lights: matches!(cfg.strategy, DirectStrategy::Mis | DirectStrategy::Light),
             mis: cfg.strategy == DirectStrategy::Mis,
             uniform: cfg.strategy == DirectStrategy::UniformHemisphere,
+            coated: tracer
+                .scene
+                .materials
+                .iter()
+                .any(|m| matches!(m.bsdf, Some(Bsdf::Plastic(_)))),
         })
     }
 }
@@ -149,6 +170,12 @@ struct PacketIn {
     /// 1 where the light is the vertex's own surface (it cannot light itself).
     same: L,
     pdf_a: L,
+    /// The vertex's BSDF over lanes: the coating's relative index η
+    /// (plastic; 1 at a diffuse vertex, where 1 − F is exactly 1) and the
+    /// probability 1 − P_spec that it samples its diffuse lobe (1 at a
+    /// diffuse vertex), which scales its cosine pdf in the MIS weight.
+    eta: L,
+    pb: L,
     /// The light point's and the direction's uniform numbers.
     ul: [L; 2],
     ud: [L; 2],
@@ -172,6 +199,8 @@ const EMPTY_IN: PacketIn = PacketIn {
     tri: [0.0; LANES],
     same: [1.0; LANES],
     pdf_a: [0.0; LANES],
+    eta: [1.0; LANES],
+    pb: [1.0; LANES],
     ul: [[0.0; LANES]; 2],
     ud: [[0.0; LANES]; 2],
     pd: [[0.0; LANES]; 3],
@@ -185,8 +214,11 @@ const EMPTY_IN: PacketIn = PacketIn {
 struct PacketOut {
     /// The vertex's front offset point, both rays' origin.
     o: [L; 3],
-    /// The next-event factor g (0 where the sample cannot count).
+    /// The next-event factor g (0 where the sample cannot count) and the
+    /// coating's transmission 1 − F(cos θₓ) toward the light (1 at a
+    /// diffuse vertex).
     g: L,
+    tl: L,
     /// The shadow ray: unit direction, length (the segment is empty where
     /// it is not > 0 and finite) and the plane test's threshold.
     sd: [L; 3],
@@ -195,46 +227,101 @@ struct PacketOut {
     /// The scattered direction, its cosine and its threshold.
     dir: [L; 3],
     cos: L,
+    /// The coating's transmission 1 − F(cos θo) along it (1 at a diffuse vertex).
+    td: L,
     deps: L,
 }
 
 const EMPTY_OUT: PacketOut = PacketOut {
     o: [[0.0; LANES]; 3],
     g: [0.0; LANES],
+    tl: [0.0; LANES],
     sd: [[0.0; LANES]; 3],
     slen: [0.0; LANES],
     seps: [0.0; LANES],
     dir: [[0.0; LANES]; 3],
     cos: [0.0; LANES],
+    td: [0.0; LANES],
     deps: [0.0; LANES],
 };
+
+/// How a lane's vertex reflects (what [`LaneShading::push`] takes).
+#[derive(Clone, Copy, Debug)]
+pub(super) enum LaneBsdf {
+    /// The diffuse reflector ρ/π.
+    Diffuse(Rgb),
+    /// Smooth plastic (docs/bsdf.md (B18)–(B20)) seen at cos θi > 0.
+    Plastic { bsdf: Plastic, cos_i: f64 },
+}
+
+impl LaneBsdf {
+    /// The lane form of a vertex's scattering, or `None` where it takes
+    /// the scalar steps: the diffuse reflector, and plastic seen from its
+    /// front (its diffuse lobe is cosine-sampled, so not under the uniform
+    /// strategy, whose lanes sample the hemisphere uniformly).
+    pub(super) fn of(sc: &Scatter, ll: &LaneLights) -> Option<LaneBsdf> {
+        match *sc {
+            Scatter::Diffuse(rho) => Some(LaneBsdf::Diffuse(rho)),
+            Scatter::Bsdf {
+                bsdf: Bsdf::Plastic(bsdf),
+                wi,
+                ..
+            } if wi.z > 0.0 && !ll.uniform => Some(LaneBsdf::Plastic { bsdf, cos_i: wi.z }),
+            _ => None,
+        }
+    }
+}
+
+/// The scattered direction a lane takes after the kernel.
+#[derive(Clone, Copy, Debug)]
+enum Lobe {
+    /// The kernel's direction, cosine (or uniform) about the normal.
+    Diffuse,
+    /// Plastic's diffuse lobe, chosen with probability `pd` = 1 − P_spec:
+    /// the kernel's cosine direction, pdf pd·cos θo/π.
+    PlasticDiffuse { pd: f32 },
+    /// Plastic's specular lobe (probability `ps`, the reflectance Fi at
+    /// wi): the mirror direction, its weight s·Fi/P_spec (B20).
+    PlasticSpecular { ps: f32, fi: f32 },
+}
+
+/// One queued lane: its path in the batch, the factor its next-event
+/// sample and its diffuse direction carry (ρ, or plastic's
+/// ρ'(1 − Fi)/η² of (B18)), its light's index and its lobe.
+#[derive(Clone, Copy, Debug)]
+struct Item {
+    path: u32,
+    light: u32,
+    pre: Rgb,
+    lobe: Lobe,
+}
 
 /// The packets of one pass, reused between bounces: lane i is lane
 /// `i % LANES` of packet `i / LANES`.
 #[derive(Default)]
-pub(super) struct DiffuseLanes {
-    /// (path index in the batch, its albedo ρ, its light's index).
-    items: Vec<(usize, Rgb, usize)>,
+pub(super) struct LaneShading {
+    items: Vec<Item>,
     inputs: Vec<PacketIn>,
     outputs: Vec<PacketOut>,
 }
 
-impl DiffuseLanes {
+impl LaneShading {
     /// Forgets the last pass's lanes.
     pub(super) fn clear(&mut self) {
         self.items.clear();
     }
 
-    /// Queues path `j` (its vertex diffuse with albedo ρ) for this pass
+    /// Queues path `j` (its vertex reflecting as `bsdf`) for this pass
     /// and gathers its lane at once, while the path is in cache: the
-    /// vertex, its random numbers (from its own stream) and its light's
-    /// geometry.
+    /// vertex, its random numbers (from its own stream), its light's
+    /// geometry and, for plastic, the coating's Fresnel factor at wi and
+    /// the lobe (docs/bsdf.md (B18)–(B20), as [`Plastic::sample`]).
     pub(super) fn push(
         &mut self,
         tracer: &Tracer,
         ll: &LaneLights,
         j: usize,
-        rho: Rgb,
+        bsdf: LaneBsdf,
         lane: &mut Lane,
     ) {
         let (q, k) = (self.items.len() / LANES, self.items.len() % LANES);
@@ -273,9 +360,40 @@ impl DiffuseLanes {
             pk.ul[0][k] = rng.next_f32();
             pk.ul[1][k] = rng.next_f32();
         }
+        let (pre, lobe) = match bsdf {
+            LaneBsdf::Diffuse(rho) => {
+                if ll.coated {
+                    (pk.eta[k], pk.pb[k]) = (1.0, 1.0);
+                }
+                (rho, Lobe::Diffuse)
+            }
+            LaneBsdf::Plastic { bsdf: p, cos_i } => {
+                // Fi, P_spec (B20) and ρ'(1 − Fi)/η² (B18) in f64.
+                let fi = fresnel_dielectric(cos_i, p.eta).r;
+                let ps = p.prob_specular(fi);
+                let pre = p.effective_diffuse() * ((1.0 - fi) / (p.eta * p.eta));
+                (pk.eta[k], pk.pb[k]) = (p.eta as f32, (1.0 - ps) as f32);
+                let lobe = if (rng.next_f32() as f64) < ps {
+                    Lobe::PlasticSpecular {
+                        ps: ps as f32,
+                        fi: fi as f32,
+                    }
+                } else {
+                    Lobe::PlasticDiffuse {
+                        pd: (1.0 - ps) as f32,
+                    }
+                };
+                (pre, lobe)
+            }
+        };
         pk.ud[0][k] = rng.next_f32();
         pk.ud[1][k] = rng.next_f32();
-        self.items.push((j, rho, li));
+        self.items.push(Item {
+            path: j as u32,
+            light: li as u32,
+            pre,
+            lobe,
+        });
     }
 
     /// Whether no lane is queued.
@@ -300,44 +418,67 @@ impl DiffuseLanes {
         ext: &mut Extensions,
     ) {
         self.kernel(ll);
-        for (i, &(j, rho, li)) in self.items.iter().enumerate() {
-            let (out, k) = (&self.outputs[i / LANES], i % LANES);
+        for (i, it) in self.items.iter().enumerate() {
+            let (out, k, j) = (&self.outputs[i / LANES], i % LANES, it.path as usize);
             let lane = &mut lanes[j];
             let surface = lane.st.v.surface.0;
             let o = out.o.map(|a| a[k]);
             if ll.sample_lights {
-                let g = out.g[k];
+                // f·cos/p_L·w = pre·(1 − F(cos θₓ))·g (the factor is 1 where diffuse).
+                let g = out.g[k] * out.tl[k];
                 if g > 0.0 {
                     stats.rays += 1;
-                    let light = &ll.lights[li];
+                    let light = &ll.lights[it.light as usize];
                     let len = out.slen[k];
                     let ray = (len > 0.0 && len.is_finite()).then(|| {
                         let d = out.sd.map(|a| a[k]);
                         (o, d, len, out.seps[k], surface, light.surface)
                     });
-                    shadows.push_prepared(ray, rho * light.le * g as f64);
+                    shadows.push_prepared(ray, it.pre * light.le * g as f64);
                 }
                 shadows.end_estimate(j, lane.st.beta, lane.st.bin);
             }
-            // Russian roulette and the depth cap, then β ← β·ρ·weight.
+            // Russian roulette and the depth cap, then β ← β·f·cos/pdf.
             if !tracer.roulette(lane.st.depth, &mut lane.st.beta, &mut lane.rng)
                 || lane.st.depth >= tracer.cfg.max_depth
             {
                 continue;
             }
-            let [dx, dy, dz] = out.dir.map(|a| a[k]);
-            let dir = DVec3::new(dx as f64, dy as f64, dz as f64);
             let cos = out.cos[k] as f64;
-            let (weight, pdf) = if ll.uniform {
-                (2.0 * cos, 1.0 / (2.0 * std::f64::consts::PI))
-            } else {
-                (cosine_weight(tracer, cos), cos / std::f64::consts::PI)
+            let (weight, pdf) = match it.lobe {
+                Lobe::PlasticSpecular { ps, fi } => {
+                    // The mirror direction 2(wi·n)n − wi about the normal,
+                    // weight s·Fi/P_spec (the surface's plastic, B20).
+                    let Some(Bsdf::Plastic(p)) = tracer.scene.material_of(SurfaceId(surface)).bsdf
+                    else {
+                        unreachable!("a plastic lane's surface is plastic")
+                    };
+                    let (ps, fi) = (ps as f64, fi as f64);
+                    lane.st.beta *= p.specular_reflectance * (fi / ps);
+                    let (n, wi) = (lane.st.v.n, lane.st.wi);
+                    let mut ray = PathRay::from_vertex(&lane.st.v, 2.0 * wi.dot(n) * n - wi);
+                    (ray.pdf, ray.delta) = (ps, true);
+                    ext.push(j, ray, stats);
+                    continue;
+                }
+                Lobe::PlasticDiffuse { pd } => (
+                    it.pre * ((out.td[k] / pd) as f64),
+                    pd as f64 * cos / std::f64::consts::PI,
+                ),
+                Lobe::Diffuse if ll.uniform => {
+                    (it.pre * (2.0 * cos), 1.0 / (2.0 * std::f64::consts::PI))
+                }
+                Lobe::Diffuse => (
+                    it.pre * cosine_weight(tracer, cos),
+                    cos / std::f64::consts::PI,
+                ),
             };
-            lane.st.beta *= rho * weight;
+            lane.st.beta *= weight;
+            let [dx, dy, dz] = out.dir.map(|a| a[k]);
             let ray = PathRay {
                 o: glam::Vec3A::from_array(o),
                 d: glam::Vec3A::new(dx, dy, dz),
-                dir,
+                dir: DVec3::new(dx as f64, dy as f64, dz as f64),
                 exclude: surface,
                 pdf,
                 delta: false,
@@ -345,10 +486,19 @@ impl DiffuseLanes {
             ext.push_prepared(j, ray, out.deps[k], stats);
         }
     }
-
     /// The f32 kernel over the packets (branch-free; each inner loop over
     /// [`LANES`] is one ymm instruction per operation).
     fn kernel(&mut self, ll: &LaneLights) {
+        if ll.coated {
+            self.kernel_with::<true>(ll)
+        } else {
+            self.kernel_with::<false>(ll)
+        }
+    }
+
+    /// [`LaneShading::kernel`] with the coating's Fresnel factors
+    /// (`COATED`) or without (every lane diffuse: they are 1).
+    fn kernel_with<const COATED: bool>(&mut self, ll: &LaneLights) {
         let (mis, uniform) = (ll.mis, ll.uniform);
         let m = self.items.len().div_ceil(LANES);
         for (pk, out) in self.inputs[..m].iter().zip(&mut self.outputs[..m]) {
@@ -361,12 +511,14 @@ impl DiffuseLanes {
             let [ul1, ul2] = &pk.ul;
             let [u1, u2] = &pk.ud;
             let (tri, same, pdf_a) = (&pk.tri, &pk.same, &pk.pdf_a);
+            let (eta, pb) = (&pk.eta, &pk.pb);
             let (mut y, mut dir, mut g, mut cos) = (
                 [[0.0; LANES]; 3],
                 [[0.0; LANES]; 3],
                 [0.0; LANES],
                 [0.0; LANES],
             );
+            let (mut tl, mut td) = ([0.0; LANES], [0.0; LANES]);
             for i in 0..LANES {
                 // The light point, uniform by area.
                 let r = ul1[i].sqrt();
@@ -385,11 +537,19 @@ impl DiffuseLanes {
                 let inv_r = 1.0 / r2.sqrt();
                 let cos_x = nx[i].mul_add(d[0], ny[i].mul_add(d[1], nz[i] * d[2])) * inv_r;
                 let cos_y = -lx[i].mul_add(d[0], ly[i].mul_add(d[1], lz[i] * d[2])) * inv_r;
-                // p_L = pdf_A r²/cos θ_y, p_B = cos θₓ/π, w = p_L²/(p_L² + p_B²).
+                // p_L = pdf_A r²/cos θ_y, the BSDF's pdf p_B = (1 − P_spec) cos θₓ/π
+                // (pb = 1 where diffuse), w = p_L²/(p_L² + p_B²); g carries cos θₓ/π.
                 let p_l = pdf_a[i] * r2 / cos_y;
                 let p_b = cos_x * FRAC_1_PI;
+                let p_bsdf = pb[i] * p_b;
                 let w = if mis {
-                    p_l * p_l / p_l.mul_add(p_l, p_b * p_b)
+                    p_l * p_l / p_l.mul_add(p_l, p_bsdf * p_bsdf)
+                } else {
+                    1.0
+                };
+                // The coating's transmission toward the light (B18).
+                tl[i] = if COATED {
+                    1.0 - fresnel_dielectric_f32(cos_x, eta[i])
                 } else {
                     1.0
                 };
@@ -408,8 +568,14 @@ impl DiffuseLanes {
                 let inv = 1.0 / o[0].mul_add(o[0], o[1].mul_add(o[1], o[2] * o[2])).sqrt();
                 (dir[0][i], dir[1][i], dir[2][i]) = (o[0] * inv, o[1] * inv, o[2] * inv);
                 cos[i] = z;
+                td[i] = if COATED {
+                    1.0 - fresnel_dielectric_f32(z, eta[i])
+                } else {
+                    1.0
+                };
             }
             (out.g, out.dir, out.cos) = (g, dir, cos);
+            (out.tl, out.td) = (tl, td);
             offsets(pk, &y, out);
         }
     }

@@ -26,22 +26,23 @@
 //!
 //! Precision: the ray queries are `f32` with the robust offsets of
 //! [`crate::accel::offset_point`], exactly as in the scalar tracer. The
-//! diffuse vertices of a batch are shaded over lanes in `f32`
-//! ([`super::lanes`]: light sampling, cosines, pdfs, MIS weights and the
-//! cosine direction), where the tracer's lights allow it (area lights
-//! only, one sample per vertex, no environment: [`LaneLights::new`]); every
-//! other vertex (glossy, conductor, plastic, glass, or any vertex of a
-//! scene with point lights or an environment) takes the scalar `f64` steps
-//! of [`Tracer::trace_path`] ([`PathState`]). Per-pixel sums stay f64
+//! diffuse and smooth-plastic vertices of a batch are shaded over lanes in
+//! `f32` ([`super::lanes`]: light sampling, cosines, pdfs, MIS weights,
+//! the coating's Fresnel factors and the cosine direction), where the
+//! tracer's lights allow it (area lights only, one sample per vertex, no
+//! environment: [`LaneLights::new`]); every other vertex (rough and smooth
+//! conductor, glass, plastic under the uniform strategy or seen from
+//! behind, or any vertex of a scene with point lights or an environment)
+//! takes the scalar `f64` steps of [`Tracer::trace_path`] ([`PathState`]). Per-pixel sums stay f64
 //! power sums. Every sample draws from its own stream (seed, pixel,
 //! sample), so the images do not depend on the batch or the thread count;
 //! where no vertex goes through the lanes they equal
 //! [`super::render::Integrator::Scalar`]'s bit for bit, and elsewhere they
 //! agree with it in distribution (tests/trace.rs).
 
-use super::lanes::{DiffuseLanes, LaneLights};
+use super::lanes::{LaneBsdf, LaneLights, LaneShading};
 use super::render::{Pixel, PixelRenderer, PixelSums};
-use super::{add, PathRay, PathState, PathStats, Scatter, Shadow};
+use super::{add, PathRay, PathState, PathStats, Shadow};
 use crate::accel::{between_ray, par_eps, Hit, RayBatch};
 use crate::radiance::Rgb;
 use crate::sampling::Pcg32;
@@ -161,8 +162,8 @@ pub(super) struct Wavefront<'a> {
     ext: Extensions,
     /// The lights in lane form (`None`: every vertex scalar).
     lane_lights: Option<LaneLights>,
-    /// This bounce's diffuse vertices, shaded over lanes.
-    diffuse: DiffuseLanes,
+    /// This bounce's diffuse and plastic vertices, shaded over lanes.
+    shading: LaneShading,
 }
 
 impl<'a> Wavefront<'a> {
@@ -179,7 +180,7 @@ impl<'a> Wavefront<'a> {
             blocked: Vec::new(),
             ext: Extensions::default(),
             lane_lights: LaneLights::new(ctx.tracer),
-            diffuse: DiffuseLanes::default(),
+            shading: LaneShading::default(),
         }
     }
 
@@ -274,15 +275,17 @@ impl<'a> Wavefront<'a> {
         let tracer = self.ctx.tracer;
         self.shadows.clear();
         self.ext.clear();
-        self.diffuse.clear();
+        self.shading.clear();
         for &j in &self.alive {
             let lane = &mut self.lanes[j];
             let Some(sc) = tracer.path_vertex(&mut lane.st, stats) else {
                 continue;
             };
-            if let (Some(ll), Scatter::Diffuse(rho)) = (&self.lane_lights, sc) {
-                self.diffuse.push(tracer, ll, j, rho, lane);
-                continue;
+            if let Some(ll) = &self.lane_lights {
+                if let Some(bsdf) = LaneBsdf::of(&sc, ll) {
+                    self.shading.push(tracer, ll, j, bsdf, lane);
+                    continue;
+                }
             }
             if tracer.samples_lights(&sc) {
                 let shadows = &mut self.shadows;
@@ -295,8 +298,8 @@ impl<'a> Wavefront<'a> {
                 self.ext.push(j, ray, stats);
             }
         }
-        if let (Some(ll), false) = (&self.lane_lights, self.diffuse.is_empty()) {
-            self.diffuse.shade(
+        if let (Some(ll), false) = (&self.lane_lights, self.shading.is_empty()) {
+            self.shading.shade(
                 tracer,
                 ll,
                 &mut self.lanes,
