@@ -591,15 +591,17 @@ fn wavefront_render_equals_the_scalar_render_bit_for_bit_outside_the_lanes() {
 /// has its own stream), z = (lanes − scalar)/sqrt(se_l² + se_s²), the two
 /// renders from different seeds so that they are independent. Every
 /// strategy in continuous mode, the discrete chain, the glossy box (its
-/// diffuse walls and plastic floor in lanes, its conductor and glass
-/// vertices scalar), the glossy box with every diffuse wall made plastic
-/// (the lanes' coating: Fresnel factors, lobe choice, the specular lobe's
-/// mirror ray; a uniform-hemisphere case keeps plastic scalar beside the
-/// lanes' uniform walls) and a planted fault (the lanes must carry it:
-/// WrongPdf's bias is the same on both sides). Per case 6 bounces × 4
-/// quadrants × 3 channels = 72 z's, 9 cases: |z| ≤ 4.5 (two-sided p
-/// 6.8e-6 each, a family-wise false alarm below 0.5% for 648 z's by
-/// Bonferroni) and the mean z² per case
+/// diffuse walls, plastic floor and rough gold in lanes, its mirror and
+/// glass vertices scalar), the glossy box with every diffuse wall made
+/// plastic (the lanes' coating: Fresnel factors, lobe choice, the specular
+/// lobe's mirror ray; a uniform-hemisphere case keeps plastic scalar
+/// beside the lanes' uniform walls), the Cornell box with every wall a GGX
+/// rough conductor (the rough pass: its MIS, visible-normal sample and
+/// Fresnel; under Mis and under Cosine, where it has no light sample) and
+/// a planted fault (the lanes must carry it: WrongPdf's bias is the same
+/// on both sides). Per case 6 bounces × 4 quadrants × 3 channels = 72
+/// z's, 11 cases: |z| ≤ 4.5 (two-sided p 6.8e-6 each, a family-wise false
+/// alarm below 0.6% for 792 z's by Bonferroni) and the mean z² per case
 /// within 1 ± 0.6 (72 correlated χ²₁'s: the three channels share their
 /// paths, so about 24 independent, sd √(2/24) = 0.29; ±0.6 is 2 sd).
 /// The f32 rounding moves each sample by about 1e-6 relative, far below
@@ -608,24 +610,43 @@ fn wavefront_render_equals_the_scalar_render_bit_for_bit_outside_the_lanes() {
 /// fails it. Measured power: the plastic lanes without the coating's
 /// transmission 1 − F(θo) on their sampled direction (a 4–10% bias from
 /// bounce 2 on) fail it (plastic walls: mean z² 2.17, 1.78 at 64 spp);
-/// a MIS weight that forgets the lobe probability 1 − P_spec (a bias
-/// below 1%, in the direct light only) passes unseen. The glossy cases'
-/// mean z² runs higher than the diffuse ones' (1.28–1.45 here, the same
-/// with plastic kept scalar under the uniform strategy): the glass and
-/// mirror paths are heavy-tailed and their standard errors noisy. Over
-/// the whole 64×64 image at 512 spp × 3 seeds the plastic-walls case
-/// gives mean z 0.14, mean z² 0.52 over 54 bounce-channel means.
+/// rough lanes whose sampled weight drops G₁(wo, m) fail the rough-walls
+/// case in 20 of 20 seed pairs (mean z² 9.7); a MIS weight that forgets
+/// plastic's lobe probability 1 − P_spec or GGX's G₁(wi, h) in its pdf (a
+/// bias below 1%, in the direct light only) passes unseen (0 of 20 pairs
+/// for the latter) — the lane-by-lane comparison with the f64 BSDF in
+/// `trace::lanes`' unit tests catches that one. The mean z² is measured
+/// over 300 other seed pairs for the glossy box (mean 0.82, max 1.48,
+/// none above 1.6) and 30 for the rough walls (mean 0.81, max 1.12); the
+/// glossy box's fixed pair here gives 1.575, the largest seen: its glass
+/// and mirror paths are heavy-tailed and their standard errors noisy.
+/// Over the whole 64×64 image at 512 spp × 3 seeds the plastic-walls case
+/// gives mean z 0.14, mean z² 0.52 over 54 bounce-channel means; the
+/// rough walls (α 0.3, 9 bounces × 3 channels, 12 seed pairs at 512 spp,
+/// two independent runs) mean z −0.20 and +0.10, mean z² 1.03 and 1.00
+/// over 324 each.
 #[test]
 fn lane_shading_agrees_with_the_scalar_steps_in_distribution() {
-    use neumann::bsdf::{Bsdf, Plastic};
+    use neumann::bsdf::microfacet::{Microfacet, MicrofacetType};
+    use neumann::bsdf::{Bsdf, Plastic, RoughConductor};
+    use neumann::radiance::Rgb;
     use neumann::trace::render::{render_with, Integrator, RenderResult};
     use neumann::trace::DirectStrategy;
-    // (scene, every diffuse wall made plastic, the tracer's settings)
-    let mut cases: Vec<(&str, bool, TraceConfig)> = Vec::new();
+    /// What the diffuse walls become: kept, smooth plastic, or a rough
+    /// conductor (GGX α = 0.3, gold's η + ik, the wall's colour as its
+    /// specular reflectance).
+    #[derive(Clone, Copy, PartialEq, Debug)]
+    enum Walls {
+        Diffuse,
+        Plastic,
+        Rough,
+    }
+    // (scene, the diffuse walls, the tracer's settings)
+    let mut cases: Vec<(&str, Walls, TraceConfig)> = Vec::new();
     for (strategy, _) in DirectStrategy::ALL {
         cases.push((
             "cornell",
-            false,
+            Walls::Diffuse,
             TraceConfig {
                 strategy,
                 ..Default::default()
@@ -634,17 +655,17 @@ fn lane_shading_agrees_with_the_scalar_steps_in_distribution() {
     }
     cases.push((
         "cornell",
-        false,
+        Walls::Diffuse,
         TraceConfig {
             mode: Mode::Discrete,
             ..Default::default()
         },
     ));
-    cases.push(("cornell-glossy", false, TraceConfig::default()));
-    cases.push(("cornell-glossy", true, TraceConfig::default()));
+    cases.push(("cornell-glossy", Walls::Diffuse, TraceConfig::default()));
+    cases.push(("cornell-glossy", Walls::Plastic, TraceConfig::default()));
     cases.push((
         "cornell-glossy",
-        true,
+        Walls::Plastic,
         TraceConfig {
             strategy: DirectStrategy::UniformHemisphere,
             ..Default::default()
@@ -653,7 +674,7 @@ fn lane_shading_agrees_with_the_scalar_steps_in_distribution() {
     #[cfg(feature = "faults")]
     cases.push((
         "cornell",
-        false,
+        Walls::Diffuse,
         TraceConfig {
             fault: Some(neumann::trace::Fault::WrongPdf),
             ..Default::default()
@@ -677,18 +698,35 @@ fn lane_shading_agrees_with_the_scalar_steps_in_distribution() {
             .map(|(m, v, n)| (m.map(|a| a / n as f64), v.map(|a| a.sqrt() / n as f64)))
             .collect::<Vec<_>>()
     };
+    cases.push(("cornell", Walls::Rough, TraceConfig::default()));
+    cases.push((
+        "cornell",
+        Walls::Rough,
+        TraceConfig {
+            strategy: DirectStrategy::Cosine,
+            ..Default::default()
+        },
+    ));
     let mut worst = 0.0f64;
-    for (name, coated, cfg) in cases {
+    for (name, walls, cfg) in cases {
         let mut s = load_scene(name, &[], false).expect("scene");
-        if coated {
-            for m in s.materials.iter_mut() {
-                if m.bsdf.is_none() && m.emission.is_black() {
-                    m.bsdf = Some(Bsdf::Plastic(Plastic {
-                        diffuse_reflectance: m.albedo,
-                        ..Plastic::default()
-                    }));
-                }
+        for m in s.materials.iter_mut() {
+            if m.bsdf.is_some() || !m.emission.is_black() {
+                continue;
             }
+            m.bsdf = match walls {
+                Walls::Diffuse => None,
+                Walls::Plastic => Some(Bsdf::Plastic(Plastic {
+                    diffuse_reflectance: m.albedo,
+                    ..Plastic::default()
+                })),
+                Walls::Rough => Some(Bsdf::RoughConductor(RoughConductor {
+                    distribution: Microfacet::new(MicrofacetType::Ggx, 0.3, true),
+                    eta: Rgb::new(0.143119, 0.374957, 1.44248),
+                    k: Rgb::new(3.98316, 2.38572, 1.60322),
+                    specular_reflectance: m.albedo,
+                })),
+            };
         }
         let p = discretise(&s, Discretisation::Count(200)).expect("patches");
         let mut cam = s.camera.clone().expect("camera");
@@ -697,12 +735,7 @@ fn lane_shading_agrees_with_the_scalar_steps_in_distribution() {
         let lanes = Tracer::new(&s, &p, TraceConfig { seed: 22, ..cfg });
         let a = render_with(&scalar, &cam, 256, Integrator::Scalar, false);
         let b = render_with(&lanes, &cam, 256, Integrator::Wavefront, false);
-        let what = format!(
-            "{name}{} {} {}",
-            if coated { " (plastic walls)" } else { "" },
-            cfg.strategy,
-            cfg.mode
-        );
+        let what = format!("{name} ({walls:?} walls) {} {}", cfg.strategy, cfg.mode);
         let (mut sum_z2, mut count) = (0.0, 0);
         for k in 0..=5 {
             for (qa, qb) in quadrant_means(&a, k).iter().zip(quadrant_means(&b, k)) {

@@ -78,24 +78,45 @@ pub fn fresnel_dielectric_f32(cos_i: f32, eta: f32) -> f32 {
     }
 }
 
-/// Unpolarised Fresnel reflectance of a conductor with complex relative
-/// index η + ik, light arriving from outside at cosine `cos_i` ≥ 0
-/// (docs/bsdf.md (B4)); the closed form in real arithmetic.
-pub fn fresnel_conductor(cos_i: f64, eta: f64, k: f64) -> f64 {
-    let c2 = cos_i * cos_i;
-    let s2 = 1.0 - c2;
-    let s4 = s2 * s2;
-    // a² + b² = |η̃² − sin²θ| and a = Re √(η̃² − sin²θ).
-    let t = eta * eta - k * k - s2;
-    let a2b2 = (t * t + 4.0 * eta * eta * k * k).max(0.0).sqrt();
-    let a = (0.5 * (a2b2 + t)).max(0.0).sqrt();
-    let two_a_cos = 2.0 * a * cos_i;
-    let rs = (a2b2 + c2 - two_a_cos) / (a2b2 + c2 + two_a_cos);
-    let num = a2b2 * c2 + s4 - two_a_cos * s2;
-    let den = a2b2 * c2 + s4 + two_a_cos * s2;
-    let rp = rs * num / den;
-    0.5 * (rs + rp)
+/// The conductor's closed form (docs/bsdf.md (B4)) once, for both
+/// precisions: `fresnel_conductor` (f64) and `fresnel_conductor_f32` (the
+/// tracer's lanes).
+macro_rules! fresnel_conductor_fn {
+    ($(#[$doc:meta])* $name:ident, $t:ty) => {
+        $(#[$doc])*
+        #[inline(always)]
+        pub fn $name(cos_i: $t, eta: $t, k: $t) -> $t {
+            let c2 = cos_i * cos_i;
+            let s2 = 1.0 - c2;
+            let s4 = s2 * s2;
+            // a² + b² = |η̃² − sin²θ| and a = Re √(η̃² − sin²θ).
+            let t = eta * eta - k * k - s2;
+            let a2b2 = (t * t + 4.0 * eta * eta * k * k).max(0.0).sqrt();
+            let a = (0.5 * (a2b2 + t)).max(0.0).sqrt();
+            let two_a_cos = 2.0 * a * cos_i;
+            let rs = (a2b2 + c2 - two_a_cos) / (a2b2 + c2 + two_a_cos);
+            let num = a2b2 * c2 + s4 - two_a_cos * s2;
+            let den = a2b2 * c2 + s4 + two_a_cos * s2;
+            let rp = rs * num / den;
+            0.5 * (rs + rp)
+        }
+    };
 }
+
+fresnel_conductor_fn!(
+    /// Unpolarised Fresnel reflectance of a conductor with complex relative
+    /// index η + ik, light arriving from outside at cosine `cos_i` ≥ 0
+    /// (docs/bsdf.md (B4)); the closed form in real arithmetic.
+    fresnel_conductor,
+    f64
+);
+
+fresnel_conductor_fn!(
+    /// [`fresnel_conductor`] in `f32` (the same closed form, (B4)), for the
+    /// tracer's lanes (`trace::lanes`): cos_i ≥ 0 from outside.
+    fresnel_conductor_f32,
+    f32
+);
 
 /// [`fresnel_conductor`] channel by channel.
 pub fn fresnel_conductor_rgb(cos_i: f64, eta: Rgb, k: Rgb) -> Rgb {
@@ -269,6 +290,31 @@ mod tests {
             }
         }
         assert_eq!(fresnel_dielectric_f32(-0.3, 1.5), 1.0);
+    }
+
+    #[test]
+    fn fresnel_conductor_f32_is_the_f64_reflectance_to_f32_rounding() {
+        // Gold, silver, copper-like and the perfect mirror (η 0, k 1), every
+        // angle: f32 rounding of about 20 operations on values of order 1–30
+        // (|η̃|² for silver's k 4.8); 1e-5 absolute is ~100 ulps of R ≤ 1.
+        for &(eta, k) in &[
+            (0.143119, 3.98316),
+            (1.44248, 1.60322),
+            (0.155276, 4.82835),
+            (0.200438, 3.91295),
+            (0.0, 1.0),
+            (1.5, 0.0),
+        ] {
+            for i in 0..=1000 {
+                let c = (i as f64 / 1000.0) as f32;
+                let want = fresnel_conductor(c as f64, eta, k);
+                let got = fresnel_conductor_f32(c, eta as f32, k as f32);
+                assert!(
+                    (got as f64 - want).abs() < 1e-5,
+                    "eta {eta} k {k} cos {c}: {got} vs {want}"
+                );
+            }
+        }
     }
 
     #[test]

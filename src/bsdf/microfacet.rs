@@ -242,6 +242,75 @@ impl Microfacet {
     }
 }
 
+/// GGX's D(m) (B8) in `f32` and without branches, for the tracer's lanes
+/// (`trace::lanes`): [`Microfacet::d`] for [`MicrofacetType::Ggx`], zero
+/// below the surface and where D(m)·cos θm is under the floor.
+#[inline(always)]
+pub fn ggx_d_f32(m: [f32; 3], alpha: f32) -> f32 {
+    let a2 = alpha * alpha;
+    let xy2 = m[0] * m[0] + m[1] * m[1];
+    let t = xy2 / a2 + m[2] * m[2];
+    let d = 1.0 / (std::f32::consts::PI * a2 * t * t);
+    if m[2] > 0.0 && d * m[2] > D_FLOOR as f32 {
+        d
+    } else {
+        0.0
+    }
+}
+
+/// GGX's Smith G₁(v, m) (B9) in `f32`, for the lanes: [`Microfacet::smith_g1`]
+/// for [`MicrofacetType::Ggx`] (1 at perpendicular incidence, 0 where v
+/// sees the back of m or m lies across the surface from v).
+#[inline(always)]
+pub fn ggx_g1_f32(v: [f32; 3], m: [f32; 3], alpha: f32) -> f32 {
+    let vm = v[0] * m[0] + v[1] * m[1] + v[2] * m[2];
+    let t2 = alpha * alpha * (v[0] * v[0] + v[1] * v[1]) / (v[2] * v[2]);
+    let g = 2.0 / (1.0 + (1.0 + t2).sqrt());
+    if vm * v[2] > 0.0 {
+        g
+    } else {
+        0.0
+    }
+}
+
+/// GGX visible normals by Heitz 2018 (B13) in `f32`, for the lanes: the
+/// construction of [`Microfacet::sample_normal`] (visible, GGX) for the
+/// view `wi` (cos θi > 0) from two uniform numbers, with the lanes'
+/// polynomial sine and cosine.
+#[inline(always)]
+pub fn ggx_sample_visible_f32(wi: [f32; 3], alpha: f32, u: [f32; 2]) -> [f32; 3] {
+    let a = alpha;
+    let v = normalize_f32([a * wi[0], a * wi[1], wi[2]]);
+    // t1 horizontal (x where v is vertical), t2 = v × t1.
+    let len2 = v[0] * v[0] + v[1] * v[1];
+    let inv = 1.0 / len2.sqrt();
+    let (t1x, t1y) = if len2 > 0.0 {
+        (-v[1] * inv, v[0] * inv)
+    } else {
+        (1.0, 0.0)
+    };
+    let t2 = [-v[2] * t1y, v[2] * t1x, v[0] * t1y - v[1] * t1x];
+    let r = u[0].sqrt();
+    let (sin, cos) = crate::sampling::sincos_2pi_f32(u[1]);
+    let p1 = r * cos;
+    let s = 0.5 * (1.0 + v[2]);
+    let p2 = (1.0 - s) * (1.0 - p1 * p1).max(0.0).sqrt() + s * (r * sin);
+    let pz = (1.0 - p1 * p1 - p2 * p2).max(0.0).sqrt();
+    let h = [
+        p1 * t1x + p2 * t2[0] + pz * v[0],
+        p1 * t1y + p2 * t2[1] + pz * v[1],
+        p2 * t2[2] + pz * v[2],
+    ];
+    normalize_f32([a * h[0], a * h[1], h[2].max(0.0)])
+}
+
+/// v/|v| in `f32`.
+#[inline(always)]
+pub fn normalize_f32(v: [f32; 3]) -> [f32; 3] {
+    let inv = 1.0 / (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    [v[0] * inv, v[1] * inv, v[2] * inv]
+}
+
 /// The slope x̃ (along the plane of incidence) of a visible Beckmann
 /// microfacet at α = 1, view at cos θ = `cos`, with probability `u` of being
 /// smaller (B13): solves C(x̃) = u·C(cot θ) with
@@ -289,6 +358,52 @@ fn beckmann_visible_slope_x(cos: f64, u: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn ggx_f32_lane_forms_are_the_f64_ones_to_f32_rounding() {
+        // D, G₁ and the visible-normal sample in f32 against the f64 methods
+        // on random directions, α from 0.05 to 0.8: relative 2e-4 for D
+        // (its 1/t² amplifies the rounding of t by 2, and D spans orders of
+        // magnitude), absolute 2e-5 for G₁ and 2e-4 for the sampled normal
+        // (the polynomial sine and cosine are ~1e-7 off, the √ of 1 − p₁²
+        // amplifies rounding near the rim). Zero cases exactly zero.
+        use crate::sampling::{Pcg32, RandomStream};
+        let mut rng = Pcg32::for_item(5, 6, 7);
+        let mut u = || rng.next_f64();
+        for trial in 0..20_000 {
+            let alpha = 0.05 + 0.75 * u();
+            let mf = Microfacet::new(MicrofacetType::Ggx, alpha, true);
+            let a = alpha as f32;
+            let (th, ph) = (1.5 * u(), 2.0 * PI * u());
+            let wi = dir(th, ph);
+            let f = |v: DVec3| [v.x as f32, v.y as f32, v.z as f32];
+            let back = |v: [f32; 3]| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64);
+            let (u0, u1) = ((u() as f32), (u() as f32));
+            let m32 = ggx_sample_visible_f32(f(wi), a, [u0, u1]);
+            let m64 = mf.sample_normal(back(f(wi)), [u0 as f64, u1 as f64]);
+            assert!(
+                (back(m32) - m64).length() < 2e-4,
+                "trial {trial}: {m32:?} vs {m64}"
+            );
+            // D and G₁ at the sampled normal and at an arbitrary one.
+            let other = dir(1.6 * u(), 2.0 * PI * u());
+            for m in [m64, other] {
+                let m = back(f(m));
+                let (d32, d64) = (ggx_d_f32(f(m), a) as f64, mf.d(m));
+                if d64 == 0.0 {
+                    assert_eq!(d32, 0.0, "trial {trial}");
+                } else {
+                    assert!((d32 - d64).abs() <= 2e-4 * d64, "D {d32} vs {d64}");
+                }
+                let wiv = back(f(wi));
+                let (g32, g64) = (ggx_g1_f32(f(wiv), f(m), a) as f64, mf.smith_g1(wiv, m));
+                assert!((g32 - g64).abs() < 2e-5, "G1 {g32} vs {g64}");
+            }
+        }
+        // Perpendicular view: G₁ = 1 exactly; m below the surface: D = 0.
+        assert_eq!(ggx_g1_f32([0.0, 0.0, 1.0], [0.0, 0.0, 1.0], 0.3), 1.0);
+        assert_eq!(ggx_d_f32([0.6, 0.0, -0.8], 0.3), 0.0);
+    }
 
     /// ∫ over the upper hemisphere of g(θ) dω for an azimuth-independent g,
     /// by composite Gauss–Legendre in θ: n panels × 8 nodes (error well

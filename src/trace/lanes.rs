@@ -1,7 +1,9 @@
-//! Shading over lanes: the diffuse and smooth-plastic vertices of a
-//! wavefront batch ([`super::wavefront`]) scatter in structure-of-arrays
-//! `f32` loops that the compiler vectorises 8 lanes wide (AVX2), the rest
-//! of the batch through the scalar `f64` steps of [`Tracer::trace_path`].
+//! Shading over lanes: the diffuse, smooth-plastic and GGX rough-conductor
+//! vertices of a wavefront batch ([`super::wavefront`]) scatter in
+//! structure-of-arrays `f32` loops that the compiler vectorises 8 lanes
+//! wide (AVX2), the rest of the batch (smooth conductors, glass, Beckmann
+//! or non-visible-normal rough conductors, vertices seen from behind)
+//! through the scalar `f64` steps of [`Tracer::trace_path`].
 //!
 //! At a diffuse vertex (ρ/π, no BSDF) or a plastic one seen from its front
 //! ([`LaneBsdf::of`]), with area lights only, one light sample per vertex
@@ -27,6 +29,16 @@
 //!   kernel's direction. At a diffuse vertex η = 1 and P_spec = 0, so the
 //!   factors are exactly 1 and its results those of the diffuse kernel
 //!   bit for bit.
+//! - for the GGX rough conductor (docs/bsdf.md (B13)–(B16)), in a pass of
+//!   its own so that its arithmetic runs on rough lanes only
+//!   ([`LaneShading::rough`]): toward the light sample, in the shading
+//!   frame, the half vector h, f·cos = s·F(wi·h)·D(h)·G₁(wi, h)·G₁(wo, h)
+//!   /(4 cos θi) and the MIS weight against the visible-normal pdf
+//!   D(h)·G₁(wi, h)/(4 cos θi); the direction from a visible normal m
+//!   (Heitz 2018 with the lanes' sine and cosine), its weight
+//!   s·F(wi·m)·G₁(wo, m) and pdf — the `f32` forms of
+//!   [`crate::bsdf::microfacet`] and [`fresnel_conductor_f32`], tested
+//!   against [`RoughConductor`]'s f64 methods lane by lane.
 //!
 //! The same pass builds both rays in `f64` lanes, with the arithmetic of
 //! the scalar tracer (so the same bits): the offset origin
@@ -42,20 +54,26 @@
 //! the contribution ρ·Le·g (per-pixel sums stay f64 power sums), and
 //! the emission an arriving ray finds with its MIS weight (scalar
 //! `path_arrive`). The f32 rounding changes each sample's value by a
-//! relative 1e-6 or so, not its expectation beyond that: the equivalence
-//! with the scalar integrator is a statistical test (tests/trace.rs).
+//! relative 1e-6 or so (up to 2e-4 at a rough lane, where GGX's D is
+//! steep), not its expectation beyond that: the equivalence with the
+//! scalar integrator is a statistical test (tests/trace.rs), and the rough
+//! kernel is also compared with the f64 BSDF lane by lane (below).
 //!
 //! Random numbers: every path keeps its own stream (seed, pixel, sample);
 //! a lane vertex draws, in this order, the light choice and its point
 //! (three `f32`) when it samples lights, plastic's lobe (one `f32`), the
-//! direction (two `f32`), then the roulette's `f64` — so images do not
-//! depend on the batch or the thread count.
+//! direction (two `f32`; the rough conductor's visible normal), then the
+//! roulette's `f64` — so images do not depend on the batch or the thread
+//! count.
 
 use super::wavefront::{Extensions, Lane, Shadows};
 use super::{DirectStrategy, PathRay, PathStats, Scatter, Tracer};
 use crate::accel::{length_parts, offset_point_parts, par_eps_parts, unit_normal, LANES};
-use crate::bsdf::fresnel::{fresnel_dielectric, fresnel_dielectric_f32};
-use crate::bsdf::{Bsdf, Plastic};
+use crate::bsdf::fresnel::{fresnel_conductor_f32, fresnel_dielectric, fresnel_dielectric_f32};
+use crate::bsdf::microfacet::{
+    ggx_d_f32, ggx_g1_f32, ggx_sample_visible_f32, normalize_f32, MicrofacetType,
+};
+use crate::bsdf::{Bsdf, Frame, Plastic, RoughConductor};
 use crate::radiance::Rgb;
 use crate::sampling::{hemisphere_dir_f32, RandomStream};
 use crate::scene::{Shape, SurfaceId};
@@ -176,6 +194,16 @@ struct PacketIn {
     /// diffuse vertex), which scales its cosine pdf in the MIS weight.
     eta: L,
     pb: L,
+    /// A rough-conductor lane's BSDF (written only in the rough pass's
+    /// packets, [`LaneShading::rough`]): the GGX roughness α, the complex
+    /// index η + ik per channel, the view wi in the shading frame and the
+    /// frame's tangents t, b (its normal is the vertex's).
+    alpha: L,
+    ceta: [L; 3],
+    ck: [L; 3],
+    wi: [L; 3],
+    ft: [L; 3],
+    fb: [L; 3],
     /// The light point's and the direction's uniform numbers.
     ul: [L; 2],
     ud: [L; 2],
@@ -201,6 +229,12 @@ const EMPTY_IN: PacketIn = PacketIn {
     pdf_a: [0.0; LANES],
     eta: [1.0; LANES],
     pb: [1.0; LANES],
+    alpha: [1.0; LANES],
+    ceta: [[0.0; LANES]; 3],
+    ck: [[1.0; LANES]; 3],
+    wi: [[0.0; LANES], [0.0; LANES], [1.0; LANES]],
+    ft: [[0.0; LANES]; 3],
+    fb: [[0.0; LANES]; 3],
     ul: [[0.0; LANES]; 2],
     ud: [[0.0; LANES]; 2],
     pd: [[0.0; LANES]; 3],
@@ -230,6 +264,12 @@ struct PacketOut {
     /// The coating's transmission 1 − F(cos θo) along it (1 at a diffuse vertex).
     td: L,
     deps: L,
+    /// A rough-conductor lane's Fresnel reflectance F(wi·h) per channel at
+    /// the light sample's half vector h; its sampled direction's weight
+    /// F(wi·m)·G₁(wo, m) per channel and pdf (0 where the sample failed).
+    fr: [L; 3],
+    rw: [L; 3],
+    rpdf: L,
 }
 
 const EMPTY_OUT: PacketOut = PacketOut {
@@ -243,30 +283,55 @@ const EMPTY_OUT: PacketOut = PacketOut {
     cos: [0.0; LANES],
     td: [0.0; LANES],
     deps: [0.0; LANES],
+    fr: [[0.0; LANES]; 3],
+    rw: [[0.0; LANES]; 3],
+    rpdf: [0.0; LANES],
 };
 
 /// How a lane's vertex reflects (what [`LaneShading::push`] takes).
 #[derive(Clone, Copy, Debug)]
-pub(super) enum LaneBsdf {
+pub(super) enum LaneBsdf<'a> {
     /// The diffuse reflector ρ/π.
     Diffuse(Rgb),
     /// Smooth plastic (docs/bsdf.md (B18)–(B20)) seen at cos θi > 0.
-    Plastic { bsdf: Plastic, cos_i: f64 },
+    Plastic { bsdf: &'a Plastic, cos_i: f64 },
+    /// A GGX rough conductor sampled by visible normals (docs/bsdf.md
+    /// (B14)–(B16)) seen at cos θi > 0: its shading frame and the view in it.
+    Rough {
+        bsdf: &'a RoughConductor,
+        frame: &'a Frame,
+        wi: &'a DVec3,
+    },
 }
 
-impl LaneBsdf {
+impl<'a> LaneBsdf<'a> {
     /// The lane form of a vertex's scattering, or `None` where it takes
-    /// the scalar steps: the diffuse reflector, and plastic seen from its
+    /// the scalar steps: the diffuse reflector, plastic seen from its
     /// front (its diffuse lobe is cosine-sampled, so not under the uniform
-    /// strategy, whose lanes sample the hemisphere uniformly).
-    pub(super) fn of(sc: &Scatter, ll: &LaneLights) -> Option<LaneBsdf> {
-        match *sc {
-            Scatter::Diffuse(rho) => Some(LaneBsdf::Diffuse(rho)),
+    /// strategy, whose lanes sample the hemisphere uniformly) and the GGX
+    /// rough conductor with visible-normal sampling seen from its front
+    /// (it samples its own lobe under every strategy, as the scalar steps
+    /// do). Rough lanes go to their own pass ([`LaneShading::rough`]).
+    /// (It borrows the vertex's BSDF: a pointer, not a copy, on the way
+    /// to [`LaneShading::push`].)
+    pub(super) fn of(sc: &'a Scatter, ll: &LaneLights) -> Option<LaneBsdf<'a>> {
+        match sc {
+            Scatter::Diffuse(rho) => Some(LaneBsdf::Diffuse(*rho)),
             Scatter::Bsdf {
                 bsdf: Bsdf::Plastic(bsdf),
                 wi,
                 ..
             } if wi.z > 0.0 && !ll.uniform => Some(LaneBsdf::Plastic { bsdf, cos_i: wi.z }),
+            Scatter::Bsdf {
+                bsdf: Bsdf::RoughConductor(bsdf),
+                frame,
+                wi,
+            } if wi.z > 0.0
+                && bsdf.distribution.kind == MicrofacetType::Ggx
+                && bsdf.distribution.sample_visible =>
+            {
+                Some(LaneBsdf::Rough { bsdf, frame, wi })
+            }
             _ => None,
         }
     }
@@ -283,11 +348,15 @@ enum Lobe {
     /// Plastic's specular lobe (probability `ps`, the reflectance Fi at
     /// wi): the mirror direction, its weight s·Fi/P_spec (B20).
     PlasticSpecular { ps: f32, fi: f32 },
+    /// The rough conductor's visible-normal sample (the kernel's rough
+    /// direction, weight s·F·G₁(wo, m), pdf D·G₁(wi, m)/(4 cos θi)).
+    Rough,
 }
 
 /// One queued lane: its path in the batch, the factor its next-event
-/// sample and its diffuse direction carry (ρ, or plastic's
-/// ρ'(1 − Fi)/η² of (B18)), its light's index and its lobe.
+/// sample and its direction carry (ρ, plastic's ρ'(1 − Fi)/η² of (B18),
+/// or the rough conductor's specular reflectance s), its light's index
+/// and its lobe.
 #[derive(Clone, Copy, Debug)]
 struct Item {
     path: u32,
@@ -303,9 +372,26 @@ pub(super) struct LaneShading {
     items: Vec<Item>,
     inputs: Vec<PacketIn>,
     outputs: Vec<PacketOut>,
+    /// The pass of rough-conductor lanes ([`LaneShading::rough`]): its
+    /// kernel evaluates and samples GGX; the other pass's, the cosine lobe.
+    rough: bool,
 }
 
 impl LaneShading {
+    /// The pass for the diffuse and plastic lanes.
+    pub(super) fn diffuse() -> Self {
+        LaneShading::default()
+    }
+
+    /// The pass for the rough-conductor lanes: kept apart so that the
+    /// microfacet arithmetic runs on rough lanes only, 8 at a time.
+    pub(super) fn rough() -> Self {
+        LaneShading {
+            rough: true,
+            ..LaneShading::default()
+        }
+    }
+
     /// Forgets the last pass's lanes.
     pub(super) fn clear(&mut self) {
         self.items.clear();
@@ -321,7 +407,7 @@ impl LaneShading {
         tracer: &Tracer,
         ll: &LaneLights,
         j: usize,
-        bsdf: LaneBsdf,
+        bsdf: LaneBsdf<'_>,
         lane: &mut Lane,
     ) {
         let (q, k) = (self.items.len() / LANES, self.items.len() % LANES);
@@ -385,6 +471,20 @@ impl LaneShading {
                 };
                 (pre, lobe)
             }
+            LaneBsdf::Rough { bsdf: r, frame, wi } => {
+                debug_assert!(self.rough, "a rough lane in the diffuse pass");
+                let f = |v: DVec3| [v.x as f32, v.y as f32, v.z as f32];
+                let (wi, t, b) = (f(*wi), f(frame.t), f(frame.b));
+                for c in 0..3 {
+                    pk.ceta[c][k] = r.eta[c] as f32;
+                    pk.ck[c][k] = r.k[c] as f32;
+                    pk.wi[c][k] = wi[c];
+                    pk.ft[c][k] = t[c];
+                    pk.fb[c][k] = b[c];
+                }
+                pk.alpha[k] = r.distribution.alpha as f32;
+                (r.specular_reflectance, Lobe::Rough)
+            }
         };
         pk.ud[0][k] = rng.next_f32();
         pk.ud[1][k] = rng.next_f32();
@@ -424,7 +524,8 @@ impl LaneShading {
             let surface = lane.st.v.surface.0;
             let o = out.o.map(|a| a[k]);
             if ll.sample_lights {
-                // f·cos/p_L·w = pre·(1 − F(cos θₓ))·g (the factor is 1 where diffuse).
+                // f·cos/p_L·w = pre·(1 − F(cos θₓ))·g (the factor is 1
+                // where diffuse), or s·F(wi·h)·g at a rough lane.
                 let g = out.g[k] * out.tl[k];
                 if g > 0.0 {
                     stats.rays += 1;
@@ -434,7 +535,11 @@ impl LaneShading {
                         let d = out.sd.map(|a| a[k]);
                         (o, d, len, out.seps[k], surface, light.surface)
                     });
-                    shadows.push_prepared(ray, it.pre * light.le * g as f64);
+                    let mut pre = it.pre;
+                    if let Lobe::Rough = it.lobe {
+                        pre *= rgb_lane(&out.fr, k);
+                    }
+                    shadows.push_prepared(ray, pre * light.le * g as f64);
                 }
                 shadows.end_estimate(j, lane.st.beta, lane.st.bin);
             }
@@ -446,6 +551,10 @@ impl LaneShading {
             }
             let cos = out.cos[k] as f64;
             let (weight, pdf) = match it.lobe {
+                // No direction above the surface: the path ends (as
+                // RoughConductor::sample's None).
+                Lobe::Rough if out.rpdf[k] <= 0.0 => continue,
+                Lobe::Rough => (it.pre * rgb_lane(&out.rw, k), out.rpdf[k] as f64),
                 Lobe::PlasticSpecular { ps, fi } => {
                     // The mirror direction 2(wi·n)n − wi about the normal,
                     // weight s·Fi/P_spec (the surface's plastic, B20).
@@ -489,7 +598,9 @@ impl LaneShading {
     /// The f32 kernel over the packets (branch-free; each inner loop over
     /// [`LANES`] is one ymm instruction per operation).
     fn kernel(&mut self, ll: &LaneLights) {
-        if ll.coated {
+        if self.rough {
+            self.kernel_rough(ll)
+        } else if ll.coated {
             self.kernel_with::<true>(ll)
         } else {
             self.kernel_with::<false>(ll)
@@ -502,15 +613,8 @@ impl LaneShading {
         let (mis, uniform) = (ll.mis, ll.uniform);
         let m = self.items.len().div_ceil(LANES);
         for (pk, out) in self.inputs[..m].iter().zip(&mut self.outputs[..m]) {
-            let f32s = |a: &[[f64; LANES]; 3]| a.map(|c| c.map(|x| x as f32));
-            let ([px, py, pz], [nx, ny, nz]) = (&f32s(&pk.pd), &f32s(&pk.nd));
-            let [ox, oy, oz] = &pk.lo;
-            let [ax, ay, az] = &pk.le1;
-            let [bx, by, bz] = &pk.le2;
-            let [lx, ly, lz] = &pk.ln;
-            let [ul1, ul2] = &pk.ul;
+            let (p, [nx, ny, nz]) = (&f32_lanes(&pk.pd), &f32_lanes(&pk.nd));
             let [u1, u2] = &pk.ud;
-            let (tri, same, pdf_a) = (&pk.tri, &pk.same, &pk.pdf_a);
             let (eta, pb) = (&pk.eta, &pk.pb);
             let (mut y, mut dir, mut g, mut cos) = (
                 [[0.0; LANES]; 3],
@@ -520,27 +624,12 @@ impl LaneShading {
             );
             let (mut tl, mut td) = ([0.0; LANES], [0.0; LANES]);
             for i in 0..LANES {
-                // The light point, uniform by area.
-                let r = ul1[i].sqrt();
-                let (s, t) = if tri[i] > 0.5 {
-                    (r * (1.0 - ul2[i]), r * ul2[i])
-                } else {
-                    (ul1[i], ul2[i])
-                };
-                let yl = [
-                    ax[i].mul_add(s, bx[i].mul_add(t, ox[i])),
-                    ay[i].mul_add(s, by[i].mul_add(t, oy[i])),
-                    az[i].mul_add(s, bz[i].mul_add(t, oz[i])),
-                ];
-                let d = [yl[0] - px[i], yl[1] - py[i], yl[2] - pz[i]];
-                let r2 = d[0].mul_add(d[0], d[1].mul_add(d[1], d[2] * d[2]));
-                let inv_r = 1.0 / r2.sqrt();
-                let cos_x = nx[i].mul_add(d[0], ny[i].mul_add(d[1], nz[i] * d[2])) * inv_r;
-                let cos_y = -lx[i].mul_add(d[0], ly[i].mul_add(d[1], lz[i] * d[2])) * inv_r;
-                // p_L = pdf_A r²/cos θ_y, the BSDF's pdf p_B = (1 − P_spec) cos θₓ/π
-                // (pb = 1 where diffuse), w = p_L²/(p_L² + p_B²); g carries cos θₓ/π.
-                let p_l = pdf_a[i] * r2 / cos_y;
-                let p_b = cos_x * FRAC_1_PI;
+                let n = [nx[i], ny[i], nz[i]];
+                let ls = light_sample(pk, i, [p[0][i], p[1][i], p[2][i]], n);
+                // The BSDF's pdf p_B = (1 − P_spec) cos θₓ/π (pb = 1 where
+                // diffuse), w = p_L²/(p_L² + p_B²); g carries cos θₓ/π.
+                let p_l = ls.p_l;
+                let p_b = ls.cos_x * FRAC_1_PI;
                 let p_bsdf = pb[i] * p_b;
                 let w = if mis {
                     p_l * p_l / p_l.mul_add(p_l, p_bsdf * p_bsdf)
@@ -549,14 +638,12 @@ impl LaneShading {
                 };
                 // The coating's transmission toward the light (B18).
                 tl[i] = if COATED {
-                    1.0 - fresnel_dielectric_f32(cos_x, eta[i])
+                    1.0 - fresnel_dielectric_f32(ls.cos_x, eta[i])
                 } else {
                     1.0
                 };
-                // `&`, not `&&`: no branch in the lanes.
-                let ok = (cos_x > 0.0) & (cos_y > 0.0) & (same[i] < 0.5);
-                g[i] = if ok { p_b * w / p_l } else { 0.0 };
-                (y[0][i], y[1][i], y[2][i]) = (yl[0], yl[1], yl[2]);
+                g[i] = if ls.ok { p_b * w / p_l } else { 0.0 };
+                (y[0][i], y[1][i], y[2][i]) = (ls.y[0], ls.y[1], ls.y[2]);
                 // The scattered direction: cosine (r = √u₁, z = √(1−u₁)) or
                 // uniform (z = u₁, r = √(1−z²)).
                 let (r, z) = if uniform {
@@ -564,7 +651,7 @@ impl LaneShading {
                 } else {
                     (u1[i].sqrt(), (1.0 - u1[i]).max(0.0).sqrt())
                 };
-                let o = hemisphere_dir_f32([nx[i], ny[i], nz[i]], r, z, u2[i]);
+                let o = hemisphere_dir_f32(n, r, z, u2[i]);
                 let inv = 1.0 / o[0].mul_add(o[0], o[1].mul_add(o[1], o[2] * o[2])).sqrt();
                 (dir[0][i], dir[1][i], dir[2][i]) = (o[0] * inv, o[1] * inv, o[2] * inv);
                 cos[i] = z;
@@ -578,6 +665,158 @@ impl LaneShading {
             (out.tl, out.td) = (tl, td);
             offsets(pk, &y, out);
         }
+    }
+
+    /// [`LaneShading::kernel`] for the rough pass: the GGX conductor
+    /// f·cos = s·F(wi·h)·D(h)·G₁(wi, h)·G₁(wo, h)/(4 cos θi) (B14) toward
+    /// the light sample, with the MIS weight against its visible-normal
+    /// pdf D(h)·G₁(wi, h)/(4 cos θi) (B15; 0 where wi or wo sees the back
+    /// of h), and the visible-normal sample m (B13), wo = 2(wi·m)m − wi,
+    /// its weight F(wi·m)·G₁(wo, m) and pdf D(m)·G₁(wi, m)/(4 cos θi)
+    /// (B16; GGX's G₁ is its own exact normaliser), all in the shading
+    /// frame (t, b, n) of [`Frame`], as [`RoughConductor::eval`], `pdf`
+    /// and `sample` compute them in f64.
+    fn kernel_rough(&mut self, ll: &LaneLights) {
+        let mis = ll.mis;
+        let m = self.items.len().div_ceil(LANES);
+        for (pk, out) in self.inputs[..m].iter().zip(&mut self.outputs[..m]) {
+            let (p, [nx, ny, nz]) = (&f32_lanes(&pk.pd), &f32_lanes(&pk.nd));
+            let [u1, u2] = &pk.ud;
+            let (ft, fb, wis, alpha) = (&pk.ft, &pk.fb, &pk.wi, &pk.alpha);
+            let (mut y, mut dir, mut g, mut cos) = (
+                [[0.0; LANES]; 3],
+                [[0.0; LANES]; 3],
+                [0.0; LANES],
+                [0.0; LANES],
+            );
+            let (mut fr, mut rw, mut rpdf) = ([[0.0; LANES]; 3], [[0.0; LANES]; 3], [0.0; LANES]);
+            // (No array `map` in this loop: its closures are not inlined
+            // there, and the loop would not vectorise.)
+            for i in 0..LANES {
+                let n = [nx[i], ny[i], nz[i]];
+                let t = [ft[0][i], ft[1][i], ft[2][i]];
+                let b = [fb[0][i], fb[1][i], fb[2][i]];
+                let (wi, a) = ([wis[0][i], wis[1][i], wis[2][i]], alpha[i]);
+                let quarter = 0.25 / wi[2];
+                let ls = light_sample(pk, i, [p[0][i], p[1][i], p[2][i]], n);
+                // Toward the light: wo in the frame, the half vector h.
+                let e = [ls.d[0] * ls.inv_r, ls.d[1] * ls.inv_r, ls.d[2] * ls.inv_r];
+                let wo = [dot3(t, e), dot3(b, e), ls.cos_x];
+                let h = normalize_f32([wi[0] + wo[0], wi[1] + wo[1], wi[2] + wo[2]]);
+                let (wih, woh) = (dot3(wi, h), dot3(wo, h));
+                let (d_h, g1i) = (ggx_d_f32(h, a), ggx_g1_f32(wi, h, a));
+                let value = d_h * g1i * ggx_g1_f32(wo, h, a) * quarter;
+                let p_b = if (wih > 0.0) & (woh > 0.0) {
+                    d_h * g1i * quarter
+                } else {
+                    0.0
+                };
+                let p_l = ls.p_l;
+                let w = if mis {
+                    p_l * p_l / p_l.mul_add(p_l, p_b * p_b)
+                } else {
+                    1.0
+                };
+                g[i] = if ls.ok { value * w / p_l } else { 0.0 };
+                (y[0][i], y[1][i], y[2][i]) = (ls.y[0], ls.y[1], ls.y[2]);
+                // The visible normal m and the mirror direction wo about it.
+                let mm = ggx_sample_visible_f32(wi, a, [u1[i], u2[i]]);
+                let wim = dot3(wi, mm);
+                let wo = [
+                    2.0 * wim * mm[0] - wi[0],
+                    2.0 * wim * mm[1] - wi[1],
+                    2.0 * wim * mm[2] - wi[2],
+                ];
+                let (d_m, g1m) = (ggx_d_f32(mm, a), ggx_g1_f32(wi, mm, a));
+                let valid = (d_m * g1m > 0.0) & (wo[2] > 0.0) & (wim > 0.0);
+                rpdf[i] = if valid { d_m * g1m * quarter } else { 0.0 };
+                let g1o = if valid { ggx_g1_f32(wo, mm, a) } else { 0.0 };
+                for c in 0..3 {
+                    let (eta, k) = (pk.ceta[c][i], pk.ck[c][i]);
+                    fr[c][i] = fresnel_conductor_f32(wih, eta, k);
+                    rw[c][i] = fresnel_conductor_f32(wim, eta, k) * g1o;
+                }
+                // wo to the world: t·x + b·y + n·z.
+                let o = normalize_f32([
+                    t[0].mul_add(wo[0], b[0].mul_add(wo[1], n[0] * wo[2])),
+                    t[1].mul_add(wo[0], b[1].mul_add(wo[1], n[1] * wo[2])),
+                    t[2].mul_add(wo[0], b[2].mul_add(wo[1], n[2] * wo[2])),
+                ]);
+                (dir[0][i], dir[1][i], dir[2][i]) = (o[0], o[1], o[2]);
+                cos[i] = wo[2];
+            }
+            (out.g, out.dir, out.cos) = (g, dir, cos);
+            (out.tl, out.td) = ([1.0; LANES], [1.0; LANES]);
+            (out.fr, out.rw, out.rpdf) = (fr, rw, rpdf);
+            offsets(pk, &y, out);
+        }
+    }
+}
+
+/// Lanes of `f64` rounded to `f32`.
+#[inline(always)]
+fn f32_lanes(a: &[[f64; LANES]; 3]) -> [L; 3] {
+    a.map(|c| c.map(|x| x as f32))
+}
+
+/// a·b in `f32`.
+#[inline(always)]
+fn dot3(a: [f32; 3], b: [f32; 3]) -> f32 {
+    a[0].mul_add(b[0], a[1].mul_add(b[1], a[2] * b[2]))
+}
+
+/// Lane k of three channel lanes as a colour.
+fn rgb_lane(a: &[L; 3], k: usize) -> Rgb {
+    Rgb::new(a[0][k] as f64, a[1][k] as f64, a[2][k] as f64)
+}
+
+/// Lane i's next-event sample on its chosen light, from the vertex at p
+/// with unit normal n.
+struct LightSample {
+    /// The point y = o + s·e₁ + t·e₂, uniform by area (the triangle's √u fold).
+    y: [f32; 3],
+    /// y − p and 1/|y − p|.
+    d: [f32; 3],
+    inv_r: f32,
+    /// cos θₓ at the vertex, the solid-angle pdf p_L = pdf_A·r²/cos θ_y.
+    cos_x: f32,
+    p_l: f32,
+    /// Whether the sample can count: both cosines positive and the light
+    /// not the vertex's own surface.
+    ok: bool,
+}
+
+/// The lanes' light sample ([`LightSample`]), branch-free.
+#[inline(always)]
+fn light_sample(pk: &PacketIn, i: usize, p: [f32; 3], n: [f32; 3]) -> LightSample {
+    let ([ox, oy, oz], [ax, ay, az], [bx, by, bz]) = (&pk.lo, &pk.le1, &pk.le2);
+    let [lx, ly, lz] = &pk.ln;
+    let [ul1, ul2] = &pk.ul;
+    let r = ul1[i].sqrt();
+    let (s, t) = if pk.tri[i] > 0.5 {
+        (r * (1.0 - ul2[i]), r * ul2[i])
+    } else {
+        (ul1[i], ul2[i])
+    };
+    let y = [
+        ax[i].mul_add(s, bx[i].mul_add(t, ox[i])),
+        ay[i].mul_add(s, by[i].mul_add(t, oy[i])),
+        az[i].mul_add(s, bz[i].mul_add(t, oz[i])),
+    ];
+    let d = [y[0] - p[0], y[1] - p[1], y[2] - p[2]];
+    let r2 = d[0].mul_add(d[0], d[1].mul_add(d[1], d[2] * d[2]));
+    let inv_r = 1.0 / r2.sqrt();
+    let cos_x = n[0].mul_add(d[0], n[1].mul_add(d[1], n[2] * d[2])) * inv_r;
+    let cos_y = -lx[i].mul_add(d[0], ly[i].mul_add(d[1], lz[i] * d[2])) * inv_r;
+    // `&`, not `&&`: no branch in the lanes.
+    let ok = (cos_x > 0.0) & (cos_y > 0.0) & (pk.same[i] < 0.5);
+    LightSample {
+        y,
+        d,
+        inv_r,
+        cos_x,
+        p_l: pk.pdf_a[i] * r2 / cos_y,
+        ok,
     }
 }
 
@@ -684,5 +923,158 @@ mod tests {
             }
         }
         assert!(checked > 1000, "only {checked} lanes checked");
+    }
+
+    /// The rough pass's kernel against [`RoughConductor`]'s f64 `eval`,
+    /// `pdf` and `sample` on random lanes (vertex, normal, light quad,
+    /// view, α from 0.05 to 0.8, gold's index): the next-event factor
+    /// s·F·g = f·cos·w/p_L to a relative 2e-3 (D's 1/t² and the f32 light
+    /// geometry amplify the rounding; lanes within 2° of either horizon
+    /// skipped), the sampled direction, weight and pdf to 1e-3 (absolute,
+    /// relative for the pdf) from the same two uniform numbers, and the
+    /// failed samples the same ones but for a few at the horizon.
+    #[test]
+    fn rough_kernel_is_the_f64_rough_conductor_to_f32_rounding() {
+        use crate::bsdf::microfacet::Microfacet;
+        let mut rng = Pcg32::for_item(3, 1, 4);
+        let mut u = || rng.next_f64();
+        let (eta, k) = (
+            Rgb::new(0.143119, 0.374957, 1.44248),
+            Rgb::new(3.98316, 2.38572, 1.60322),
+        );
+        let ll = LaneLights {
+            lights: Vec::new(),
+            sample_lights: true,
+            mis: true,
+            uniform: false,
+            coated: false,
+        };
+        let f = |v: DVec3| [v.x as f32, v.y as f32, v.z as f32];
+        let back = |v: [f32; 3]| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64);
+        let (mut nee_checked, mut dirs_checked, mut failed_apart) = (0, 0, 0);
+        for _ in 0..500 {
+            let mut sh = LaneShading::rough();
+            let (mut pk, mut cases) = (EMPTY_IN, Vec::new());
+            for l in 0..LANES {
+                let p = DVec3::new(u(), u(), u()) * 2.0 - 1.0;
+                let n = (DVec3::new(u(), u(), u()) * 2.0 - 1.0).normalize();
+                let frame = Frame::from_normal(n);
+                let (th, ph) = (1.55 * u(), 2.0 * std::f64::consts::PI * u());
+                let wi = back(f(DVec3::new(
+                    th.sin() * ph.cos(),
+                    th.sin() * ph.sin(),
+                    th.cos(),
+                )));
+                let alpha = 0.05 + 0.75 * u();
+                let bsdf = RoughConductor {
+                    distribution: Microfacet::new(MicrofacetType::Ggx, alpha, true),
+                    eta,
+                    k,
+                    specular_reflectance: Rgb::new(0.9, 0.7, 0.5),
+                };
+                // A light quad above the vertex, facing it.
+                let lo =
+                    p + n * (0.5 + u()) + (frame.t * (u() - 0.5) + frame.b * (u() - 0.5)) * 2.0;
+                let (e1, e2) = (frame.t * 0.3, frame.b * 0.2);
+                let ln = -n;
+                let ul = [u() as f32, u() as f32];
+                let ud = [u() as f32, u() as f32];
+                for c in 0..3 {
+                    pk.pd[c][l] = p[c];
+                    pk.nd[c][l] = n[c];
+                    pk.lo[c][l] = lo[c] as f32;
+                    pk.le1[c][l] = e1[c] as f32;
+                    pk.le2[c][l] = e2[c] as f32;
+                    pk.ln[c][l] = ln[c] as f32;
+                    pk.lno[c][l] = ln[c];
+                    pk.ceta[c][l] = eta[c] as f32;
+                    pk.ck[c][l] = k[c] as f32;
+                    pk.wi[c][l] = wi[c] as f32;
+                    pk.ft[c][l] = frame.t[c] as f32;
+                    pk.fb[c][l] = frame.b[c] as f32;
+                }
+                (pk.tri[l], pk.same[l], pk.pdf_a[l]) = (0.0, 0.0, (1.0 / 0.06) as f32);
+                pk.alpha[l] = alpha as f32;
+                pk.ul[0][l] = ul[0];
+                pk.ul[1][l] = ul[1];
+                pk.ud[0][l] = ud[0];
+                pk.ud[1][l] = ud[1];
+                sh.items.push(Item {
+                    path: 0,
+                    light: 0,
+                    pre: bsdf.specular_reflectance,
+                    lobe: Lobe::Rough,
+                });
+                cases.push((p, n, frame, wi, bsdf, [lo, e1, e2], ul, ud));
+            }
+            sh.inputs.push(pk);
+            sh.outputs.push(EMPTY_OUT);
+            sh.kernel(&ll);
+            let out = &sh.outputs[0];
+            for (l, &(p, n, frame, wi, bsdf, [lo, e1, e2], ul, ud)) in cases.iter().enumerate() {
+                // The light sample in f64 from the same (f32) inputs.
+                let r = |v: DVec3| back(f(v));
+                let y = r(lo) + r(e1) * ul[0] as f64 + r(e2) * ul[1] as f64;
+                let d = y - p;
+                let (r2, dir) = (d.length_squared(), d.normalize());
+                let (cos_x, cos_y) = (n.dot(dir), dir.dot(n));
+                if cos_x > 0.035 && cos_y > 0.035 {
+                    let p_l = (1.0 / 0.06f32) as f64 * r2 / cos_y;
+                    let wo = frame.to_local(dir);
+                    let p_b = Bsdf::RoughConductor(bsdf).pdf(wi, wo);
+                    let want = bsdf.eval(wi, wo) * (p_l / (p_l * p_l + p_b * p_b));
+                    let got = bsdf.specular_reflectance * rgb_lane(&out.fr, l) * out.g[l] as f64;
+                    for c in 0..3 {
+                        assert!(
+                            (got[c] - want[c]).abs() <= 2e-4 * want[c] + 1e-12,
+                            "lane {l} channel {c}: {} vs {}",
+                            got[c],
+                            want[c]
+                        );
+                    }
+                    nee_checked += 1;
+                }
+                let s = bsdf.sample(wi, [ud[0] as f64, ud[1] as f64]);
+                match s {
+                    Some(s) if s.wo.z > 0.035 => {
+                        let got_dir = DVec3::new(
+                            out.dir[0][l] as f64,
+                            out.dir[1][l] as f64,
+                            out.dir[2][l] as f64,
+                        );
+                        assert!(
+                            (got_dir - frame.to_world(s.wo)).length() < 1e-3,
+                            "lane {l} direction"
+                        );
+                        assert!(
+                            (out.rpdf[l] as f64 - s.pdf).abs() <= 2e-4 * s.pdf,
+                            "lane {l} pdf {} vs {}",
+                            out.rpdf[l],
+                            s.pdf
+                        );
+                        let w = bsdf.specular_reflectance * rgb_lane(&out.rw, l);
+                        for c in 0..3 {
+                            assert!(
+                                (w[c] - s.weight[c]).abs() < 1e-3,
+                                "lane {l} weight {w:?} vs {:?}",
+                                s.weight
+                            );
+                        }
+                        assert!((out.cos[l] as f64 - s.wo.z).abs() < 1e-3);
+                        dirs_checked += 1;
+                    }
+                    Some(_) => {}
+                    None => failed_apart += (out.rpdf[l] > 0.0) as usize,
+                }
+            }
+        }
+        assert!(
+            nee_checked > 2000 && dirs_checked > 2000,
+            "{nee_checked} {dirs_checked}"
+        );
+        assert!(
+            failed_apart < 8,
+            "{failed_apart} samples failed in f64 only"
+        );
     }
 }

@@ -26,13 +26,15 @@
 //!
 //! Precision: the ray queries are `f32` with the robust offsets of
 //! [`crate::accel::offset_point`], exactly as in the scalar tracer. The
-//! diffuse and smooth-plastic vertices of a batch are shaded over lanes in
-//! `f32` ([`super::lanes`]: light sampling, cosines, pdfs, MIS weights,
-//! the coating's Fresnel factors and the cosine direction), where the
-//! tracer's lights allow it (area lights only, one sample per vertex, no
-//! environment: [`LaneLights::new`]); every other vertex (rough and smooth
-//! conductor, glass, plastic under the uniform strategy or seen from
-//! behind, or any vertex of a scene with point lights or an environment)
+//! diffuse, smooth-plastic and GGX rough-conductor vertices of a batch are
+//! shaded over lanes in `f32` ([`super::lanes`]: light sampling, cosines,
+//! pdfs, MIS weights, the coating's and the metal's Fresnel factors, the
+//! cosine direction and the visible-normal sample), where the tracer's
+//! lights allow it (area lights only, one sample per vertex, no
+//! environment: [`LaneLights::new`]); every other vertex (smooth
+//! conductor, glass, Beckmann rough conductor, plastic under the uniform
+//! strategy, any vertex seen from behind, or any vertex of a scene with
+//! point lights or an environment)
 //! takes the scalar `f64` steps of [`Tracer::trace_path`] ([`PathState`]). Per-pixel sums stay f64
 //! power sums. Every sample draws from its own stream (seed, pixel,
 //! sample), so the images do not depend on the batch or the thread count;
@@ -93,6 +95,7 @@ impl Shadows {
     /// [`Shadows::push`] with the ray's origin, direction, length,
     /// threshold ([`par_eps`]) and skipped surfaces computed by the caller.
     #[allow(clippy::type_complexity)]
+    #[inline]
     pub(super) fn push_prepared(
         &mut self,
         ray: Option<([f32; 3], [f32; 3], f32, f32, u32, u32)>,
@@ -133,6 +136,7 @@ impl Extensions {
 
     /// [`Extensions::push`] with the direction's threshold ([`par_eps`])
     /// computed by the caller.
+    #[inline]
     pub(super) fn push_prepared(&mut self, j: usize, r: PathRay, eps: f32, stats: &mut PathStats) {
         stats.rays += 1;
         let (o, d) = (r.o.to_array(), r.d.to_array());
@@ -162,8 +166,10 @@ pub(super) struct Wavefront<'a> {
     ext: Extensions,
     /// The lights in lane form (`None`: every vertex scalar).
     lane_lights: Option<LaneLights>,
-    /// This bounce's diffuse and plastic vertices, shaded over lanes.
+    /// This bounce's diffuse and plastic vertices, shaded over lanes, and
+    /// its rough-conductor vertices, in a pass of their own.
     shading: LaneShading,
+    rough: LaneShading,
 }
 
 impl<'a> Wavefront<'a> {
@@ -180,7 +186,8 @@ impl<'a> Wavefront<'a> {
             blocked: Vec::new(),
             ext: Extensions::default(),
             lane_lights: LaneLights::new(ctx.tracer),
-            shading: LaneShading::default(),
+            shading: LaneShading::diffuse(),
+            rough: LaneShading::rough(),
         }
     }
 
@@ -276,6 +283,7 @@ impl<'a> Wavefront<'a> {
         self.shadows.clear();
         self.ext.clear();
         self.shading.clear();
+        self.rough.clear();
         for &j in &self.alive {
             let lane = &mut self.lanes[j];
             let Some(sc) = tracer.path_vertex(&mut lane.st, stats) else {
@@ -283,7 +291,11 @@ impl<'a> Wavefront<'a> {
             };
             if let Some(ll) = &self.lane_lights {
                 if let Some(bsdf) = LaneBsdf::of(&sc, ll) {
-                    self.shading.push(tracer, ll, j, bsdf, lane);
+                    let pass = match bsdf {
+                        LaneBsdf::Rough { .. } => &mut self.rough,
+                        _ => &mut self.shading,
+                    };
+                    pass.push(tracer, ll, j, bsdf, lane);
                     continue;
                 }
             }
@@ -298,15 +310,19 @@ impl<'a> Wavefront<'a> {
                 self.ext.push(j, ray, stats);
             }
         }
-        if let (Some(ll), false) = (&self.lane_lights, self.shading.is_empty()) {
-            self.shading.shade(
-                tracer,
-                ll,
-                &mut self.lanes,
-                stats,
-                &mut self.shadows,
-                &mut self.ext,
-            );
+        if let Some(ll) = &self.lane_lights {
+            for pass in [&mut self.shading, &mut self.rough] {
+                if !pass.is_empty() {
+                    pass.shade(
+                        tracer,
+                        ll,
+                        &mut self.lanes,
+                        stats,
+                        &mut self.shadows,
+                        &mut self.ext,
+                    );
+                }
+            }
         }
     }
 
