@@ -126,7 +126,7 @@ impl LaneLights {
         {
             return None;
         }
-        let f = |v: DVec3| [v.x as f32, v.y as f32, v.z as f32];
+        let f = |v: DVec3| v.as_vec3().to_array();
         let lights = tracer
             .lights
             .area_lights()
@@ -473,8 +473,7 @@ impl LaneShading {
             }
             LaneBsdf::Rough { bsdf: r, frame, wi } => {
                 debug_assert!(self.rough, "a rough lane in the diffuse pass");
-                let f = |v: DVec3| [v.x as f32, v.y as f32, v.z as f32];
-                let (wi, t, b) = (f(*wi), f(frame.t), f(frame.b));
+                let [wi, t, b] = [*wi, frame.t, frame.b].map(|v| v.as_vec3().to_array());
                 for c in 0..3 {
                     pk.ceta[c][k] = r.eta[c] as f32;
                     pk.ck[c][k] = r.k[c] as f32;
@@ -928,7 +927,7 @@ mod tests {
     /// The rough pass's kernel against [`RoughConductor`]'s f64 `eval`,
     /// `pdf` and `sample` on random lanes (vertex, normal, light quad,
     /// view, α from 0.05 to 0.8, gold's index): the next-event factor
-    /// s·F·g = f·cos·w/p_L to a relative 2e-3 (D's 1/t² and the f32 light
+    /// s·F·g = f·cos·w/p_L to a relative 2e-4 (D's 1/t² and the f32 light
     /// geometry amplify the rounding; lanes within 2° of either horizon
     /// skipped), the sampled direction, weight and pdf to 1e-3 (absolute,
     /// relative for the pdf) from the same two uniform numbers, and the
@@ -1017,6 +1016,7 @@ mod tests {
                 let y = r(lo) + r(e1) * ul[0] as f64 + r(e2) * ul[1] as f64;
                 let d = y - p;
                 let (r2, dir) = (d.length_squared(), d.normalize());
+                // The light faces the vertex (its normal is −n): cos θ_y = cos θₓ.
                 let (cos_x, cos_y) = (n.dot(dir), dir.dot(n));
                 if cos_x > 0.035 && cos_y > 0.035 {
                     let p_l = (1.0 / 0.06f32) as f64 * r2 / cos_y;
