@@ -592,7 +592,7 @@ fn wavefront_render_equals_the_scalar_render_bit_for_bit_outside_the_lanes() {
 /// renders from different seeds so that they are independent. Every
 /// strategy in continuous mode, the discrete chain, the glossy box (its
 /// diffuse walls, plastic floor and rough gold in lanes, its mirror and
-/// glass vertices scalar), the glossy box with every diffuse wall made
+/// glass vertices in the delta pass's f64 lanes), the glossy box with every diffuse wall made
 /// plastic (the lanes' coating: Fresnel factors, lobe choice, the specular
 /// lobe's mirror ray; a uniform-hemisphere case keeps plastic scalar
 /// beside the lanes' uniform walls), the Cornell box with every wall a GGX
@@ -615,11 +615,14 @@ fn wavefront_render_equals_the_scalar_render_bit_for_bit_outside_the_lanes() {
 /// plastic's lobe probability 1 − P_spec or GGX's G₁(wi, h) in its pdf (a
 /// bias below 1%, in the direct light only) passes unseen (0 of 20 pairs
 /// for the latter) — the lane-by-lane comparison with the f64 BSDF in
-/// `trace::lanes`' unit tests catches that one. The mean z² is measured
-/// over 300 other seed pairs for the glossy box (mean 0.82, max 1.48,
-/// none above 1.6) and 30 for the rough walls (mean 0.81, max 1.12); the
-/// glossy box's fixed pair here gives 1.575, the largest seen: its glass
-/// and mirror paths are heavy-tailed and their standard errors noisy.
+/// `trace::lanes`' unit tests catches that one, as it catches a glass
+/// lane without the radiance factor η_ti² (which cancels on the way in and
+/// out of the glossy box's closed glass block, so an image test sees
+/// little of it). The mean z² is measured over 150 other seed pairs for
+/// the glossy box with its mirror and glass in lanes (seeds 1000–1299:
+/// mean 0.81, max 1.48, none outside 1 ± 0.6, max |z| 3.14; 300 pairs
+/// with them scalar gave mean 0.82, max 1.48) and 30 for the rough walls
+/// (mean 0.81, max 1.12); the glossy box's fixed pair here gives 1.14.
 /// Over the whole 64×64 image at 512 spp × 3 seeds the plastic-walls case
 /// gives mean z 0.14, mean z² 0.52 over 54 bounce-channel means; the
 /// rough walls (α 0.3, 9 bounces × 3 channels, 12 seed pairs at 512 spp,

@@ -26,27 +26,32 @@ pub struct FresnelDielectric {
 /// cosine `cos_i` (positive from outside, negative from inside),
 /// docs/bsdf.md (B3). Index-matched (η = 1): R = 0; grazing (cos_i = 0) or
 /// beyond the critical angle: R = 1.
+///
+/// Written without branches (every quantity computed, the cases chosen by
+/// selects), so that the tracer's loops over lanes (`trace::lanes`)
+/// vectorise it; each case's value is computed by the same operations as
+/// with branches, so the results are the same bits.
+#[inline]
 pub fn fresnel_dielectric(cos_i: f64, eta: f64) -> FresnelDielectric {
     let outside = cos_i >= 0.0;
-    let (eta_it, eta_ti) = if outside {
-        (eta, 1.0 / eta)
-    } else {
-        (1.0 / eta, eta)
-    };
+    let inv = 1.0 / eta;
+    let eta_it = if outside { eta } else { inv };
+    let eta_ti = if outside { inv } else { eta };
     // Snell: sin²θt = sin²θi / η_it².
     let cos_t2 = 1.0 - (1.0 - cos_i * cos_i) * eta_ti * eta_ti;
     let ci = cos_i.abs();
     let ct = cos_t2.max(0.0).sqrt();
-    let r = if eta == 1.0 {
-        0.0
-    } else if ci == 0.0 || cos_t2 <= 0.0 {
+    // Amplitude ratios for the two polarisations (B3).
+    let rs = (ci - eta_it * ct) / (ci + eta_it * ct);
+    let rp = (ct - eta_it * ci) / (ct + eta_it * ci);
+    let r = 0.5 * (rs * rs + rp * rp);
+    // `|`, not `||`: no branch.
+    let r = if (ci == 0.0) | (cos_t2 <= 0.0) {
         1.0
     } else {
-        // Amplitude ratios for the two polarisations (B3).
-        let rs = (ci - eta_it * ct) / (ci + eta_it * ct);
-        let rp = (ct - eta_it * ci) / (ct + eta_it * ci);
-        0.5 * (rs * rs + rp * rp)
+        r
     };
+    let r = if eta == 1.0 { 0.0 } else { r };
     FresnelDielectric {
         r,
         cos_t: if outside { -ct } else { ct },

@@ -1,9 +1,11 @@
 //! Shading over lanes: the diffuse, smooth-plastic and GGX rough-conductor
 //! vertices of a wavefront batch ([`super::wavefront`]) scatter in
 //! structure-of-arrays `f32` loops that the compiler vectorises 8 lanes
-//! wide (AVX2), the rest of the batch (smooth conductors, glass, Beckmann
-//! or non-visible-normal rough conductors, vertices seen from behind)
-//! through the scalar `f64` steps of [`Tracer::trace_path`].
+//! wide (AVX2), its mirror and glass vertices in a loop of `f64` lanes
+//! (the delta pass, below), the rest of the batch (Beckmann or
+//! non-visible-normal rough conductors, vertices of those, of plastic or
+//! of a mirror seen from behind) through the scalar `f64` steps of
+//! [`Tracer::trace_path`].
 //!
 //! At a diffuse vertex (ρ/π, no BSDF) or a plastic one seen from its front
 //! ([`LaneBsdf::of`]), with area lights only, one light sample per vertex
@@ -65,15 +67,29 @@
 //! direction (two `f32`; the rough conductor's visible normal), then the
 //! roulette's `f64` — so images do not depend on the batch or the thread
 //! count.
+//!
+//! The delta pass ([`LaneShading::delta`]): a smooth conductor seen from
+//! its front or glass from either side has no light sample (its BSDF is a
+//! delta) and one direction, computed for every lane at once in `f64`
+//! without branches ([`LaneShading::kernel_delta`]): cos θi = n·wi (the
+//! scalar step's local wi.z, to the bit), glass's Fresnel R, cos θt and
+//! η_ti ([`fresnel_dielectric`], docs/bsdf.md (B3)), the lobe u < R (a
+//! mirror always reflects), the mirror direction or the refracted one in
+//! the world (B5), and the ray's origin offset to the side it leaves by.
+//! The weights are the scalar step's: the mirror's s·F(cos θi) (B4), glass's
+//! s_r, or s_t·η_ti² on refraction (B21). A glass lane draws its lobe's
+//! number (one `f64`), then the roulette's. The kernel is compared with
+//! [`Bsdf::sample`] lane by lane (below).
 
 use super::wavefront::{Extensions, Lane, Shadows};
-use super::{DirectStrategy, PathRay, PathStats, Scatter, Tracer};
+use super::{DirectStrategy, PathRay, PathState, PathStats, Tracer, VertexMaterial};
 use crate::accel::{length_parts, offset_point_parts, par_eps_parts, unit_normal, LANES};
+use crate::bsdf::fresnel::reflect;
 use crate::bsdf::fresnel::{fresnel_conductor_f32, fresnel_dielectric, fresnel_dielectric_f32};
 use crate::bsdf::microfacet::{
     ggx_d_f32, ggx_g1_f32, ggx_sample_visible_f32, normalize_f32, MicrofacetType,
 };
-use crate::bsdf::{Bsdf, Frame, Plastic, RoughConductor};
+use crate::bsdf::{Bsdf, Conductor, Dielectric, Frame, Plastic, RoughConductor};
 use crate::radiance::Rgb;
 use crate::sampling::{hemisphere_dir_f32, RandomStream};
 use crate::scene::{Shape, SurfaceId};
@@ -207,6 +223,14 @@ struct PacketIn {
     /// The light point's and the direction's uniform numbers.
     ul: [L; 2],
     ud: [L; 2],
+    /// A delta lane's scattering (written only in the delta pass's
+    /// packets, [`LaneShading::delta`]), in `f64`: the view wi (world,
+    /// unit, towards the previous vertex), the glass's relative index η
+    /// (1 at a mirror lane) and its lobe's uniform number (−1 at a mirror
+    /// lane, which always reflects).
+    dwi: [[f64; LANES]; 3],
+    deta: [f64; LANES],
+    dlobe: [f64; LANES],
     /// The vertex (position, unit normal; the f32 kernel rounds them) and
     /// the light's offset normal, in `f64` for the rays' offset origins.
     pd: [[f64; LANES]; 3],
@@ -237,6 +261,9 @@ const EMPTY_IN: PacketIn = PacketIn {
     fb: [[0.0; LANES]; 3],
     ul: [[0.0; LANES]; 2],
     ud: [[0.0; LANES]; 2],
+    dwi: [[0.0; LANES]; 3],
+    deta: [1.0; LANES],
+    dlobe: [-1.0; LANES],
     pd: [[0.0; LANES]; 3],
     nd: [[0.0; LANES]; 3],
     lno: [[0.0; LANES]; 3],
@@ -270,6 +297,14 @@ struct PacketOut {
     fr: [L; 3],
     rw: [L; 3],
     rpdf: L,
+    /// A delta lane's direction in `f64` (its `f32` copy in `dir`, its
+    /// origin in `o`, on the side it leaves by); 1 where it reflected, 0
+    /// where it refracted; the lobe's probability (R or 1 − R) and the
+    /// refraction's radiance factor η_ti² (1 where it reflected).
+    ddir: [[f64; LANES]; 3],
+    drefl: [f64; LANES],
+    dpdf: [f64; LANES],
+    dw: [f64; LANES],
 }
 
 const EMPTY_OUT: PacketOut = PacketOut {
@@ -286,6 +321,10 @@ const EMPTY_OUT: PacketOut = PacketOut {
     fr: [[0.0; LANES]; 3],
     rw: [[0.0; LANES]; 3],
     rpdf: [0.0; LANES],
+    ddir: [[0.0; LANES]; 3],
+    drefl: [0.0; LANES],
+    dpdf: [0.0; LANES],
+    dw: [0.0; LANES],
 };
 
 /// How a lane's vertex reflects (what [`LaneShading::push`] takes).
@@ -297,11 +336,13 @@ pub(super) enum LaneBsdf<'a> {
     Plastic { bsdf: &'a Plastic, cos_i: f64 },
     /// A GGX rough conductor sampled by visible normals (docs/bsdf.md
     /// (B14)–(B16)) seen at cos θi > 0: its shading frame and the view in it.
-    Rough {
-        bsdf: &'a RoughConductor,
-        frame: &'a Frame,
-        wi: &'a DVec3,
-    },
+    /// (Its shading frame and the view in it are built at
+    /// [`LaneShading::push`], as [`Tracer::path_vertex`] builds them.)
+    Rough(&'a RoughConductor),
+    /// A smooth conductor (docs/bsdf.md (B4), (B5)) seen at cos θi > 0.
+    Mirror { bsdf: &'a Conductor, cos_i: f64 },
+    /// Smooth glass (B3), (B5), (B21), seen from either side.
+    Glass(&'a Dielectric),
 }
 
 impl<'a> LaneBsdf<'a> {
@@ -312,26 +353,33 @@ impl<'a> LaneBsdf<'a> {
     /// rough conductor with visible-normal sampling seen from its front
     /// (it samples its own lobe under every strategy, as the scalar steps
     /// do). Rough lanes go to their own pass ([`LaneShading::rough`]).
-    /// (It borrows the vertex's BSDF: a pointer, not a copy, on the way
-    /// to [`LaneShading::push`].)
-    pub(super) fn of(sc: &'a Scatter, ll: &LaneLights) -> Option<LaneBsdf<'a>> {
-        match sc {
-            Scatter::Diffuse(rho) => Some(LaneBsdf::Diffuse(*rho)),
-            Scatter::Bsdf {
-                bsdf: Bsdf::Plastic(bsdf),
-                wi,
-                ..
-            } if wi.z > 0.0 && !ll.uniform => Some(LaneBsdf::Plastic { bsdf, cos_i: wi.z }),
-            Scatter::Bsdf {
-                bsdf: Bsdf::RoughConductor(bsdf),
-                frame,
-                wi,
-            } if wi.z > 0.0
-                && bsdf.distribution.kind == MicrofacetType::Ggx
-                && bsdf.distribution.sample_visible =>
-            {
-                Some(LaneBsdf::Rough { bsdf, frame, wi })
+    /// Mirrors (seen from their front) and glass go to the delta pass
+    /// ([`LaneShading::push_delta`]). It reads the vertex's material and
+    /// path state (`st`: cos θi = n·wi, the local wi.z of
+    /// [`Tracer::path_vertex`]'s frame to the bit) and builds no frame.
+    pub(super) fn of(
+        m: VertexMaterial<'a>,
+        st: &PathState,
+        ll: &LaneLights,
+    ) -> Option<LaneBsdf<'a>> {
+        let bsdf = match m {
+            VertexMaterial::Diffuse(rho) => return Some(LaneBsdf::Diffuse(*rho)),
+            VertexMaterial::Bsdf(bsdf) => bsdf,
+        };
+        let cos_i = st.wi.dot(st.v.n);
+        match bsdf {
+            Bsdf::Plastic(bsdf) if cos_i > 0.0 && !ll.uniform => {
+                Some(LaneBsdf::Plastic { bsdf, cos_i })
             }
+            Bsdf::RoughConductor(bsdf)
+                if cos_i > 0.0
+                    && bsdf.distribution.kind == MicrofacetType::Ggx
+                    && bsdf.distribution.sample_visible =>
+            {
+                Some(LaneBsdf::Rough(bsdf))
+            }
+            Bsdf::Conductor(bsdf) if cos_i > 0.0 => Some(LaneBsdf::Mirror { bsdf, cos_i }),
+            Bsdf::Dielectric(bsdf) => Some(LaneBsdf::Glass(bsdf)),
             _ => None,
         }
     }
@@ -351,6 +399,11 @@ enum Lobe {
     /// The rough conductor's visible-normal sample (the kernel's rough
     /// direction, weight s·F·G₁(wo, m), pdf D·G₁(wi, m)/(4 cos θi)).
     Rough,
+    /// The smooth conductor's mirror direction, weight s·F(cos θi) (B4).
+    Mirror,
+    /// Glass: the mirror direction with probability R, weight s_r, else
+    /// the refracted one, weight s_t·η_ti² (B21).
+    Glass,
 }
 
 /// One queued lane: its path in the batch, the factor its next-event
@@ -365,6 +418,20 @@ struct Item {
     lobe: Lobe,
 }
 
+/// Which kernel a pass runs: each BSDF family's arithmetic runs on its
+/// own lanes only, 8 at a time.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+enum Pass {
+    /// Diffuse and plastic lanes: the light sample, the cosine lobe.
+    #[default]
+    Cosine,
+    /// GGX rough-conductor lanes: the light sample, the visible normal.
+    Rough,
+    /// Mirror and glass lanes: no light sample (a delta BSDF gives it
+    /// nothing), the reflected or refracted direction.
+    Delta,
+}
+
 /// The packets of one pass, reused between bounces: lane i is lane
 /// `i % LANES` of packet `i / LANES`.
 #[derive(Default)]
@@ -372,9 +439,7 @@ pub(super) struct LaneShading {
     items: Vec<Item>,
     inputs: Vec<PacketIn>,
     outputs: Vec<PacketOut>,
-    /// The pass of rough-conductor lanes ([`LaneShading::rough`]): its
-    /// kernel evaluates and samples GGX; the other pass's, the cosine lobe.
-    rough: bool,
+    pass: Pass,
 }
 
 impl LaneShading {
@@ -383,11 +448,18 @@ impl LaneShading {
         LaneShading::default()
     }
 
-    /// The pass for the rough-conductor lanes: kept apart so that the
-    /// microfacet arithmetic runs on rough lanes only, 8 at a time.
+    /// The pass for the rough-conductor lanes.
     pub(super) fn rough() -> Self {
         LaneShading {
-            rough: true,
+            pass: Pass::Rough,
+            ..LaneShading::default()
+        }
+    }
+
+    /// The pass for the mirror and glass lanes.
+    pub(super) fn delta() -> Self {
+        LaneShading {
+            pass: Pass::Delta,
             ..LaneShading::default()
         }
     }
@@ -410,21 +482,9 @@ impl LaneShading {
         bsdf: LaneBsdf<'_>,
         lane: &mut Lane,
     ) {
-        let (q, k) = (self.items.len() / LANES, self.items.len() % LANES);
-        // Grown, never cleared: every lane of a pass is written here, and
-        // the padding lanes of its last packet (stale from an earlier pass,
-        // or fresh) give results nobody reads.
-        if q == self.inputs.len() {
-            self.inputs.push(EMPTY_IN);
-            self.outputs.push(EMPTY_OUT);
-        }
-        let pk = &mut self.inputs[q];
-        let v = &lane.st.v;
-        for c in 0..3 {
-            pk.pd[c][k] = v.p[c];
-            pk.nd[c][k] = v.n[c];
-        }
-        let rng = &mut lane.rng;
+        let pass = self.pass;
+        let (pk, k) = self.slot(lane);
+        let (v, rng) = (&lane.st.v, &mut lane.rng);
         let mut li = 0;
         if ll.sample_lights {
             li = tracer.lights.choose(rng.next_f32() as f64);
@@ -471,9 +531,11 @@ impl LaneShading {
                 };
                 (pre, lobe)
             }
-            LaneBsdf::Rough { bsdf: r, frame, wi } => {
-                debug_assert!(self.rough, "a rough lane in the diffuse pass");
-                let [wi, t, b] = [*wi, frame.t, frame.b].map(|v| v.as_vec3().to_array());
+            LaneBsdf::Rough(r) => {
+                debug_assert_eq!(pass, Pass::Rough, "a rough lane in another pass");
+                let frame = Frame::from_normal(v.n);
+                let wi = frame.to_local(lane.st.wi);
+                let [wi, t, b] = [wi, frame.t, frame.b].map(|v| v.as_vec3().to_array());
                 for c in 0..3 {
                     pk.ceta[c][k] = r.eta[c] as f32;
                     pk.ck[c][k] = r.k[c] as f32;
@@ -484,6 +546,9 @@ impl LaneShading {
                 pk.alpha[k] = r.distribution.alpha as f32;
                 (r.specular_reflectance, Lobe::Rough)
             }
+            LaneBsdf::Mirror { .. } | LaneBsdf::Glass(_) => {
+                unreachable!("delta lanes go to LaneShading::push_delta")
+            }
         };
         pk.ud[0][k] = rng.next_f32();
         pk.ud[1][k] = rng.next_f32();
@@ -493,6 +558,57 @@ impl LaneShading {
             pre,
             lobe,
         });
+    }
+
+    /// Queues path `j`, whose vertex is a mirror or glass (`bsdf`), for
+    /// the delta pass: the vertex, the view wi, the glass's index and its
+    /// lobe's uniform number (one f64 from the path's stream; −1 at a
+    /// mirror, for which u < R always holds), and the factor its direction
+    /// carries: the mirror's s·F(cos θi) (B4, in f64 here), glass's s_t.
+    pub(super) fn push_delta(&mut self, j: usize, bsdf: LaneBsdf<'_>, lane: &mut Lane) {
+        debug_assert_eq!(self.pass, Pass::Delta, "a delta lane in another pass");
+        let (pre, lobe, eta, u) = match bsdf {
+            LaneBsdf::Mirror { bsdf: c, cos_i } => (c.reflectance(cos_i), Lobe::Mirror, 1.0, -1.0),
+            LaneBsdf::Glass(g) => (
+                g.specular_transmittance,
+                Lobe::Glass,
+                g.eta,
+                lane.rng.next_f64(),
+            ),
+            _ => unreachable!("only mirror and glass lanes are delta lanes"),
+        };
+        let (pk, k) = self.slot(lane);
+        for c in 0..3 {
+            pk.dwi[c][k] = lane.st.wi[c];
+        }
+        (pk.deta[k], pk.dlobe[k]) = (eta, u);
+        self.items.push(Item {
+            path: j as u32,
+            light: 0,
+            pre,
+            lobe,
+        });
+    }
+
+    /// The packet and lane of the next queued lane, with the vertex's
+    /// position and normal (f64) written into it.
+    #[inline(always)]
+    fn slot(&mut self, lane: &Lane) -> (&mut PacketIn, usize) {
+        let (q, k) = (self.items.len() / LANES, self.items.len() % LANES);
+        // Grown, never cleared: every lane of a pass is written here, and
+        // the padding lanes of its last packet (stale from an earlier pass,
+        // or fresh) give results nobody reads.
+        if q == self.inputs.len() {
+            self.inputs.push(EMPTY_IN);
+            self.outputs.push(EMPTY_OUT);
+        }
+        let pk = &mut self.inputs[q];
+        let v = &lane.st.v;
+        for c in 0..3 {
+            pk.pd[c][k] = v.p[c];
+            pk.nd[c][k] = v.n[c];
+        }
+        (pk, k)
     }
 
     /// Whether no lane is queued.
@@ -517,6 +633,9 @@ impl LaneShading {
         ext: &mut Extensions,
     ) {
         self.kernel(ll);
+        if self.pass == Pass::Delta {
+            return self.shade_delta(tracer, lanes, stats, ext);
+        }
         for (i, it) in self.items.iter().enumerate() {
             let (out, k, j) = (&self.outputs[i / LANES], i % LANES, it.path as usize);
             let lane = &mut lanes[j];
@@ -564,7 +683,7 @@ impl LaneShading {
                     let (ps, fi) = (ps as f64, fi as f64);
                     lane.st.beta *= p.specular_reflectance * (fi / ps);
                     let (n, wi) = (lane.st.v.n, lane.st.wi);
-                    let mut ray = PathRay::from_vertex(&lane.st.v, 2.0 * wi.dot(n) * n - wi);
+                    let mut ray = PathRay::from_vertex(&lane.st.v, reflect(wi, n));
                     (ray.pdf, ray.delta) = (ps, true);
                     ext.push(j, ray, stats);
                     continue;
@@ -580,6 +699,7 @@ impl LaneShading {
                     it.pre * cosine_weight(tracer, cos),
                     cos / std::f64::consts::PI,
                 ),
+                Lobe::Mirror | Lobe::Glass => unreachable!("delta lanes: shade_delta"),
             };
             lane.st.beta *= weight;
             let [dx, dy, dz] = out.dir.map(|a| a[k]);
@@ -594,15 +714,59 @@ impl LaneShading {
             ext.push_prepared(j, ray, out.deps[k], stats);
         }
     }
+    /// [`LaneShading::shade`] for the delta pass (after its kernel): per
+    /// lane Russian roulette and the depth cap, then β times the lobe's
+    /// weight — the mirror's s·F (B4), pdf 1; glass's s_r with
+    /// probability R or s_t·η_ti² with 1 − R (B21) — and the ray, delta.
+    fn shade_delta(
+        &self,
+        tracer: &Tracer,
+        lanes: &mut [Lane],
+        stats: &mut PathStats,
+        ext: &mut Extensions,
+    ) {
+        for (i, it) in self.items.iter().enumerate() {
+            let (out, k, j) = (&self.outputs[i / LANES], i % LANES, it.path as usize);
+            let lane = &mut lanes[j];
+            if !tracer.roulette(lane.st.depth, &mut lane.st.beta, &mut lane.rng)
+                || lane.st.depth >= tracer.cfg.max_depth
+            {
+                continue;
+            }
+            let surface = lane.st.v.surface.0;
+            let (weight, pdf) = match it.lobe {
+                Lobe::Mirror => (it.pre, 1.0),
+                _ if out.drefl[k] > 0.5 => {
+                    let Some(Bsdf::Dielectric(g)) =
+                        tracer.scene.material_of(SurfaceId(surface)).bsdf
+                    else {
+                        unreachable!("a glass lane's surface is glass")
+                    };
+                    (g.specular_reflectance, out.dpdf[k])
+                }
+                _ => (it.pre * out.dw[k], out.dpdf[k]),
+            };
+            lane.st.beta *= weight;
+            let ray = PathRay {
+                o: glam::Vec3A::from_array(out.o.map(|a| a[k])),
+                d: out.dir.map(|a| a[k]).into(),
+                dir: DVec3::new(out.ddir[0][k], out.ddir[1][k], out.ddir[2][k]),
+                exclude: surface,
+                pdf,
+                delta: true,
+            };
+            ext.push_prepared(j, ray, out.deps[k], stats);
+        }
+    }
+
     /// The f32 kernel over the packets (branch-free; each inner loop over
     /// [`LANES`] is one ymm instruction per operation).
     fn kernel(&mut self, ll: &LaneLights) {
-        if self.rough {
-            self.kernel_rough(ll)
-        } else if ll.coated {
-            self.kernel_with::<true>(ll)
-        } else {
-            self.kernel_with::<false>(ll)
+        match self.pass {
+            Pass::Rough => self.kernel_rough(ll),
+            Pass::Delta => self.kernel_delta(),
+            Pass::Cosine if ll.coated => self.kernel_with::<true>(ll),
+            Pass::Cosine => self.kernel_with::<false>(ll),
         }
     }
 
@@ -748,6 +912,46 @@ impl LaneShading {
             (out.tl, out.td) = ([1.0; LANES], [1.0; LANES]);
             (out.fr, out.rw, out.rpdf) = (fr, rw, rpdf);
             offsets(pk, &y, out);
+        }
+    }
+
+    /// [`LaneShading::kernel`] for the delta pass, in `f64` (the
+    /// directions of a delta BSDF need no `f32` shortcut, and the
+    /// refraction near the critical angle keeps the scalar steps'
+    /// precision): per lane cos θi = n·wi, glass's Fresnel R, cos θt and
+    /// η_ti ([`fresnel_dielectric`], (B3); from inside, the index 1/η),
+    /// the lobe u < R (always at a mirror lane, u = −1), the mirror
+    /// direction 2(n·wi)n − wi or the refracted one
+    /// −η_ti·wi + (η_ti cos θi + cos θt)·n (B5: [`crate::bsdf::fresnel::refract_z`]
+    /// in the world), and the ray's origin offset to the side it leaves
+    /// by ([`offset_point_parts`], as [`PathRay::from_vertex`]) with its
+    /// threshold. Branch-free: both directions are computed and one kept.
+    #[allow(clippy::needless_range_loop)] // i is the lane of every array
+    fn kernel_delta(&mut self) {
+        let m = self.items.len().div_ceil(LANES);
+        for (pk, out) in self.inputs[..m].iter().zip(&mut self.outputs[..m]) {
+            for i in 0..LANES {
+                let p = DVec3::new(pk.pd[0][i], pk.pd[1][i], pk.pd[2][i]);
+                let n = DVec3::new(pk.nd[0][i], pk.nd[1][i], pk.nd[2][i]);
+                let wi = DVec3::new(pk.dwi[0][i], pk.dwi[1][i], pk.dwi[2][i]);
+                let cos = n.dot(wi);
+                let f = fresnel_dielectric(cos, pk.deta[i]);
+                let refl = pk.dlobe[i] < f.r;
+                let mirror = reflect(wi, n);
+                let refracted = (f.eta_ti * cos + f.cos_t) * n - f.eta_ti * wi;
+                let d = if refl { mirror } else { refracted };
+                let o = offset_point_parts(p, unit_normal(n), d);
+                let df = [d.x as f32, d.y as f32, d.z as f32];
+                for c in 0..3 {
+                    out.o[c][i] = o[c];
+                    out.ddir[c][i] = d[c];
+                    out.dir[c][i] = df[c];
+                }
+                out.drefl[i] = if refl { 1.0 } else { 0.0 };
+                out.dpdf[i] = if refl { f.r } else { 1.0 - f.r };
+                out.dw[i] = if refl { 1.0 } else { f.eta_ti * f.eta_ti };
+                out.deps[i] = par_eps_parts(df);
+            }
         }
     }
 }
@@ -1076,5 +1280,151 @@ mod tests {
             failed_apart < 8,
             "{failed_apart} samples failed in f64 only"
         );
+    }
+
+    /// The delta pass (kernel and [`LaneShading::push_delta`]'s factor)
+    /// against [`Bsdf::sample`] in f64, lane by lane, on random vertices,
+    /// normals and views: glass (η = 1.5, coloured s_r and s_t) from both
+    /// sides, across the critical angle, with the same lobe number; the
+    /// mirror (silver's η + ik) from its front. The same lobe (cos θi is
+    /// the frame's wi.z to the bit, so R and u < R are the scalar step's),
+    /// the direction to 1e-12 (the kernel works in the world, the scalar
+    /// step in the frame), the pdf and the weight to 1e-12 relative, the
+    /// origin `offset_point(p, n, d)` and the threshold `par_eps(d)` bit
+    /// for bit from the kernel's direction.
+    #[test]
+    fn delta_kernel_is_the_f64_mirror_and_glass() {
+        use crate::bsdf::Conductor;
+        let mut rng = Pcg32::for_item(5, 9, 2);
+        let mut u = || rng.next_f64();
+        let glass = Dielectric {
+            eta: 1.5,
+            specular_reflectance: Rgb::new(0.9, 0.8, 0.7),
+            specular_transmittance: Rgb::new(0.6, 0.7, 0.8),
+        };
+        let silver = Conductor {
+            eta: Rgb::new(0.155276, 0.116728, 0.138388),
+            k: Rgb::new(4.82835, 3.12222, 2.1469),
+            specular_reflectance: Rgb::ONE,
+        };
+        let near = |a: DVec3, b: DVec3| (a - b).length() < 1e-12;
+        let st = PathState {
+            v: super::super::Vertex {
+                p: DVec3::ZERO,
+                n: DVec3::Z,
+                surface: SurfaceId(0),
+                patch: crate::patches::PatchId(0),
+            },
+            wi: DVec3::Z,
+            beta: Rgb::ONE,
+            depth: 1,
+            bin: 1,
+            rest: 2,
+        };
+        let mut lane = Lane {
+            rng: Pcg32::for_item(1, 2, 3),
+            st,
+        };
+        let mut counts = [0usize; 4];
+        for _ in 0..400 {
+            let mut sh = LaneShading::delta();
+            let mut cases = Vec::new();
+            for l in 0..LANES {
+                let p = (DVec3::new(u(), u(), u()) - 0.5) * 4.0;
+                let n = (DVec3::new(u(), u(), u()) * 2.0 - 1.0).normalize();
+                let frame = Frame::from_normal(n);
+                let mirror = l % 3 == 0;
+                let (th, ph) = (std::f64::consts::PI * u(), 2.0 * std::f64::consts::PI * u());
+                let mut wl = DVec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
+                if mirror {
+                    wl.z = wl.z.abs().max(1e-3);
+                }
+                let wi = frame.to_world(wl).normalize();
+                (lane.st.v.p, lane.st.v.n, lane.st.wi) = (p, n, wi);
+                let bsdf = if mirror {
+                    LaneBsdf::Mirror {
+                        bsdf: &silver,
+                        cos_i: wi.dot(n),
+                    }
+                } else {
+                    LaneBsdf::Glass(&glass)
+                };
+                let before = lane.rng.clone();
+                sh.push_delta(l, bsdf, &mut lane);
+                // The lobe number push_delta drew (glass) or −1 (mirror).
+                let ul = if mirror {
+                    -1.0
+                } else {
+                    before.clone().next_f64()
+                };
+                assert_eq!(sh.inputs[0].dlobe[l], ul);
+                cases.push((p, n, frame, wi, mirror, ul));
+            }
+            sh.kernel_delta();
+            let out = &sh.outputs[0];
+            for (l, &(p, n, frame, wi, mirror, ul)) in cases.iter().enumerate() {
+                let wl = frame.to_local(wi);
+                assert_eq!(wl.z.to_bits(), n.dot(wi).to_bits(), "lane {l}: cos θi");
+                let b = if mirror {
+                    Bsdf::Conductor(silver)
+                } else {
+                    Bsdf::Dielectric(glass)
+                };
+                let s = b
+                    .sample(wl, ul.max(0.0), [0.5, 0.5])
+                    .expect("a delta sample");
+                let d = DVec3::new(out.ddir[0][l], out.ddir[1][l], out.ddir[2][l]);
+                assert!(
+                    near(d, frame.to_world(s.wo)),
+                    "lane {l}: {d} vs {}",
+                    frame.to_world(s.wo)
+                );
+                let it = &sh.items[l];
+                let (weight, pdf) = if mirror {
+                    counts[0] += 1;
+                    (it.pre, 1.0)
+                } else if out.drefl[l] > 0.5 {
+                    counts[1] += 1;
+                    assert_eq!(
+                        s.eta, 1.0,
+                        "lane {l}: reflected where the f64 step refracts"
+                    );
+                    (glass.specular_reflectance, out.dpdf[l])
+                } else {
+                    counts[if wl.z > 0.0 { 2 } else { 3 }] += 1;
+                    assert_ne!(
+                        s.eta, 1.0,
+                        "lane {l}: refracted where the f64 step reflects"
+                    );
+                    (it.pre * out.dw[l], out.dpdf[l])
+                };
+                assert!(
+                    (pdf - s.pdf).abs() <= 1e-12 * s.pdf,
+                    "lane {l}: pdf {pdf} vs {}",
+                    s.pdf
+                );
+                for c in 0..3 {
+                    let e = s.weight[c];
+                    assert!(
+                        (weight[c] - e).abs() <= 1e-12 * e,
+                        "lane {l}: {weight:?} vs {e}"
+                    );
+                }
+                let o = out.o.map(|a| a[l]);
+                assert_eq!(
+                    o,
+                    crate::accel::offset_point(p, n, d).to_array(),
+                    "lane {l}: origin"
+                );
+                let df = [d.x as f32, d.y as f32, d.z as f32];
+                assert_eq!(out.dir.map(|a| a[l]), df);
+                assert_eq!(
+                    out.deps[l].to_bits(),
+                    par_eps(glam::Vec3A::from(df)).to_bits()
+                );
+            }
+        }
+        // Mirror lanes, glass reflections, refractions in and out.
+        assert!(counts.iter().all(|&c| c > 100), "{counts:?}");
     }
 }

@@ -331,12 +331,26 @@ fn add(bins: &mut [Rgb], k: usize, v: Rgb) {
 /// the operator's material) or a BSDF in its local frame with the incoming
 /// direction `wi` (docs/bsdf.md (B1)).
 #[derive(Clone, Copy, Debug)]
-enum Scatter {
+enum Scatter<'a> {
     Diffuse(Rgb),
-    Bsdf { bsdf: Bsdf, frame: Frame, wi: DVec3 },
+    /// (The BSDF is borrowed from the scene: a pointer per vertex, not a
+    /// copy of the enum.)
+    Bsdf {
+        bsdf: &'a Bsdf,
+        frame: Frame,
+        wi: DVec3,
+    },
 }
 
-impl Scatter {
+/// The material at a path's vertex ([`Tracer::path_material`]): the
+/// diffuse albedo or the BSDF, borrowed.
+#[derive(Clone, Copy, Debug)]
+enum VertexMaterial<'a> {
+    Diffuse(&'a Rgb),
+    Bsdf(&'a Bsdf),
+}
+
+impl Scatter<'_> {
     /// Whether light sampling can contribute: some lobe is not a delta.
     fn has_smooth_part(&self) -> bool {
         match self {
@@ -503,7 +517,21 @@ impl<'a> Tracer<'a> {
     /// too): how it scatters, or `None` where the path ends (a black
     /// diffuse surface).
     #[inline]
-    fn path_vertex(&self, st: &mut PathState, stats: &mut PathStats) -> Option<Scatter> {
+    fn path_vertex(&self, st: &mut PathState, stats: &mut PathStats) -> Option<Scatter<'_>> {
+        let m = self.path_material(st, stats)?;
+        Some(self.scatter_at(st, m))
+    }
+
+    /// [`Tracer::path_vertex`]'s bookkeeping (depth, bin, count) and the
+    /// vertex's material, before any frame is built: the wavefront's lanes
+    /// take it from here (two words, which come back in registers, where
+    /// a [`Scatter`] comes back through memory).
+    #[inline]
+    fn path_material(
+        &self,
+        st: &mut PathState,
+        stats: &mut PathStats,
+    ) -> Option<VertexMaterial<'_>> {
         st.depth += 1;
         stats.vertices += 1;
         st.bin = if st.depth <= self.cfg.max_bounces {
@@ -514,19 +542,29 @@ impl<'a> Tracer<'a> {
         let v = &st.v;
         let sh = &self.shading[v.patch.0 as usize];
         if sh.diffuse {
-            return (!sh.albedo.is_black()).then_some(Scatter::Diffuse(sh.albedo));
+            return (!sh.albedo.is_black()).then_some(VertexMaterial::Diffuse(&sh.albedo));
         }
-        Some(match self.scene.material_of(v.surface).bsdf {
+        match &self.scene.material_of(v.surface).bsdf {
             None => unreachable!("a diffuse surface's patches are marked diffuse"),
-            Some(bsdf) => {
-                let frame = Frame::from_normal(v.n);
+            Some(bsdf) => Some(VertexMaterial::Bsdf(bsdf)),
+        }
+    }
+
+    /// The scattering of material `m` at the path's vertex: a BSDF in the
+    /// frame of the vertex's normal, with the incoming direction in it.
+    #[inline]
+    fn scatter_at<'m>(&self, st: &PathState, m: VertexMaterial<'m>) -> Scatter<'m> {
+        match m {
+            VertexMaterial::Diffuse(rho) => Scatter::Diffuse(*rho),
+            VertexMaterial::Bsdf(bsdf) => {
+                let frame = Frame::from_normal(st.v.n);
                 Scatter::Bsdf {
                     bsdf,
                     frame,
                     wi: frame.to_local(st.wi),
                 }
             }
-        })
+        }
     }
 
     /// Whether the vertex estimates direct light by light sampling (not at

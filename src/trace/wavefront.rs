@@ -29,13 +29,16 @@
 //! diffuse, smooth-plastic and GGX rough-conductor vertices of a batch are
 //! shaded over lanes in `f32` ([`super::lanes`]: light sampling, cosines,
 //! pdfs, MIS weights, the coating's and the metal's Fresnel factors, the
-//! cosine direction and the visible-normal sample), where the tracer's
-//! lights allow it (area lights only, one sample per vertex, no
-//! environment: [`LaneLights::new`]); every other vertex (smooth
-//! conductor, glass, Beckmann rough conductor, plastic under the uniform
-//! strategy, any vertex seen from behind, or any vertex of a scene with
-//! point lights or an environment)
-//! takes the scalar `f64` steps of [`Tracer::trace_path`] ([`PathState`]). Per-pixel sums stay f64
+//! cosine direction and the visible-normal sample), its mirror and glass
+//! vertices over `f64` lanes (the reflected or refracted direction), where
+//! the tracer's lights allow it (area lights only, one sample per vertex,
+//! no environment: [`LaneLights::new`]); every other vertex (Beckmann
+//! rough conductor, plastic under the uniform strategy, a non-glass
+//! vertex seen from behind, or any vertex of a scene with point lights or
+//! an environment) takes the scalar `f64` steps of [`Tracer::trace_path`]
+//! ([`PathState`]). Before each bounce the live paths are grouped by the
+//! class of their surface's BSDF ([`Wavefront::group_alive`]), so that
+//! the branches of step 2a go one way for a run of paths. Per-pixel sums stay f64
 //! power sums. Every sample draws from its own stream (seed, pixel,
 //! sample), so the images do not depend on the batch or the thread count;
 //! where no vertex goes through the lanes they equal
@@ -46,6 +49,7 @@ use super::lanes::{LaneBsdf, LaneLights, LaneShading};
 use super::render::{Pixel, PixelRenderer, PixelSums};
 use super::{add, PathRay, PathState, PathStats, Shadow};
 use crate::accel::{between_ray, par_eps, Hit, RayBatch};
+use crate::bsdf::Bsdf;
 use crate::radiance::Rgb;
 use crate::sampling::Pcg32;
 use glam::Vec3A;
@@ -158,6 +162,11 @@ pub(super) struct Wavefront<'a> {
     /// and their first vertices.
     cam: Vec<(Pcg32, glam::DVec3, glam::DVec3)>,
     alive: Vec<usize>,
+    /// The live paths grouped by class (then swapped into `alive`).
+    grouped: Vec<usize>,
+    /// Per surface of the scene, its class; empty where all surfaces
+    /// share one (nothing to group).
+    class: Vec<u8>,
     hits: Vec<Option<Hit>>,
     /// This bounce's next-event samples and their shadow rays.
     shadows: Shadows,
@@ -170,6 +179,8 @@ pub(super) struct Wavefront<'a> {
     /// its rough-conductor vertices, in a pass of their own.
     shading: LaneShading,
     rough: LaneShading,
+    /// Its mirror and glass vertices, in a third pass.
+    delta: LaneShading,
 }
 
 impl<'a> Wavefront<'a> {
@@ -181,6 +192,8 @@ impl<'a> Wavefront<'a> {
             lanes: Vec::new(),
             cam: Vec::new(),
             alive: Vec::new(),
+            grouped: Vec::new(),
+            class: surface_classes(ctx.tracer),
             hits: Vec::new(),
             shadows: Shadows::default(),
             blocked: Vec::new(),
@@ -188,6 +201,7 @@ impl<'a> Wavefront<'a> {
             lane_lights: LaneLights::new(ctx.tracer),
             shading: LaneShading::diffuse(),
             rough: LaneShading::rough(),
+            delta: LaneShading::delta(),
         }
     }
 
@@ -212,6 +226,7 @@ impl<'a> Wavefront<'a> {
         self.seen.resize(n, None);
         self.camera(xs.clone(), y, stats);
         while !self.alive.is_empty() {
+            self.group_alive();
             self.scatter(stats);
             self.resolve_shadows();
             self.arrive();
@@ -275,6 +290,33 @@ impl<'a> Wavefront<'a> {
         }
     }
 
+    /// Orders the live paths by the class of the surface each stands on
+    /// (a stable counting sort): step 2a then takes each class's branches
+    /// in one run, where a batch in path order would switch between them
+    /// at random, path after path (a mispredicted branch each time). Each
+    /// path keeps its own stream and bins, so the order changes no result.
+    fn group_alive(&mut self) {
+        if self.class.is_empty() {
+            return; // one class in the scene
+        }
+        let class = |j: usize| self.class[self.lanes[j].st.v.surface.0 as usize] as usize;
+        let mut start = [0usize; CLASSES + 1];
+        for &j in &self.alive {
+            start[class(j) + 1] += 1;
+        }
+        for c in 1..=CLASSES {
+            start[c] += start[c - 1];
+        }
+        self.grouped.clear();
+        self.grouped.resize(self.alive.len(), 0);
+        for &j in &self.alive {
+            let c = class(j);
+            self.grouped[start[c]] = j;
+            start[c] += 1;
+        }
+        std::mem::swap(&mut self.alive, &mut self.grouped);
+    }
+
     /// Step 2a: every live path scatters; shadow rays and scattered rays
     /// are queued. Diffuse vertices go to the lanes (when the lights
     /// allow), the others through the scalar steps.
@@ -284,21 +326,27 @@ impl<'a> Wavefront<'a> {
         self.ext.clear();
         self.shading.clear();
         self.rough.clear();
+        self.delta.clear();
         for &j in &self.alive {
             let lane = &mut self.lanes[j];
-            let Some(sc) = tracer.path_vertex(&mut lane.st, stats) else {
+            let Some(m) = tracer.path_material(&mut lane.st, stats) else {
                 continue;
             };
             if let Some(ll) = &self.lane_lights {
-                if let Some(bsdf) = LaneBsdf::of(&sc, ll) {
+                if let Some(bsdf) = LaneBsdf::of(m, &lane.st, ll) {
                     let pass = match bsdf {
                         LaneBsdf::Rough { .. } => &mut self.rough,
+                        LaneBsdf::Mirror { .. } | LaneBsdf::Glass(_) => {
+                            self.delta.push_delta(j, bsdf, lane);
+                            continue;
+                        }
                         _ => &mut self.shading,
                     };
                     pass.push(tracer, ll, j, bsdf, lane);
                     continue;
                 }
             }
+            let sc = tracer.scatter_at(&lane.st, m);
             if tracer.samples_lights(&sc) {
                 let shadows = &mut self.shadows;
                 tracer.sample_direct(&lane.st.v, &sc, &mut lane.rng, stats, |q, c| {
@@ -311,7 +359,7 @@ impl<'a> Wavefront<'a> {
             }
         }
         if let Some(ll) = &self.lane_lights {
-            for pass in [&mut self.shading, &mut self.rough] {
+            for pass in [&mut self.shading, &mut self.rough, &mut self.delta] {
                 if !pass.is_empty() {
                     pass.shade(
                         tracer,
@@ -362,6 +410,36 @@ impl<'a> Wavefront<'a> {
                 self.alive.push(j);
             }
         }
+    }
+}
+
+/// How many [`surface_class`]es there are.
+const CLASSES: usize = 5;
+
+/// Each surface's [`surface_class`], or nothing where the scene has only one.
+fn surface_classes(tracer: &super::Tracer) -> Vec<u8> {
+    let scene = tracer.scene;
+    let class: Vec<u8> = (scene.surfaces.iter())
+        .map(|s| surface_class(scene.materials[s.material.0 as usize].bsdf.as_ref()))
+        .collect();
+    if class.iter().all(|&c| c == class[0]) {
+        Vec::new()
+    } else {
+        class
+    }
+}
+
+/// The class of a surface's BSDF for [`Wavefront::group_alive`]: diffuse,
+/// plastic, rough conductor, smooth conductor, glass (one per lane pass
+/// and kernel branch; the light's emission does not matter, only how the
+/// vertex scatters).
+fn surface_class(bsdf: Option<&Bsdf>) -> u8 {
+    match bsdf {
+        None | Some(Bsdf::Diffuse(_)) => 0,
+        Some(Bsdf::Plastic(_)) => 1,
+        Some(Bsdf::RoughConductor(_)) => 2,
+        Some(Bsdf::Conductor(_)) => 3,
+        Some(Bsdf::Dielectric(_)) => 4,
     }
 }
 
