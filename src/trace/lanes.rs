@@ -640,7 +640,7 @@ impl LaneShading {
             let (out, k, j) = (&self.outputs[i / LANES], i % LANES, it.path as usize);
             let lane = &mut lanes[j];
             let surface = lane.st.v.surface.0;
-            let o = out.o.map(|a| a[k]);
+            let o = lane3(&out.o, k);
             if ll.sample_lights {
                 // f·cos/p_L·w = pre·(1 − F(cos θₓ))·g (the factor is 1
                 // where diffuse), or s·F(wi·h)·g at a rough lane.
@@ -650,7 +650,7 @@ impl LaneShading {
                     let light = &ll.lights[it.light as usize];
                     let len = out.slen[k];
                     let ray = (len > 0.0 && len.is_finite()).then(|| {
-                        let d = out.sd.map(|a| a[k]);
+                        let d = lane3(&out.sd, k);
                         (o, d, len, out.seps[k], surface, light.surface)
                     });
                     let mut pre = it.pre;
@@ -702,7 +702,7 @@ impl LaneShading {
                 Lobe::Mirror | Lobe::Glass => unreachable!("delta lanes: shade_delta"),
             };
             lane.st.beta *= weight;
-            let [dx, dy, dz] = out.dir.map(|a| a[k]);
+            let [dx, dy, dz] = lane3(&out.dir, k);
             let ray = PathRay {
                 o: glam::Vec3A::from_array(o),
                 d: glam::Vec3A::new(dx, dy, dz),
@@ -748,8 +748,8 @@ impl LaneShading {
             };
             lane.st.beta *= weight;
             let ray = PathRay {
-                o: glam::Vec3A::from_array(out.o.map(|a| a[k])),
-                d: out.dir.map(|a| a[k]).into(),
+                o: glam::Vec3A::from_array(lane3(&out.o, k)),
+                d: lane3(&out.dir, k).into(),
                 dir: DVec3::new(out.ddir[0][k], out.ddir[1][k], out.ddir[2][k]),
                 exclude: surface,
                 pdf,
@@ -968,6 +968,13 @@ fn dot3(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[0].mul_add(b[0], a[1].mul_add(b[1], a[2] * b[2]))
 }
 
+/// Lane k of a 3-vector's lanes (written out: an array `map` closure here
+/// is not always inlined).
+#[inline(always)]
+fn lane3(a: &[L; 3], k: usize) -> [f32; 3] {
+    [a[0][k], a[1][k], a[2][k]]
+}
+
 /// Lane k of three channel lanes as a colour.
 fn rgb_lane(a: &[L; 3], k: usize) -> Rgb {
     Rgb::new(a[0][k] as f64, a[1][k] as f64, a[2][k] as f64)
@@ -1110,9 +1117,9 @@ mod tests {
             }
             offsets(&pk, &y, &mut out);
             for (k, &(p, n, yv, n_y, dir)) in cases.iter().enumerate() {
-                let o = out.o.map(|a| a[k]);
+                let o = lane3(&out.o, k);
                 assert_eq!(o, offset_point(p, n, n).to_array(), "origin, lane {k}");
-                let sd = out.sd.map(|a| a[k]);
+                let sd = lane3(&out.sd, k);
                 if (yv - p).dot(n) <= 0.0 {
                     continue; // not on the front side after rounding: never a lane's sample
                 }

@@ -36,9 +36,9 @@
 //! rough conductor, plastic under the uniform strategy, a non-glass
 //! vertex seen from behind, or any vertex of a scene with point lights or
 //! an environment) takes the scalar `f64` steps of [`Tracer::trace_path`]
-//! ([`PathState`]). Before each bounce the live paths are grouped by the
-//! class of their surface's BSDF ([`Wavefront::group_alive`]), so that
-//! the branches of step 2a go one way for a run of paths. Per-pixel sums stay f64
+//! ([`PathState`]). The live paths of each bounce are grouped by the
+//! class of their surface's BSDF ([`live`], [`Wavefront::group_alive`]),
+//! so that the branches of step 2a go one way for a run of paths. Per-pixel sums stay f64
 //! power sums. Every sample draws from its own stream (seed, pixel,
 //! sample), so the images do not depend on the batch or the thread count;
 //! where no vertex goes through the lanes they equal
@@ -162,8 +162,9 @@ pub(super) struct Wavefront<'a> {
     /// and their first vertices.
     cam: Vec<(Pcg32, glam::DVec3, glam::DVec3)>,
     alive: Vec<usize>,
-    /// The live paths grouped by class (then swapped into `alive`).
-    grouped: Vec<usize>,
+    /// The surviving paths of a bounce, one list per class (then
+    /// concatenated into `alive`).
+    buckets: [Vec<usize>; CLASSES],
     /// Per surface of the scene, its class; empty where all surfaces
     /// share one (nothing to group).
     class: Vec<u8>,
@@ -192,7 +193,7 @@ impl<'a> Wavefront<'a> {
             lanes: Vec::new(),
             cam: Vec::new(),
             alive: Vec::new(),
-            grouped: Vec::new(),
+            buckets: Default::default(),
             class: surface_classes(ctx.tracer),
             hits: Vec::new(),
             shadows: Shadows::default(),
@@ -226,7 +227,6 @@ impl<'a> Wavefront<'a> {
         self.seen.resize(n, None);
         self.camera(xs.clone(), y, stats);
         while !self.alive.is_empty() {
-            self.group_alive();
             self.scatter(stats);
             self.resolve_shadows();
             self.arrive();
@@ -273,7 +273,13 @@ impl<'a> Wavefront<'a> {
                 continue;
             };
             self.seen[j] = Some(patch);
-            self.alive.push(j);
+            live(
+                &mut self.alive,
+                &mut self.buckets,
+                &self.class,
+                j,
+                v.surface.0,
+            );
             let lane = Lane {
                 rng,
                 st: tracer.path_start(v, Some(-d), bins),
@@ -288,33 +294,15 @@ impl<'a> Wavefront<'a> {
                 }
             }
         }
+        self.group_alive();
     }
 
-    /// Orders the live paths by the class of the surface each stands on
-    /// (a stable counting sort): step 2a then takes each class's branches
-    /// in one run, where a batch in path order would switch between them
-    /// at random, path after path (a mispredicted branch each time). Each
-    /// path keeps its own stream and bins, so the order changes no result.
+    /// The buckets of [`live`], class after class, into `alive`.
     fn group_alive(&mut self) {
-        if self.class.is_empty() {
-            return; // one class in the scene
+        for b in &mut self.buckets {
+            self.alive.extend_from_slice(b);
+            b.clear();
         }
-        let class = |j: usize| self.class[self.lanes[j].st.v.surface.0 as usize] as usize;
-        let mut start = [0usize; CLASSES + 1];
-        for &j in &self.alive {
-            start[class(j) + 1] += 1;
-        }
-        for c in 1..=CLASSES {
-            start[c] += start[c - 1];
-        }
-        self.grouped.clear();
-        self.grouped.resize(self.alive.len(), 0);
-        for &j in &self.alive {
-            let c = class(j);
-            self.grouped[start[c]] = j;
-            start[c] += 1;
-        }
-        std::mem::swap(&mut self.alive, &mut self.grouped);
     }
 
     /// Step 2a: every live path scatters; shadow rays and scattered rays
@@ -407,9 +395,32 @@ impl<'a> Wavefront<'a> {
             let lane = &mut self.lanes[j];
             let bins = &mut self.bins[j * nb..(j + 1) * nb];
             if tracer.path_arrive(&mut lane.st, ray, hit.as_ref(), &mut lane.rng, bins) {
-                self.alive.push(j);
+                let surface = lane.st.v.surface.0;
+                live(&mut self.alive, &mut self.buckets, &self.class, j, surface);
             }
         }
+        self.group_alive();
+    }
+}
+
+/// Path `j`, standing on `surface`, lives on to the next bounce: into its
+/// class's bucket (`class`: [`surface_classes`]), or straight into `alive`
+/// where the scene has one class. [`Wavefront::group_alive`] then lines
+/// the buckets up, so that step 2a takes each class's branches in one
+/// run, where a batch in path order would switch between them at random,
+/// path after path (a mispredicted branch each time). Each path keeps its
+/// own stream and bins, so the order changes no result.
+#[inline]
+fn live(
+    alive: &mut Vec<usize>,
+    buckets: &mut [Vec<usize>; CLASSES],
+    class: &[u8],
+    j: usize,
+    surface: u32,
+) {
+    match class.get(surface as usize) {
+        Some(&c) => buckets[c as usize].push(j),
+        None => alive.push(j),
     }
 }
 
