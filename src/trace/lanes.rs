@@ -122,9 +122,6 @@ pub(super) struct LaneLights {
     sample_lights: bool,
     mis: bool,
     uniform: bool,
-    /// Some surface is plastic: the kernel computes the coating's
-    /// transmissions (otherwise they are 1 and the lanes' η and pb stay 1).
-    coated: bool,
 }
 
 impl LaneLights {
@@ -177,11 +174,6 @@ impl LaneLights {
             sample_lights: matches!(cfg.strategy, DirectStrategy::Mis | DirectStrategy::Light),
             mis: cfg.strategy == DirectStrategy::Mis,
             uniform: cfg.strategy == DirectStrategy::UniformHemisphere,
-            coated: tracer
-                .scene
-                .materials
-                .iter()
-                .any(|m| matches!(m.bsdf, Some(Bsdf::Plastic(_)))),
         })
     }
 }
@@ -422,9 +414,13 @@ struct Item {
 /// own lanes only, 8 at a time.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 enum Pass {
-    /// Diffuse and plastic lanes: the light sample, the cosine lobe.
+    /// Diffuse lanes: the light sample, the cosine (or uniform) lobe.
     #[default]
     Cosine,
+    /// Plastic lanes: the same with the coating's Fresnel transmissions
+    /// (kept apart so that diffuse lanes do not compute them: at a
+    /// diffuse lane they are exactly 1).
+    Coated,
     /// GGX rough-conductor lanes: the light sample, the visible normal.
     Rough,
     /// Mirror and glass lanes: no light sample (a delta BSDF gives it
@@ -443,9 +439,17 @@ pub(super) struct LaneShading {
 }
 
 impl LaneShading {
-    /// The pass for the diffuse and plastic lanes.
+    /// The pass for the diffuse lanes.
     pub(super) fn diffuse() -> Self {
         LaneShading::default()
+    }
+
+    /// The pass for the plastic lanes.
+    pub(super) fn plastic() -> Self {
+        LaneShading {
+            pass: Pass::Coated,
+            ..LaneShading::default()
+        }
     }
 
     /// The pass for the rough-conductor lanes.
@@ -508,12 +512,11 @@ impl LaneShading {
         }
         let (pre, lobe) = match bsdf {
             LaneBsdf::Diffuse(rho) => {
-                if ll.coated {
-                    (pk.eta[k], pk.pb[k]) = (1.0, 1.0);
-                }
+                debug_assert_eq!(pass, Pass::Cosine, "a diffuse lane in another pass");
                 (rho, Lobe::Diffuse)
             }
             LaneBsdf::Plastic { bsdf: p, cos_i } => {
+                debug_assert_eq!(pass, Pass::Coated, "a plastic lane in another pass");
                 // Fi, P_spec (B20) and ρ'(1 − Fi)/η² (B18) in f64.
                 let fi = fresnel_dielectric(cos_i, p.eta).r;
                 let ps = p.prob_specular(fi);
@@ -765,13 +768,14 @@ impl LaneShading {
         match self.pass {
             Pass::Rough => self.kernel_rough(ll),
             Pass::Delta => self.kernel_delta(),
-            Pass::Cosine if ll.coated => self.kernel_with::<true>(ll),
+            Pass::Coated => self.kernel_with::<true>(ll),
             Pass::Cosine => self.kernel_with::<false>(ll),
         }
     }
 
     /// [`LaneShading::kernel`] with the coating's Fresnel factors
-    /// (`COATED`) or without (every lane diffuse: they are 1).
+    /// (`COATED`: the plastic pass) or without (the diffuse pass: they
+    /// are 1, and the lanes' η and pb keep their padding values, 1).
     fn kernel_with<const COATED: bool>(&mut self, ll: &LaneLights) {
         let (mis, uniform) = (ll.mis, ll.uniform);
         let m = self.items.len().div_ceil(LANES);
@@ -1157,7 +1161,6 @@ mod tests {
             sample_lights: true,
             mis: true,
             uniform: false,
-            coated: false,
         };
         let f = |v: DVec3| [v.x as f32, v.y as f32, v.z as f32];
         let back = |v: [f32; 3]| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64);

@@ -176,9 +176,10 @@ pub(super) struct Wavefront<'a> {
     ext: Extensions,
     /// The lights in lane form (`None`: every vertex scalar).
     lane_lights: Option<LaneLights>,
-    /// This bounce's diffuse and plastic vertices, shaded over lanes, and
-    /// its rough-conductor vertices, in a pass of their own.
+    /// This bounce's diffuse vertices, shaded over lanes; its plastic
+    /// and its rough-conductor vertices, each in a pass of their own.
     shading: LaneShading,
+    plastic: LaneShading,
     rough: LaneShading,
     /// Its mirror and glass vertices, in a third pass.
     delta: LaneShading,
@@ -201,6 +202,7 @@ impl<'a> Wavefront<'a> {
             ext: Extensions::default(),
             lane_lights: LaneLights::new(ctx.tracer),
             shading: LaneShading::diffuse(),
+            plastic: LaneShading::plastic(),
             rough: LaneShading::rough(),
             delta: LaneShading::delta(),
         }
@@ -313,6 +315,7 @@ impl<'a> Wavefront<'a> {
         self.shadows.clear();
         self.ext.clear();
         self.shading.clear();
+        self.plastic.clear();
         self.rough.clear();
         self.delta.clear();
         for &j in &self.alive {
@@ -323,6 +326,7 @@ impl<'a> Wavefront<'a> {
             if let Some(ll) = &self.lane_lights {
                 if let Some(bsdf) = LaneBsdf::of(m, &lane.st, ll) {
                     let pass = match bsdf {
+                        LaneBsdf::Plastic { .. } => &mut self.plastic,
                         LaneBsdf::Rough { .. } => &mut self.rough,
                         LaneBsdf::Mirror { .. } | LaneBsdf::Glass(_) => {
                             self.delta.push_delta(j, bsdf, lane);
@@ -347,7 +351,13 @@ impl<'a> Wavefront<'a> {
             }
         }
         if let Some(ll) = &self.lane_lights {
-            for pass in [&mut self.shading, &mut self.rough, &mut self.delta] {
+            let passes = [
+                &mut self.shading,
+                &mut self.plastic,
+                &mut self.rough,
+                &mut self.delta,
+            ];
+            for pass in passes {
                 if !pass.is_empty() {
                     pass.shade(
                         tracer,
