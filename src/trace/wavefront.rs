@@ -181,7 +181,8 @@ pub(super) struct Wavefront<'a> {
     shading: LaneShading,
     plastic: LaneShading,
     rough: LaneShading,
-    /// Its mirror and glass vertices, in a third pass.
+    /// Its mirror and glass vertices, in a pass of their own (no light
+    /// sample).
     delta: LaneShading,
 }
 
